@@ -1,0 +1,33 @@
+"""ament_python build of igp_sim (colcon build, or pip install for the pip-only path)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'igp_sim'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib'],
+    zip_safe=True,
+    maintainer='igp_sim developers',
+    maintainer_email='igp-sim@example.org',
+    description='Trapped-oil pressure of an involute internal gear pump as a ROS 2 sensor stream.',
+    license='Apache-2.0',
+    python_requires='>=3.10',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'igp-sim = igp_sim.cli.main:main',
+            'pump_node = igp_sim.nodes.pump_node:main',
+            'recorder_node = igp_sim.nodes.recorder_node:main',
+            'replay_node = igp_sim.nodes.replay_node:main',
+        ],
+    },
+)
