@@ -1,0 +1,259 @@
+"""The one table of igp_sim parameters: names, units, defaults and valid ranges.
+
+Everything that takes a parameter reads this module: the physics core (``ModelParameters``),
+YAML loading, the ``igp-sim`` command line (``--<name-with-dashes>``) and the ROS nodes
+(parameter descriptors). Names follow ``MODEL.md`` section 6; all values are SI.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    'ParameterSpec', 'ParameterError', 'MODEL_PARAMETERS', 'NODE_PARAMETERS', 'ModelParameters',
+    'spec', 'validate_value', 'load_yaml', 'ATMOSPHERIC_PRESSURE',
+]
+
+#: Reference atmospheric pressure used to turn gauge into absolute pressure, Pa.
+ATMOSPHERIC_PRESSURE = 101_325.0
+
+
+class ParameterError(ValueError):
+    """A parameter value outside its valid range, of the wrong type, or an unknown name."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ParameterSpec:
+    """One row of the parameter table.
+
+    ``low``/``high`` bound numeric values (inclusive unless ``low_open``/``high_open``);
+    ``choices`` lists the allowed values of a string or enumerated integer parameter.
+    """
+
+    name: str
+    unit: str
+    default: float | int | str | bool
+    description: str
+    kind: type = float
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple[Any, ...] | None = None
+
+    @property
+    def range_text(self) -> str:
+        """Human-readable valid range, used in error messages and documentation."""
+        if self.choices is not None:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if self.kind is bool:
+            return 'true or false'
+        lo = '(' if self.low_open else '['
+        hi = ')' if self.high_open else ']'
+        low = '-inf' if self.low is None else f'{self.low:g}'
+        high = 'inf' if self.high is None else f'{self.high:g}'
+        return f'{lo}{low}, {high}{hi}'
+
+    @property
+    def cli_flag(self) -> str:
+        """The command-line flag of this parameter, e.g. ``--face-width``."""
+        return '--' + self.name.replace('_', '-')
+
+
+def _p(name: str, unit: str, default: Any, description: str, **kw: Any) -> ParameterSpec:
+    return ParameterSpec(name, unit, default, description, **kw)
+
+
+_DEG = math.pi / 180.0
+
+#: Model parameters (MODEL.md section 6), in table order.
+MODEL_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _p('module', 'm', 0.003, 'gear module m', low=1e-4, high=0.05),
+    _p('pressure_angle', 'rad', 20 * _DEG, 'reference pressure angle alpha', low=10 * _DEG,
+       high=35 * _DEG),
+    _p('teeth_pinion', '-', 13, 'teeth z1 of the external pinion (driver)', kind=int, low=6,
+       high=200),
+    _p('teeth_ring', '-', 19, 'teeth z2 of the internal ring gear', kind=int, low=8, high=400),
+    _p('shift_pinion', '-', 0.432, 'profile shift coefficient x1 of the pinion', low=-1.0,
+       high=2.0),
+    _p('shift_ring', '-', 0.504, 'profile shift coefficient x2 of the ring', low=-1.0, high=2.0),
+    _p('addendum_coeff', '-', 1.0, 'addendum coefficient ha*', low=0.5, high=1.5),
+    _p('clearance_coeff', '-', 0.25, 'tip clearance coefficient c*', low=0.0, high=0.6),
+    _p('tool_fillet_coeff', '-', 0.25, 'rack cutter tip fillet radius rho_f / m', low=0.0,
+       high=0.5),
+    _p('tip_convention', '-', 'paper', 'tip radii: paper (shortened by dy m) or iso',
+       kind=str, choices=('paper', 'iso')),
+    _p('face_width', 'm', 0.020, 'face width B', low=0.0, high=1.0, low_open=True),
+    _p('backlash', 'm', 6e-5, 'normal backlash hj (pinion thinned by hj/cos(alpha))', low=0.0,
+       high=1e-3),
+    _p('groove_outlet_edge', 'm', 0.5 * math.pi * 0.003,
+       'outlet relief groove edge, x >= edge; negative = no groove', low=-1.0, high=0.2),
+    _p('groove_inlet_edge', 'm', 0.5 * math.pi * 0.003,
+       'inlet relief groove edge, x <= -edge; negative = no groove', low=-1.0, high=0.2),
+    _p('groove_sides', '-', 1, 'number of grooved side plates', kind=int, choices=(1, 2)),
+    _p('leak_area_outlet', 'm^2', 0.0, 'lumped clearance leakage area of each cell to the outlet',
+       low=0.0, high=1e-4),
+    _p('leak_area_inlet', 'm^2', 0.0, 'lumped clearance leakage area of each cell to the inlet',
+       low=0.0, high=1e-4),
+    _p('bulk_modulus', 'Pa', 1.5e9, 'oil bulk modulus beta', low=1e6, high=1e11),
+    _p('density', 'kg/m^3', 870.0, 'oil density rho', low=100.0, high=3000.0),
+    _p('discharge_coeff', '-', 0.62, 'orifice discharge coefficient Cd', low=0.0, high=1.0,
+       low_open=True),
+    _p('transition_pressure', 'Pa', 1000.0, 'laminar/turbulent transition pressure dp_t',
+       low=1e-3, high=1e6),
+    _p('air_fraction', '-', 0.0, 'free air volume fraction at p_atm (0 = constant beta)',
+       low=0.0, high=0.5),
+    _p('polytropic_index', '-', 1.0, 'polytropic index n of the free air', low=1.0, high=1.4),
+    _p('inlet_pressure', 'Pa', 0.0, 'inlet port pressure (gauge)', low=-9e4, high=1e8),
+    _p('outlet_pressure', 'Pa', 1e7, 'outlet port pressure (gauge)', low=-9e4, high=1e8),
+    _p('speed', 'rad/s', 157.08, 'drive shaft speed (REP 103, positive = pumping)',
+       low=-1100.0, high=1100.0),
+)
+
+#: Parameters of the real-time stream and its node, beside the model.
+NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _p('sample_rate', 'Hz', 20_000.0, 'sampling rate of the simulated pressure transducer',
+       low=100.0, high=1e6),
+    _p('publish_rate', 'Hz', 100.0, 'messages per second on pressure and volume', low=1.0,
+       high=10_000.0),
+    _p('allow_reverse', '-', False, 'accept negative speed (pump turned backwards)', kind=bool),
+)
+
+_ALL = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS}
+
+
+def spec(name: str) -> ParameterSpec:
+    """Return the table row of ``name``; ``ParameterError`` names the known parameters."""
+    try:
+        return _ALL[name]
+    except KeyError:
+        raise ParameterError(
+            f'unknown parameter {name!r}; known parameters: {", ".join(sorted(_ALL))}') from None
+
+
+def validate_value(name: str, value: Any) -> Any:
+    """Check and coerce one value against its table row; return the coerced value.
+
+    Raises ``ParameterError`` with the parameter name, the value and the valid range.
+    """
+    row = spec(name)
+    bad = f'parameter {name!r}: invalid value {value!r}'
+    if row.kind is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ('true', 'false'):
+            return value.lower() == 'true'
+        raise ParameterError(f'{bad}; valid: {row.range_text}')
+    if row.kind is str:
+        if not isinstance(value, str) or (row.choices and value not in row.choices):
+            raise ParameterError(f'{bad}; valid: {row.range_text}')
+        return value
+    if isinstance(value, bool):
+        raise ParameterError(f'{bad} (a boolean); valid: {row.range_text} ({row.unit})')
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f'{bad} (not a number); valid: {row.range_text} ({row.unit})') from None
+    if not math.isfinite(number):
+        raise ParameterError(f'{bad} (not finite); valid: {row.range_text} ({row.unit})')
+    if row.kind is int:
+        if number != int(number):
+            raise ParameterError(f'{bad} (not an integer); valid: {row.range_text}')
+        number = int(number)
+    if row.choices is not None:
+        if number not in row.choices:
+            raise ParameterError(f'{bad}; valid: {row.range_text}')
+        return number
+    too_low = row.low is not None and (number < row.low or (row.low_open and number == row.low))
+    too_high = row.high is not None and (number > row.high or
+                                         (row.high_open and number == row.high))
+    if too_low or too_high:
+        raise ParameterError(f'{bad}; valid range {row.range_text} {row.unit}'.rstrip())
+    return number
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelParameters:
+    """A validated, immutable set of model parameters (MODEL.md section 6), SI units."""
+
+    module: float = 0.003
+    pressure_angle: float = 20 * _DEG
+    teeth_pinion: int = 13
+    teeth_ring: int = 19
+    shift_pinion: float = 0.432
+    shift_ring: float = 0.504
+    addendum_coeff: float = 1.0
+    clearance_coeff: float = 0.25
+    tool_fillet_coeff: float = 0.25
+    tip_convention: str = 'paper'
+    face_width: float = 0.020
+    backlash: float = 6e-5
+    groove_outlet_edge: float = 0.5 * math.pi * 0.003
+    groove_inlet_edge: float = 0.5 * math.pi * 0.003
+    groove_sides: int = 1
+    leak_area_outlet: float = 0.0
+    leak_area_inlet: float = 0.0
+    bulk_modulus: float = 1.5e9
+    density: float = 870.0
+    discharge_coeff: float = 0.62
+    transition_pressure: float = 1000.0
+    air_fraction: float = 0.0
+    polytropic_index: float = 1.0
+    inlet_pressure: float = 0.0
+    outlet_pressure: float = 1e7
+    speed: float = 157.08
+
+    def __post_init__(self) -> None:
+        for field in dataclasses.fields(self):
+            object.__setattr__(self, field.name,
+                               validate_value(field.name, getattr(self, field.name)))
+        if self.teeth_ring - self.teeth_pinion < 2:
+            raise ParameterError(
+                f'parameters teeth_ring={self.teeth_ring} and teeth_pinion={self.teeth_pinion}: '
+                'an internal pair needs teeth_ring >= teeth_pinion + 2')
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], base: ModelParameters | None = None
+                     ) -> ModelParameters:
+        """Build from ``values`` over ``base`` (defaults); unknown names are an error."""
+        model_names = {f.name for f in dataclasses.fields(cls)}
+        for name in values:
+            if name not in model_names:
+                spec(name)  # raises for unknown names
+                raise ParameterError(f'parameter {name!r} is not a model parameter')
+        merged = dataclasses.asdict(base or cls())
+        merged.update(values)
+        return cls(**merged)
+
+    def replace(self, **changes: Any) -> ModelParameters:
+        """Return a copy with ``changes`` applied and validated as a whole."""
+        return self.from_mapping(changes, base=self)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain dict of name -> value (for JSON, YAML and ROS)."""
+        return dataclasses.asdict(self)
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read parameter values from a YAML file.
+
+    Accepts a flat mapping ``{name: value}`` or the ROS 2 params-file layout
+    ``{<node or /**>: {ros__parameters: {...}}}``; returns the flat mapping, values unvalidated.
+    """
+    import yaml
+
+    text = Path(path).read_text()
+    data = yaml.safe_load(text) or {}
+    if not isinstance(data, dict):
+        raise ParameterError(f'{path}: expected a mapping of parameter names to values')
+    for value in data.values():
+        if isinstance(value, dict) and 'ros__parameters' in value:
+            merged: dict[str, Any] = {}
+            for section in data.values():
+                merged.update((section or {}).get('ros__parameters', {}) or {})
+            return merged
+    return data

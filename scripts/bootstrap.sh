@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Set up (or refresh) .venv with ROS 2 Jazzy wheels and igp_sim; idempotent.
+#   scripts/bootstrap.sh          runtime only
+#   scripts/bootstrap.sh --dev    plus the test tools
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3.11}
+command -v "$PY" >/dev/null 2>&1 || PY=python3
+"$PY" -c 'import sys; assert sys.version_info[:2] == (3, 11), "igp_sim needs CPython 3.11 (the ROS 2 Jazzy wheels are cp311)"'
+[ -x .venv/bin/python ] || "$PY" -m venv .venv
+.venv/bin/python -m pip install -q --upgrade pip
+req=requirements.txt
+[ "${1:-}" = "--dev" ] && req=requirements-dev.txt
+.venv/bin/python -m pip install -q -r "$req"
+.venv/bin/python -m pip install -q --no-deps -e .
+# The pip path: register the package in the ament index of .venv and put the node
+# executables where `ros2 run igp_sim <node>` looks (<prefix>/lib/igp_sim/).
+.venv/bin/igp-sim ros-install --prefix "$PWD/.venv" >/dev/null
+echo "igp_sim ready in $PWD/.venv (export AMENT_PREFIX_PATH=$PWD/.venv for ros2 run)"
