@@ -1,0 +1,177 @@
+"""The pressure equations of one tooth pair's cells, as scalar functions (MODEL.md sections 4-5).
+
+    dP_i/dt = beta_eff(P_i) / V_i * (-dV_i/dt - sum_j q_ij)
+    q = k A dP / (dP^2 + dp_t^2)^(1/4),   k = Cd sqrt(2 / rho)
+
+Everything a step needs is packed in one float64 vector ``c`` (layout ``C_*`` below) and four
+groove tables on uniform angle grids, so the same code runs under numba (``igp_sim.core.jit``)
+or as plain Python. State: gauge pressures p1 (V1) and p2 (V2), Pa; phi is the drive angle of
+the tooth pair (rad), omega the drive speed (rad/s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from igp_sim.core.jit import jit
+
+# --- layout of the constant vector c -----------------------------------------------------------
+C_FACE_WIDTH = 0
+C_BULK_MODULUS = 1
+C_AIR_FRACTION = 2
+C_POLYTROPIC = 3
+C_FLOW_COEFF = 4  # Cd sqrt(2/rho)
+C_TRANSITION = 5
+C_BACKLASH_AREA = 6
+C_LEAK_OUTLET = 7
+C_LEAK_INLET = 8
+C_P_ATM = 9
+C_P_FLOOR = 10  # absolute cavitation floor, Pa (used only with free air)
+C_VARIANT = 11  # 0 consistent, 1 paper
+C_BIRTH1 = 12
+C_DEATH1 = 13
+C_BIRTH2 = 14
+C_DEATH2 = 15
+C_A1 = 16  # 16, 17, 18: V1 area = a0 + a1 phi + a2 phi^2, m^2
+C_A2 = 19  # 19, 20, 21: V2 area
+C_GROOVE1 = 22  # 22, 23: first angle and step of V1's groove tables, rad
+C_GROOVE2 = 24  # 24, 25: the same for V2
+C_SIZE = 26
+
+VARIANT_CONSISTENT = 0.0
+VARIANT_PAPER = 1.0
+
+
+@jit
+def orifice_flow(area: float, dp: float, k: float, dpt: float) -> tuple[float, float]:
+    """Flow (m^3/s) through ``area`` (m^2) at pressure difference dp (Pa), and d(flow)/d(dp)."""
+    if area <= 0.0:
+        return 0.0, 0.0
+    s = dp * dp + dpt * dpt
+    root = s ** 0.25
+    q = k * area * dp / root
+    dq = k * area * (0.5 * dp * dp + dpt * dpt) / (s * root)
+    return q, dq
+
+
+@jit
+def bulk_modulus(p: float, c: np.ndarray) -> tuple[float, float]:
+    """Effective bulk modulus (Pa) at gauge pressure p, and its derivative d(beta)/dp."""
+    beta = c[C_BULK_MODULUS]
+    air = c[C_AIR_FRACTION]
+    if air <= 0.0:
+        return beta, 0.0
+    n = c[C_POLYTROPIC]
+    u = p + c[C_P_ATM]
+    if u < c[C_P_FLOOR]:
+        u = c[C_P_FLOOR]
+    x = air * (c[C_P_ATM] / u) ** (1.0 / n)
+    num = 1.0 + x
+    den = 1.0 + x * beta / (n * u)
+    dx = -x / (n * u)
+    dden = -(beta * x / (n * u * u)) * (1.0 + 1.0 / n)
+    return beta * num / den, beta * (dx * den - num * dden) / (den * den)
+
+
+@jit
+def table_value(table: np.ndarray, first: float, step: float, phi: float) -> float:
+    """Linear interpolation in a uniform table, 0 outside it."""
+    if step <= 0.0 or table.shape[0] < 2:
+        return 0.0
+    x = (phi - first) / step
+    if x < 0.0 or x > table.shape[0] - 1:
+        return 0.0
+    i = int(x)
+    if i >= table.shape[0] - 1:
+        return table[table.shape[0] - 1]
+    f = x - i
+    return table[i] * (1.0 - f) + table[i + 1] * f
+
+
+@jit
+def cell_area(c: np.ndarray, base: int, phi: float) -> tuple[float, float]:
+    """Area (m^2) and d(area)/dphi (m^2/rad) of the parabola stored at c[base:base + 3]."""
+    return (c[base] + phi * (c[base + 1] + phi * c[base + 2]),
+            c[base + 1] + 2.0 * phi * c[base + 2])
+
+
+@jit
+def flow_areas(c: np.ndarray, phi: float, g_out1: np.ndarray, g_in1: np.ndarray,
+               g_out2: np.ndarray, g_in2: np.ndarray
+               ) -> tuple[float, float, float, float, float]:
+    """Flow areas (m^2) at phi: V1-outlet, V1-inlet, V1-V2, V2-outlet, V2-inlet.
+
+    Consistent topology: while only V1 exists its backlash gap opens to the outlet; while V1
+    and V2 coexist they share the gap; after V1 dies V2's gap opens to the inlet. The paper
+    variant fixes V1 -> outlet (groove), V2 -> inlet (groove) and V1 - V2 (gap) for all time.
+    """
+    ah = c[C_BACKLASH_AREA]
+    leak_o = c[C_LEAK_OUTLET]
+    leak_i = c[C_LEAK_INLET]
+    go1 = table_value(g_out1, c[C_GROOVE1], c[C_GROOVE1 + 1], phi)
+    gi1 = table_value(g_in1, c[C_GROOVE1], c[C_GROOVE1 + 1], phi)
+    go2 = table_value(g_out2, c[C_GROOVE2], c[C_GROOVE2 + 1], phi)
+    gi2 = table_value(g_in2, c[C_GROOVE2], c[C_GROOVE2 + 1], phi)
+    if c[C_VARIANT] == VARIANT_PAPER:
+        return go1 + leak_o, leak_i, ah, leak_o, gi2 + leak_i
+    b2 = c[C_BIRTH2]
+    d1 = c[C_DEATH1]
+    a1o = go1 + leak_o + (ah if phi < b2 else 0.0)
+    a12 = ah if (phi >= b2 and phi <= d1) else 0.0
+    a2i = gi2 + leak_i + (ah if phi > d1 else 0.0)
+    return a1o, gi1 + leak_i, a12, go2 + leak_o, a2i
+
+
+@jit
+def pressure_rates(c: np.ndarray, phi: float, p1: float, p2: float, omega: float,
+                   p_in: float, p_out: float, alive1: bool, alive2: bool,
+                   g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
+                   g_in2: np.ndarray
+                   ) -> tuple[float, float, float, float, float, float]:
+    """dp1/dt, dp2/dt (Pa/s) and the Jacobian d(dp_i/dt)/dp_j (1/s): f1, f2, j11, j12, j21, j22.
+
+    A cell that is not ``alive`` has zero rate and no coupling.
+    """
+    k = c[C_FLOW_COEFF]
+    dpt = c[C_TRANSITION]
+    width = c[C_FACE_WIDTH]
+    a1o, a1i, a12, a2o, a2i = flow_areas(c, phi, g_out1, g_in1, g_out2, g_in2)
+    if not (alive1 and alive2):
+        a12 = 0.0
+    q12, dq12 = orifice_flow(a12, p1 - p2, k, dpt)
+    f1 = 0.0
+    f2 = 0.0
+    j11 = 0.0
+    j12 = 0.0
+    j21 = 0.0
+    j22 = 0.0
+    if alive1:
+        area, rate = cell_area(c, C_A1, phi)
+        vol = width * area
+        dvdt = width * rate * omega
+        qo, dqo = orifice_flow(a1o, p1 - p_out, k, dpt)
+        qi, dqi = orifice_flow(a1i, p1 - p_in, k, dpt)
+        beta, dbeta = bulk_modulus(p1, c)
+        net = -dvdt - qo - qi - q12
+        f1 = beta / vol * net
+        j11 = dbeta / vol * net - beta / vol * (dqo + dqi + dq12)
+        j12 = beta / vol * dq12
+    if alive2:
+        area, rate = cell_area(c, C_A2, phi)
+        vol = width * area
+        dvdt = width * rate * omega
+        qo, dqo = orifice_flow(a2o, p2 - p_out, k, dpt)
+        qi, dqi = orifice_flow(a2i, p2 - p_in, k, dpt)
+        beta, dbeta = bulk_modulus(p2, c)
+        net = -dvdt - qo - qi + q12
+        f2 = beta / vol * net
+        j22 = dbeta / vol * net - beta / vol * (dqo + dqi + dq12)
+        j21 = beta / vol * dq12
+    return f1, f2, j11, j12, j21, j22
+
+
+def sealed_cell_pressure(p_birth: float, v_birth: float, v: np.ndarray | float,
+                         beta: float) -> np.ndarray | float:
+    """Closed form of a sealed cell at constant beta: P = P_birth + beta ln(V_birth / V), Pa."""
+    return p_birth + beta * np.log(v_birth / np.asarray(v))
+
