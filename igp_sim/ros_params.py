@@ -1,0 +1,160 @@
+"""Adapter from the parameter table (``igp_sim.parameters``) to ROS 2 parameters.
+
+The one place that turns ``ParameterSpec`` rows into ``ParameterDescriptor``s, declares them on
+a node, validates values set at run time, and writes the table as a ROS params file or a
+Markdown table. Nodes pass the rows they use and which of them are read-only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
+from igp_sim.parameters import ParameterError, ParameterSpec, validate_value
+
+__all__ = [
+    'declare_parameters',
+    'descriptor',
+    'markdown_table',
+    'params_file_text',
+    'ros_type',
+    'validate_changes',
+    'yaml_scalar',
+]
+
+_TYPES = {
+    float: ParameterType.PARAMETER_DOUBLE,
+    int: ParameterType.PARAMETER_INTEGER,
+    str: ParameterType.PARAMETER_STRING,
+    bool: ParameterType.PARAMETER_BOOL,
+}
+_TYPE_NAMES = {float: 'a floating-point number (e.g. 1.0, not 1)', int: 'an integer',
+               str: 'a string', bool: 'true or false'}
+
+
+def ros_type(row: ParameterSpec) -> int:
+    """The ``rcl_interfaces/ParameterType`` of a table row."""
+    return _TYPES[row.kind]
+
+
+def default_value(row: ParameterSpec) -> Any:
+    """The row's default coerced to its kind (a float row's default is always a float)."""
+    return row.kind(row.default)
+
+
+def descriptor(row: ParameterSpec, read_only: bool = False) -> ParameterDescriptor:
+    """ROS descriptor of a table row: type, description with unit, range, read-only flag.
+
+    ROS ranges are inclusive; an open bound (e.g. ``(0, 1]``) is stated in
+    ``additional_constraints`` and enforced by ``validate_changes``.
+    """
+    unit = f' [{row.unit}]' if row.unit not in ('', '-') else ''
+    desc = ParameterDescriptor(
+        name=row.name, type=ros_type(row), description=f'{row.description}{unit}',
+        additional_constraints=f'valid: {row.range_text}' +
+        (f' {row.unit}' if row.unit not in ('', '-') and row.choices is None else ''),
+        read_only=read_only)
+    if row.kind is float and (row.low is not None or row.high is not None):
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=-math.inf if row.low is None else float(row.low),
+            to_value=math.inf if row.high is None else float(row.high), step=0.0)]
+    elif row.kind is int:
+        values = row.choices
+        if values is not None and list(values) == list(range(min(values), max(values) + 1)):
+            desc.integer_range = [IntegerRange(from_value=min(values), to_value=max(values),
+                                               step=1)]
+        elif values is None and row.low is not None and row.high is not None:
+            desc.integer_range = [IntegerRange(from_value=int(row.low), to_value=int(row.high),
+                                               step=1)]
+    return desc
+
+
+def declare_parameters(node: Any, rows: Iterable[ParameterSpec],
+                       read_only: Iterable[str] = ()) -> dict[str, Any]:
+    """Declare ``rows`` on ``node`` with defaults and descriptors; return validated values.
+
+    Values come from overrides (``-p``, ``--params-file``) where given. Raises
+    ``ParameterError`` listing every override that has the wrong type or is out of range.
+    """
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+    read_only = frozenset(read_only)
+    values: dict[str, Any] = {}
+    errors = []
+    for row in rows:
+        try:
+            param = node.declare_parameter(row.name, default_value(row),
+                                           descriptor(row, row.name in read_only))
+        except InvalidParameterTypeException as exc:
+            errors.append(f'parameter {row.name!r} must be {_TYPE_NAMES[row.kind]}: {exc}')
+            continue
+        except InvalidParameterValueException as exc:
+            errors.append(f'parameter {row.name!r}: {exc}; valid: {row.range_text} {row.unit}')
+            continue
+        try:
+            values[row.name] = validate_value(row.name, param.value)
+        except ParameterError as exc:
+            errors.append(str(exc))
+    if errors:
+        raise ParameterError('; '.join(errors))
+    return values
+
+
+def validate_changes(parameters: Sequence[Any], names: Iterable[str]) -> dict[str, Any]:
+    """Validate rclpy ``Parameter``s set at run time against the table; ``{name: value}``.
+
+    Parameters whose name is not in ``names`` (e.g. ``use_sim_time``) are left out. Raises
+    ``ParameterError`` (its text names the value and the valid range) on the first bad one.
+    """
+    names = frozenset(names)
+    return {p.name: validate_value(p.name, p.value) for p in parameters if p.name in names}
+
+
+def yaml_scalar(value: Any) -> str:
+    """YAML text of a value that both PyYAML and the rcl params-file parser read back as the
+    same type (a float always has a '.', so ``1e7`` is not read as a string or an int)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return '.nan'
+        if math.isinf(value):
+            return '.inf' if value > 0 else '-.inf'
+        text = repr(value)
+        if 'e' in text and '.' not in text.split('e')[0]:
+            mantissa, exponent = text.split('e')
+            text = f'{mantissa}.0e{exponent}'
+        return text
+    return f"'{value}'"
+
+
+def params_file_text(rows: Iterable[ParameterSpec], node_name: str = '/**',
+                     header: str = '') -> str:
+    """A ROS 2 params file (``--ros-args --params-file``) with the defaults of ``rows``."""
+    lines = [f'# {line}'.rstrip() for line in header.splitlines()]
+    lines += [f'{node_name}:', '  ros__parameters:']
+    for row in rows:
+        unit = f' {row.unit}' if row.unit not in ('', '-') else ''
+        lines.append(f'    # {row.description}; valid {row.range_text}{unit}')
+        lines.append(f'    {row.name}: {yaml_scalar(default_value(row))}')
+    return '\n'.join(lines) + '\n'
+
+
+def markdown_table(rows: Iterable[ParameterSpec], read_only: Iterable[str] = (),
+                   notes: Mapping[str, str] | None = None) -> str:
+    """A Markdown table of ``rows``: name, type, unit, default, valid range, run-time change."""
+    read_only = frozenset(read_only)
+    notes = notes or {}
+    out = ['| name | type | unit | default | valid | run-time change | description |',
+           '| --- | --- | --- | --- | --- | --- | --- |']
+    for row in rows:
+        change = 'read-only' if row.name in read_only else notes.get(row.name, 'yes')
+        out.append(f'| `{row.name}` | {row.kind.__name__} | {row.unit} | '
+                   f'`{yaml_scalar(default_value(row))}` | {row.range_text} | {change} | '
+                   f'{row.description} |')
+    return '\n'.join(out) + '\n'

@@ -1,0 +1,227 @@
+"""pump_node on the wall clock, over real DDS on loopback: layout, continuity, speed step, bad
+input, parameters, diagnostics. One node process serves the whole module."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from conftest import Listener
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
+from std_msgs.msg import Float64
+
+from igp_sim.parameters import spec
+
+ROS_DOMAIN_ID = 61
+# A quarter of the default sample rate keeps the node in real time on a loaded test machine;
+# the lockstep tests run the defaults.
+RATE = 5000.0
+N = 100  # samples per message at 50 messages/s
+
+
+@pytest.fixture(scope='module')
+def node(launch_node):
+    return launch_node('igp_sim.nodes.pump_node', '--ros-args', '-p', f'sample_rate:={RATE}',
+                       '-p', f'publish_rate:={RATE / N}')
+
+
+@pytest.fixture(scope='module')
+def listener(rclpy_context, node):
+    lis = Listener(rclpy_context, 'test_listener', topics=('pressure', 'volume'))
+    assert lis.spin_until(lambda: min(len(s) for s in lis.streams.values()) >= 3, 20), \
+        node.output()
+    yield lis
+    lis.close()
+
+
+@pytest.fixture(scope='module')
+def inputs(listener):
+    pubs = {name: listener.node.create_publisher(Float64, name, 10)
+            for name in ('speed', 'inlet_pressure', 'outlet_pressure')}
+    assert listener.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()))
+    return pubs
+
+
+def call(listener, srv_type, name, request, timeout=10.0):
+    client = listener.node.create_client(srv_type, f'/pump_node/{name}')
+    try:
+        assert client.wait_for_service(timeout_sec=timeout)
+        future = client.call_async(request)
+        assert listener.spin_until(future.done, timeout)
+        return future.result()
+    finally:
+        listener.node.destroy_client(client)
+
+
+def set_param(listener, name, value):
+    """Set one parameter through the service; the SetParametersResult."""
+    kind = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+            float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}[type(value)]
+    field = {bool: 'bool_value', int: 'integer_value', float: 'double_value',
+             str: 'string_value'}[type(value)]
+    pv = ParameterValue(type=kind, **{field: value})
+    req = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
+    return call(listener, SetParameters, 'set_parameters', req).results[0]
+
+
+def speeds(rows):
+    """Speed (rad/s) between consecutive samples from the unwrapped angle."""
+    return np.diff(np.unwrap(rows[:, 1])) * RATE
+
+
+def fresh(listener, seconds, topic='pressure', skip=0.0):
+    """The samples from ``skip`` to ``seconds`` s of node (wall) clock time from now.
+
+    Waits for them by sample time, so a node lagging behind the clock is not a failure."""
+    t0 = time.time() + skip
+    t1 = t0 + seconds - skip
+    stream = listener.streams[topic]
+    assert listener.spin_until(lambda: stream and stream[-1][2][-1, 0] >= t1, 15)
+    rows = np.concatenate([r for _, _, r in stream if r[-1, 0] >= t0 and r[0, 0] < t1])
+    return rows[(rows[:, 0] >= t0) & (rows[:, 0] < t1)]
+
+
+def diagnostic_after(listener, t):
+    """The first diagnostics status received after monotonic time ``t``."""
+    count = len(listener.diagnostics)
+    assert listener.spin_until(lambda: len(listener.diagnostics) > count, 5)
+    if time.monotonic() - t < 0.05:  # it may have been sent just before t
+        count = len(listener.diagnostics)
+        assert listener.spin_until(lambda: len(listener.diagnostics) > count, 5)
+    return listener.last_diagnostic()
+
+
+def test_layout_labels(listener):
+    for topic, channels in (('pressure', 't,angle,p1,p2'), ('volume', 't,angle,V1,V2,V')):
+        msg = listener.msgs[topic][0]
+        k = len(channels.split(','))
+        dims = msg.layout.dim
+        assert [(d.label, d.size, d.stride) for d in dims] == [('sample', N, N * k),
+                                                                 (channels, k, k)]
+        assert msg.layout.data_offset == 0
+        assert len(msg.data) == N * k
+
+
+def test_stream_is_continuous_across_many_messages(listener):
+    listener.spin_for(1.2)
+    p = listener.rows('pressure')
+    v = listener.rows('volume')
+    assert len(p) >= 50 * N
+    t = p[:, 0]
+    index = np.round((t - t[0]) * RATE)
+    np.testing.assert_array_equal(index, np.arange(len(t)))  # none lost, duplicated or shifted
+    np.testing.assert_allclose(np.diff(t), 1.0 / RATE, rtol=0, atol=1e-6)  # t ~ 1.8e9 s
+    n = min(len(p), len(v))
+    np.testing.assert_array_equal(p[:n, :2], v[:n, :2])  # same t and angle on both topics
+    for cell in (0, 1):  # no non-finite pressure for an existing cell
+        exists = np.isfinite(v[:n, 2 + cell])
+        assert np.isfinite(p[:n, 2 + cell][exists]).all()
+    assert abs(t[-1] - time.time()) < 1.0  # t is the node's (wall) clock
+
+
+def test_speed_step_takes_effect_within_a_publish_period(listener, inputs):
+    inputs['speed'].publish(Float64(data=100.0))
+    fresh(listener, 0.2)
+    sent = time.time()
+    inputs['speed'].publish(Float64(data=400.0))
+    rows = fresh(listener, 0.4)
+    w = speeds(rows)
+    changed = np.flatnonzero(np.abs(w - 400.0) < 1e-6)
+    assert len(changed), 'the step never showed'
+    first = changed[0]
+    assert np.all(np.abs(w[:first] - 100.0) < 1e-6)
+    assert np.all(np.abs(w[first:] - 400.0) < 1e-6)
+    t_change = rows[first, 0]
+    assert t_change - sent < 0.05, 'the step applied later than the sample after its arrival'
+    assert t_change - sent > -0.01
+
+
+def test_bad_input_is_rejected_and_counted(listener, inputs, node):
+    inputs['speed'].publish(Float64(data=200.0))
+    inputs['outlet_pressure'].publish(Float64(data=5e6))
+    fresh(listener, 0.2)
+    before = diagnostic_after(listener, time.monotonic())
+    bad = [('speed', math.nan), ('speed', math.inf), ('speed', -math.inf), ('speed', 5000.0),
+           ('speed', -10.0), ('inlet_pressure', math.nan), ('inlet_pressure', 1e9),
+           ('outlet_pressure', math.inf), ('outlet_pressure', -1e6)]
+    sent = time.monotonic()
+    for name, value in bad:
+        inputs[name].publish(Float64(data=value))
+    rows = fresh(listener, 0.3, skip=-0.1)
+    after = diagnostic_after(listener, sent)
+    for name in ('speed', 'inlet_pressure', 'outlet_pressure'):
+        expected = sum(1 for n, _ in bad if n == name)
+        assert int(after[f'rejected_{name}']) - int(before[f'rejected_{name}']) == expected
+    assert int(after['inputs_rejected']) - int(before['inputs_rejected']) == len(bad)
+    assert after['level'] == 1 and 'inputs rejected' in after['message']  # WARN
+    assert float(after['speed_rad_s']) == 200.0  # the last good values stay in force
+    assert float(after['outlet_pressure_pa']) == 5e6
+    assert np.all(np.abs(speeds(rows) - 200.0) < 1e-6)
+    assert np.isfinite(rows[:, :2]).all()
+    out = node.output()
+    # one warning per topic and second (throttled), naming the value and the valid range
+    assert "speed: rejected nan: parameter 'speed': invalid value nan (not finite)" in out
+    assert '[-1100, 1100]' in out and 'keeping 200 rad/s' in out
+    assert out.count('/speed: rejected') == 1
+    assert node.proc.poll() is None
+
+
+def test_parameter_rejection_names_value_and_range(listener):
+    r = set_param(listener, 'speed', 5000.0)
+    assert not r.successful and '5000' in r.reason and '1100' in r.reason
+    r = set_param(listener, 'speed', 5)  # an integer for a double
+    assert not r.successful and 'type' in r.reason.lower()
+    r = set_param(listener, 'speed', -5.0)
+    assert not r.successful and 'allow_reverse' in r.reason
+    r = set_param(listener, 'discharge_coeff', 0.0)  # open bound (0, 1]
+    assert not r.successful and '(0, 1]' in r.reason
+    for name, value in (('sample_rate', 10_000.0), ('teeth_pinion', 12)):
+        r = set_param(listener, name, value)
+        assert not r.successful and 'read-only' in r.reason
+
+
+def test_parameter_changes_apply(listener):
+    assert set_param(listener, 'bulk_modulus', 1.2e9).successful
+    req = GetParameters.Request(names=['bulk_modulus'])
+    assert call(listener, GetParameters, 'get_parameters', req).values[0].double_value == 1.2e9
+    assert set_param(listener, 'speed', 250.0).successful  # the speed parameter is an input too
+    rows = fresh(listener, 0.3, skip=0.1)
+    assert np.all(np.abs(speeds(rows) - 250.0) < 1e-6)
+    assert set_param(listener, 'allow_reverse', True).successful
+    assert set_param(listener, 'speed', -100.0).successful
+    assert not set_param(listener, 'allow_reverse', False).successful  # speed < 0 in force
+    rows = fresh(listener, 0.2, skip=0.05)
+    assert np.all(np.abs(speeds(rows) + 100.0) < 1e-6)
+    assert set_param(listener, 'speed', 0.0).successful  # a stopped pump
+    rows = fresh(listener, 0.2, skip=0.05)
+    assert np.all(speeds(rows) == 0.0)
+    assert set_param(listener, 'allow_reverse', False).successful
+
+
+def test_descriptors_come_from_the_table(listener):
+    req = DescribeParameters.Request(names=['speed', 'sample_rate', 'teeth_pinion',
+                                            'tip_convention'])
+    d = {x.name: x for x in call(listener, DescribeParameters, 'describe_parameters',
+                                  req).descriptors}
+    row = spec('speed')
+    assert row.description in d['speed'].description and 'rad/s' in d['speed'].description
+    fr = d['speed'].floating_point_range[0]
+    assert (fr.from_value, fr.to_value) == (row.low, row.high)
+    assert not d['speed'].read_only and d['sample_rate'].read_only
+    ir = d['teeth_pinion'].integer_range[0]
+    assert (ir.from_value, ir.to_value) == (spec('teeth_pinion').low, spec('teeth_pinion').high)
+    assert "'paper'" in d['tip_convention'].additional_constraints
+
+
+def test_diagnostics(listener):
+    diag = diagnostic_after(listener, time.monotonic())
+    for key in ('real_time_factor', 'lag_s', 'samples_produced', 'inputs_rejected',
+                'solver_status', 'cpu_percent', 'solver_speed_x_realtime'):
+        assert key in diag
+    assert diag['level'] == 0, diag
+    assert abs(float(diag['real_time_factor']) - 1.0) < 0.2
+    assert float(diag['lag_s']) < 0.05
+    assert int(diag['samples_produced']) > 0
