@@ -22,7 +22,9 @@ from __future__ import annotations
 import array
 import collections
 import math
+import signal
 import sys
+import threading
 import time
 from fractions import Fraction
 from typing import Any
@@ -32,9 +34,10 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from igp_sim import ros_params
@@ -447,6 +450,26 @@ class PumpNode(Node):
         self._rejected_window = self._replaced_window = self._solver_errors_window = 0
 
 
+PARAMS_FILE_HEADER = """\
+Default parameters of pump_node, generated from the table in igp_sim/parameters.py by
+  python -c "from igp_sim.nodes.pump_node import params_file; print(params_file(), end='')"
+(test/test_ros_params.py checks that this file equals the table). Use:
+  ros2 run igp_sim pump_node --ros-args --params-file config/pump.yaml"""
+
+
+def params_file() -> str:
+    """``config/pump.yaml``: every parameter of the node with its default, ROS params-file form."""
+    return ros_params.params_file_text(ALL_PARAMETERS, header=PARAMS_FILE_HEADER)
+
+
+def parameters_markdown() -> str:
+    """The parameter table of docs/pump_node.md."""
+    notes = {name: 'yes, like a message on the topic' for name in INPUTS}
+    notes.update({name: 'yes, from the next cell birth' for name in _MODEL_NAMES
+                  if name not in READ_ONLY and name not in INPUTS})
+    return ros_params.markdown_table(ALL_PARAMETERS, READ_ONLY, notes)
+
+
 def _text(value: Any) -> str:
     if isinstance(value, float):
         return 'nan' if math.isnan(value) else f'{value:.9g}'
@@ -454,18 +477,29 @@ def _text(value: Any) -> str:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the node until SIGINT/SIGTERM (exit 0); a bad parameter exits with 2."""
-    rclpy.init(args=args)
+    """Run the node until SIGINT/SIGTERM (exit 0); a bad parameter exits with 2.
+
+    The signals only set a flag that the spin loop checks, so that the node is never torn
+    down in the middle of a callback (rclpy's own handlers shut the context down at once).
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    executor = SingleThreadedExecutor()
     node = None
     try:
         node = PumpNode()
-        rclpy.spin(node)
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterError as exc:
         print(f'pump_node: error: {exc}', file=sys.stderr)
         return 2
     finally:
+        executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

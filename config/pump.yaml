@@ -1,0 +1,64 @@
+# Default parameters of pump_node, generated from the table in igp_sim/parameters.py by
+#   python -c "from igp_sim.nodes.pump_node import params_file; print(params_file(), end='')"
+# (test/test_ros_params.py checks that this file equals the table). Use:
+#   ros2 run igp_sim pump_node --ros-args --params-file config/pump.yaml
+/**:
+  ros__parameters:
+    # gear module m; valid [0.0001, 0.05] m
+    module: 0.003
+    # reference pressure angle alpha; valid [0.174533, 0.610865] rad
+    pressure_angle: 0.3490658503988659
+    # teeth z1 of the external pinion (driver); valid [6, 200]
+    teeth_pinion: 13
+    # teeth z2 of the internal ring gear; valid [8, 400]
+    teeth_ring: 19
+    # profile shift coefficient x1 of the pinion; valid [-1, 2]
+    shift_pinion: 0.432
+    # profile shift coefficient x2 of the ring; valid [-1, 2]
+    shift_ring: 0.504
+    # addendum coefficient ha*; valid [0.5, 1.5]
+    addendum_coeff: 1.0
+    # tip clearance coefficient c*; valid [0, 0.6]
+    clearance_coeff: 0.25
+    # rack cutter tip fillet radius rho_f / m; valid [0, 0.5]
+    tool_fillet_coeff: 0.25
+    # tip radii: paper (shortened by dy m) or iso; valid one of 'paper', 'iso'
+    tip_convention: 'paper'
+    # face width B; valid (0, 1] m
+    face_width: 0.02
+    # normal backlash hj (pinion thinned by hj/cos(alpha)); valid [0, 0.001] m
+    backlash: 6.0e-05
+    # outlet relief groove edge, x >= edge; negative = no groove; valid [-1, 0.2] m
+    groove_outlet_edge: 0.00471238898038469
+    # inlet relief groove edge, x <= -edge; negative = no groove; valid [-1, 0.2] m
+    groove_inlet_edge: 0.00471238898038469
+    # number of grooved side plates; valid one of 1, 2
+    groove_sides: 1
+    # lumped clearance leakage area of each cell to the outlet; valid [0, 0.0001] m^2
+    leak_area_outlet: 0.0
+    # lumped clearance leakage area of each cell to the inlet; valid [0, 0.0001] m^2
+    leak_area_inlet: 0.0
+    # oil bulk modulus beta; valid [1e+06, 1e+11] Pa
+    bulk_modulus: 1500000000.0
+    # oil density rho; valid [100, 3000] kg/m^3
+    density: 870.0
+    # orifice discharge coefficient Cd; valid (0, 1]
+    discharge_coeff: 0.62
+    # laminar/turbulent transition pressure dp_t; valid [0.001, 1e+06] Pa
+    transition_pressure: 1000.0
+    # free air volume fraction at p_atm (0 = constant beta); valid [0, 0.5]
+    air_fraction: 0.0
+    # polytropic index n of the free air; valid [1, 1.4]
+    polytropic_index: 1.0
+    # inlet port pressure (gauge); valid [-90000, 1e+08] Pa
+    inlet_pressure: 0.0
+    # outlet port pressure (gauge); valid [-90000, 1e+08] Pa
+    outlet_pressure: 10000000.0
+    # drive shaft speed (REP 103, positive = pumping); valid [-1100, 1100] rad/s
+    speed: 157.08
+    # sampling rate of the simulated pressure transducer; valid [100, 1e+06] Hz
+    sample_rate: 20000.0
+    # messages per second on pressure and volume; valid [1, 10000] Hz
+    publish_rate: 100.0
+    # accept negative speed (pump turned backwards); valid true or false
+    allow_reverse: false
