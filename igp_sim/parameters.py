@@ -157,7 +157,8 @@ def validate_value(name: str, value: Any) -> Any:
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(f'{bad} (not a number); valid: {row.range_text} ({row.unit})') from None
+        raise ParameterError(
+            f'{bad} (not a number); valid: {row.range_text} ({row.unit})') from None
     if not math.isfinite(number):
         raise ParameterError(f'{bad} (not finite); valid: {row.range_text} ({row.unit})')
     if row.kind is int:

@@ -34,7 +34,8 @@ CELL_NAMES = ('V1', 'V2', 'V')
 @dataclasses.dataclass(frozen=True)
 class LineEnd:
     """One body's boundary point at a cell end: on the ``drive`` or ``coast`` line of action,
-    at ``offset`` - rb1 phi from P (m, positive toward the outlet)."""
+    at ``offset`` - rb1 phi from P (m, positive toward the outlet).
+    """
 
     line: str
     offset: float
@@ -102,7 +103,8 @@ def area_rate(g: GearPair, inlet: CellEnd, outlet: CellEnd) -> Polynomial:
 @dataclasses.dataclass(frozen=True)
 class CellSet:
     """The three cells of one tooth pair, with the angles where their bounding contacts and
-    the backlash gap exist."""
+    the backlash gap exist.
+    """
 
     geometry: GearPair
     cells: dict[str, Cell]
@@ -125,7 +127,8 @@ def drive_contact_life(g: GearPair, offset: float) -> tuple[float, float]:
 
 def backlash_gap_life(g: GearPair) -> tuple[float, float]:
     """Angles (rad) between which the back flank of pinion tooth 0 faces the ring flank across
-    the coast line: from the pinion tip reaching the line to the ring tip leaving it."""
+    the coast line: from the pinion tip reaching the line to the ring tip leaving it.
+    """
     b_start, b_end = g.contact_limits_coast()
     rb = g.base_radius_pinion
     u0, hj = g.back_flank_offset, g.params.backlash
@@ -134,7 +137,8 @@ def backlash_gap_life(g: GearPair) -> tuple[float, float]:
 
 def build_cells(g: GearPair, anchor_area: Callable[[str, float], float]) -> CellSet:
     """Kinematic cells of ``g``; ``anchor_area(name, phi)`` gives one exact area (m^2) per
-    cell, at the parabola vertex clamped to the life (normally the polygon area)."""
+    cell, at the parabola vertex clamped to the life (normally the polygon area).
+    """
     u0, hj, pb = g.back_flank_offset, g.params.backlash, g.base_pitch
     c0 = CellEnd(LineEnd('drive', 0.0), LineEnd('drive', 0.0))
     c1 = CellEnd(LineEnd('drive', pb), LineEnd('drive', pb))

@@ -32,7 +32,8 @@ MAX_STEP_ANGLE = 2e-3
 @dataclasses.dataclass
 class StreamChunk:
     """N consecutive samples. Units: t s, angle rad (drive angle wrapped to [0, 2 pi)),
-    p1/p2 Pa gauge, V1/V2/V m^3. NaN where the cell does not exist at that sample."""
+    p1/p2 Pa gauge, V1/V2/V m^3. NaN where the cell does not exist at that sample.
+    """
 
     t: np.ndarray
     angle: np.ndarray

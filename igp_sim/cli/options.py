@@ -1,0 +1,36 @@
+"""Command-line options generated from the parameter table (one flag per model parameter)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from igp_sim.parameters import MODEL_PARAMETERS, NODE_PARAMETERS, ModelParameters, load_yaml
+
+#: names a ROS 2 params file may carry beside the model parameters
+_NOT_MODEL = {row.name for row in NODE_PARAMETERS} | {'use_sim_time'}
+
+
+def add_model_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--params FILE.yaml`` and one ``--<name>`` flag per model parameter."""
+    parser.add_argument('--params', metavar='FILE.yaml',
+                        help='parameter file: flat name: value mapping or a ROS 2 params file')
+    group = parser.add_argument_group('model parameters (SI units; default in brackets)')
+    for row in MODEL_PARAMETERS:
+        kind = str if row.kind is str else float
+        group.add_argument(row.cli_flag, dest=row.name, type=kind, default=None,
+                           metavar='VALUE',
+                           help=f'{row.description}, {row.unit} [{row.default}] '
+                                f'valid: {row.range_text}')
+
+
+def model_parameters(args: argparse.Namespace) -> ModelParameters:
+    """ModelParameters from defaults, then ``--params`` file, then explicit flags."""
+    values: dict[str, Any] = {}
+    if getattr(args, 'params', None):
+        values.update((k, v) for k, v in load_yaml(args.params).items() if k not in _NOT_MODEL)
+    for row in MODEL_PARAMETERS:
+        value = getattr(args, row.name, None)
+        if value is not None:
+            values[row.name] = value
+    return ModelParameters.from_mapping(values)

@@ -1,0 +1,81 @@
+"""Plain-dict summaries (SI units) of the geometry and of a whole-cycle run, for JSON output."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from igp_sim.core import kernel as K
+from igp_sim.core.cycle import CycleResult
+from igp_sim.core.geometry import GearPair
+from igp_sim.core.interference import outline_overlap
+from igp_sim.core.pressure import PressureModel
+from igp_sim.core.profiles import MeshProfiles
+
+
+def geometry_summary(g: GearPair, profiles: MeshProfiles | None = None) -> dict[str, Any]:
+    """Derived geometry (m, rad) and the interference findings."""
+    analytic = g.involute_interference()
+    interference: dict[str, Any] = {
+        'pinion_undercut': g.pinion_undercut(),
+        'contact_past_pinion_form': analytic['pinion_form'],
+        'contact_past_pinion_base': analytic['pinion_base'],
+        'pinion_form_radius': g.pinion_form_radius(),
+    }
+    if profiles is not None:
+        overlap = outline_overlap(profiles)
+        interference.update(overlap)
+        interference['interferes'] = max(overlap.values()) > 1e-6
+    return {
+        'center_distance': g.center_distance,
+        'working_pressure_angle': g.working_pressure_angle,
+        'base_pitch': g.base_pitch,
+        'contact_ratio': g.contact_ratio,
+        'tip_radius_pinion': g.tip_radius_pinion,
+        'tip_radius_ring': g.tip_radius_ring,
+        'root_radius_pinion': g.root_radius_pinion,
+        'root_radius_ring': g.root_radius_ring,
+        'base_radius_pinion': g.base_radius_pinion,
+        'base_radius_ring': g.base_radius_ring,
+        'working_radius_pinion': g.working_radius_pinion,
+        'working_radius_ring': g.working_radius_ring,
+        'tooth_height_pinion': g.tooth_heights[0],
+        'tooth_height_ring': g.tooth_heights[1],
+        'approach_length': g.approach_length,
+        'recess_length': g.recess_length,
+        'back_flank_offset': g.back_flank_offset,
+        'mesh_period': g.mesh_period,
+        'interference': interference,
+    }
+
+
+def cell_summary(model: PressureModel) -> dict[str, dict[str, float]]:
+    """Minimum volume (m^3), its angle and the birth/death angles (rad) of V1, V2 and V."""
+    c = model.constants
+    width = model.params.face_width
+    out = {}
+    for name, base, (birth, death) in (('V1', K.C_A1, model.life1), ('V2', K.C_A2, model.life2)):
+        a0, a1, a2 = c[base:base + 3]
+        vertex = -a1 / (2 * a2) if a2 else 0.5 * (birth + death)
+        angle = min(max(vertex, birth), death)
+        out[name] = {'min': (a0 + a1 * angle + a2 * angle**2) * width, 'min_angle': angle,
+                     'birth_angle': birth, 'death_angle': death}
+    v = model.cells['V']
+    if model.variant == 'paper':  # eq. 15: V0 + (2 pi/z) B rb^2 (phi - pi/z)^2 over the period
+        z = model.params.teeth_pinion
+        out['V'] = {'min': v.min_in_life()[1] * width, 'min_angle': math.pi / z,
+                    'birth_angle': 0.0, 'death_angle': 2 * math.pi / z}
+    else:
+        angle, area = v.min_in_life()
+        out['V'] = {'min': area * width, 'min_angle': angle, 'birth_angle': v.birth,
+                    'death_angle': v.death}
+    return out
+
+
+def pressure_summary(result: CycleResult) -> dict[str, dict[str, float]]:
+    """Peak (Pa), its angle (rad) and minimum (Pa) of p1 and p2 over their lives."""
+    out = {}
+    for name in ('p1', 'p2'):
+        peak, angle, low = result.peak(name)
+        out[name] = {'peak': peak, 'peak_angle': angle, 'min': low}
+    return out
