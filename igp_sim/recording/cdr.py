@@ -1,0 +1,93 @@
+"""Decode the two message types the analysis needs straight from CDR bytes (numpy, no ROS).
+
+ROS 2 serializes with XCDR1 (encapsulation ``0x0001`` little endian, ``0x0000`` big endian):
+a 4-byte encapsulation header, then the fields, each aligned to its size relative to the
+first byte after the header.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import struct
+
+import numpy as np
+
+__all__ = ['CdrError', 'Dimension', 'decode_float64', 'decode_float64_multi_array']
+
+
+class CdrError(ValueError):
+    """Bytes that are not a valid serialization of the expected type."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Dimension:
+    """``std_msgs/MultiArrayDimension``."""
+
+    label: str
+    size: int
+    stride: int
+
+
+def _endian(data: bytes) -> str:
+    if len(data) < 4:
+        raise CdrError(f'{len(data)} bytes: too short for a CDR encapsulation header')
+    kind = data[1]
+    if data[0] != 0 or kind not in (0, 1):
+        raise CdrError(f'unsupported CDR encapsulation {data[:2].hex()} (expected XCDR1)')
+    return '<' if kind == 1 else '>'
+
+
+def decode_float64(data: bytes) -> float:
+    """``std_msgs/msg/Float64`` -> its ``data``."""
+    endian = _endian(data)
+    if len(data) < 12:
+        raise CdrError(f'{len(data)} bytes: too short for std_msgs/msg/Float64')
+    return struct.unpack_from(endian + 'd', data, 4)[0]
+
+
+def decode_float64_multi_array(data: bytes) -> tuple[list[Dimension], int, np.ndarray]:
+    """``std_msgs/msg/Float64MultiArray`` -> (``layout.dim``, ``layout.data_offset``, data).
+
+    ``data`` is a read-only float64 view of the message bytes (native byte order).
+    """
+    endian = _endian(data)
+    u32 = struct.Struct(endian + 'I')
+    pos = 0  # relative to byte 4
+    end = len(data) - 4
+
+    def align(n: int) -> None:
+        nonlocal pos
+        pos += (-pos) % n
+
+    def take_u32() -> int:
+        nonlocal pos
+        align(4)
+        if pos + 4 > end:
+            raise CdrError('Float64MultiArray truncated')
+        (value,) = u32.unpack_from(data, 4 + pos)
+        pos += 4
+        return value
+
+    try:
+        dims = []
+        for _ in range(take_u32()):
+            n = take_u32()
+            if n == 0 or pos + n > end:
+                raise CdrError('Float64MultiArray: bad dimension label')
+            label = data[4 + pos:4 + pos + n - 1].decode('utf-8')
+            pos += n
+            dims.append(Dimension(label, take_u32(), take_u32()))
+        data_offset = take_u32()
+        count = take_u32()
+        if count:
+            align(8)
+        if pos + 8 * count > end:
+            raise CdrError(f'Float64MultiArray: {count} doubles announced, '
+                           f'{max(0, end - pos) // 8} present')
+        values = np.frombuffer(data, dtype=np.dtype(endian + 'f8'), count=count,
+                               offset=4 + pos)
+    except UnicodeDecodeError as exc:
+        raise CdrError(f'Float64MultiArray: label is not UTF-8 ({exc})') from None
+    if endian == '>':
+        values = values.astype(np.float64)
+    return dims, data_offset, values

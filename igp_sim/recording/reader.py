@@ -1,0 +1,322 @@
+"""Read MCAP files record by record, in file order, and say exactly where a broken file breaks.
+
+``McapScanner`` walks the data section of one file (ours, rosbag2's or any chunked or
+unchunked MCAP), yields its messages, and collects schemas, channels and metadata. It needs no
+summary, so it reads files whose writer was killed; when it meets a truncated or corrupt record
+it stops and raises ``McapFormatError`` naming the file, the byte offset and what is wrong,
+after everything before that point has been yielded. ``recording_files`` expands a recording
+given as files, split files or a rosbag2 bag folder into its ``.mcap`` files, in order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import re
+import struct
+import zlib
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+
+import yaml
+from mcap.data_stream import ReadDataStream
+from mcap.records import Channel, Header, Metadata, Schema
+
+from igp_sim.recording.writer import MAGIC
+
+__all__ = ['McapFormatError', 'RawMessage', 'McapScanner', 'recording_files', 'iter_messages',
+           'ScanProblem']
+
+_RECORD_HEADER = struct.Struct('<BQ')
+_MESSAGE = struct.Struct('<HIQQ')
+_CHUNK_FIXED = struct.Struct('<QQQI')
+_U32 = struct.Struct('<I')
+_U64 = struct.Struct('<Q')
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
+_OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
+_MAX_RECORD = 1 << 36  # 64 GiB: anything longer is a corrupt length field
+
+
+class McapFormatError(ValueError):
+    """A file is not MCAP, or is truncated or corrupt at ``offset``."""
+
+    def __init__(self, path: Path, offset: int, reason: str) -> None:
+        super().__init__(f'{path}: {reason} at byte {offset}')
+        self.path = path
+        self.offset = offset
+        self.reason = reason
+
+
+@dataclasses.dataclass(frozen=True)
+class ScanProblem:
+    """Where a file broke (kept by ``iter_messages`` so callers can report all of them)."""
+
+    path: Path
+    offset: int
+    reason: str
+
+    def __str__(self) -> str:
+        return f'{self.path}: {self.reason} at byte {self.offset}'
+
+
+@dataclasses.dataclass(frozen=True)
+class RawMessage:
+    """One message: its channel and schema, times in ns, CDR bytes, and where it was read."""
+
+    channel: Channel
+    schema: Schema | None
+    log_time: int
+    publish_time: int
+    sequence: int
+    data: bytes
+    path: Path
+
+    @property
+    def topic(self) -> str:
+        """The channel's topic."""
+        return self.channel.topic
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == '':
+        return data
+    if compression == 'zstd':
+        import zstandard
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == 'lz4':
+        import lz4.frame
+        return lz4.frame.decompress(data)
+    raise ValueError(f'unsupported chunk compression {compression!r}')
+
+
+class McapScanner:
+    """Scan one MCAP file. Iterate ``messages()``; afterwards ``complete`` tells whether the
+    file ended with a Footer and the closing magic; ``schemas``, ``channels``, ``metadata``
+    (name -> list of dicts, in file order) and ``header`` describe what was read.
+    """
+
+    def __init__(self, path: str | Path, *, check_crc: bool = True) -> None:
+        self.path = Path(path)
+        self.check_crc = check_crc
+        self.header: Header | None = None
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.metadata: dict[str, list[dict[str, str]]] = {}
+        self.complete = False
+        self.data_end_offset: int | None = None
+        self.good_offset = 0  # end of the last complete data-section record read
+        self.message_count = 0
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
+        """Yield messages (only of ``topics`` if given) in file order.
+
+        Raises ``McapFormatError`` where the file breaks, after yielding what precedes it; a
+        file that simply ends after a complete record (no summary: the writer was killed) is
+        reported as "ends without a footer".
+        """
+        wanted = None if topics is None else set(topics)
+        try:
+            f = open(self.path, 'rb')
+        except OSError as exc:
+            raise McapFormatError(self.path, 0, f'cannot open: {exc.strerror}') from None
+        with f:
+            magic = f.read(8)
+            if magic != MAGIC:
+                raise McapFormatError(self.path, 0, 'not an MCAP file (bad magic)')
+            offset = 8
+            self.good_offset = 8
+            in_summary = False
+            while True:
+                head = f.read(9)
+                if not head:
+                    break
+                if len(head) < 9:
+                    raise McapFormatError(self.path, offset, 'truncated record header')
+                opcode, length = _RECORD_HEADER.unpack(head)
+                if length > _MAX_RECORD:
+                    raise McapFormatError(self.path, offset,
+                                          f'corrupt record (opcode 0x{opcode:02x}, length '
+                                          f'{length})')
+                body = f.read(length)
+                if len(body) < length:
+                    raise McapFormatError(self.path, offset,
+                                          f'truncated record (opcode 0x{opcode:02x}: '
+                                          f'{len(body)} of {length} bytes)')
+                if opcode == _OP_FOOTER:
+                    tail = f.read(8)
+                    if tail != MAGIC:
+                        raise McapFormatError(self.path, offset + 9 + length,
+                                              'missing closing magic after the footer')
+                    self.complete = True
+                    return
+                if opcode == _OP_DATA_END:
+                    self.data_end_offset = offset
+                    in_summary = True
+                elif not in_summary:
+                    yield from self._record(opcode, body, offset, wanted)
+                offset += 9 + length
+                if not in_summary:
+                    self.good_offset = offset
+        raise McapFormatError(self.path, offset,
+                              'ends without a footer (the recording was not finished; '
+                              '`igp-sim recover` completes it)')
+
+    # -- records ------------------------------------------------------------------------------
+
+    def _record(self, opcode: int, body: bytes, offset: int,
+                wanted: set[str] | None) -> Iterator[RawMessage]:
+        try:
+            if opcode == _OP_MESSAGE:
+                message = self._message(body, 0, len(body), wanted)
+                if message is not None:
+                    yield message
+            elif opcode == _OP_CHUNK:
+                yield from self._chunk(body, offset, wanted)
+            elif opcode == _OP_SCHEMA:
+                self._schema(body)
+            elif opcode == _OP_CHANNEL:
+                self._channel(body)
+            elif opcode == _OP_METADATA:
+                record = Metadata.read(ReadDataStream(io.BytesIO(body)))
+                self.metadata.setdefault(record.name, []).append(dict(record.metadata))
+            elif opcode == _OP_HEADER:
+                self.header = Header.read(ReadDataStream(io.BytesIO(body)))
+        except McapFormatError:
+            raise
+        except Exception as exc:  # a record whose fields do not parse
+            raise McapFormatError(self.path, offset,
+                                  f'corrupt record (opcode 0x{opcode:02x}): {exc}') from None
+
+    def _schema(self, body: bytes) -> None:
+        schema = Schema.read(ReadDataStream(io.BytesIO(body)))
+        if schema.id:
+            self.schemas[schema.id] = schema
+
+    def _channel(self, body: bytes) -> None:
+        channel = Channel.read(ReadDataStream(io.BytesIO(body)))
+        self.channels[channel.id] = channel
+
+    def _message(self, buf: bytes, start: int, end: int,
+                 wanted: set[str] | None) -> RawMessage | None:
+        channel_id, sequence, log_time, publish_time = _MESSAGE.unpack_from(buf, start)
+        channel = self.channels.get(channel_id)
+        if channel is None:
+            raise ValueError(f'message on channel {channel_id} before its Channel record')
+        self.message_count += 1
+        if wanted is not None and channel.topic not in wanted:
+            return None
+        return RawMessage(channel, self.schemas.get(channel.schema_id), log_time, publish_time,
+                          sequence, buf[start + 22:end], self.path)
+
+    def _chunk(self, body: bytes, offset: int, wanted: set[str] | None) -> Iterator[RawMessage]:
+        _start, _end, size, crc = _CHUNK_FIXED.unpack_from(body, 0)
+        pos = _CHUNK_FIXED.size
+        (name_len,) = _U32.unpack_from(body, pos)
+        compression = body[pos + 4:pos + 4 + name_len].decode()
+        pos += 4 + name_len
+        (data_len,) = _U64.unpack_from(body, pos)
+        pos += 8
+        if pos + data_len > len(body):
+            raise McapFormatError(self.path, offset, 'corrupt chunk (records past its end)')
+        try:
+            records = _decompress(compression, body[pos:pos + data_len], size)
+        except Exception as exc:
+            raise McapFormatError(self.path, offset,
+                                  f'corrupt chunk ({compression} data does not decompress: '
+                                  f'{exc})') from None
+        if len(records) != size:
+            raise McapFormatError(self.path, offset, f'corrupt chunk ({len(records)} bytes '
+                                                     f'decompressed, header says {size})')
+        if self.check_crc and crc and zlib.crc32(records) != crc:
+            raise McapFormatError(self.path, offset, 'corrupt chunk (CRC mismatch)')
+        # Parse all records first, so a chunk is used whole or not at all.
+        out: list[RawMessage] = []
+        pos = 0
+        while pos < size:
+            if pos + 9 > size:
+                raise McapFormatError(self.path, offset, 'corrupt chunk (truncated record)')
+            opcode, length = _RECORD_HEADER.unpack_from(records, pos)
+            end = pos + 9 + length
+            if end > size:
+                raise McapFormatError(self.path, offset, 'corrupt chunk (record past its end)')
+            try:
+                if opcode == _OP_MESSAGE:
+                    message = self._message(records, pos + 9, end, wanted)
+                    if message is not None:
+                        out.append(message)
+                elif opcode == _OP_SCHEMA:
+                    self._schema(records[pos + 9:end])
+                elif opcode == _OP_CHANNEL:
+                    self._channel(records[pos + 9:end])
+            except Exception as exc:
+                raise McapFormatError(self.path, offset,
+                                      f'corrupt chunk (record at +{pos}: {exc})') from None
+            pos = end
+        yield from out
+
+
+_INDEX_RE = re.compile(r'^(.*?)(\d+)$')
+
+
+def _natural_key(path: Path) -> tuple:
+    match = _INDEX_RE.match(path.stem)
+    if match:
+        return (str(path.parent), match.group(1), int(match.group(2)), path.name)
+    return (str(path.parent), path.stem, -1, path.name)
+
+
+def recording_files(paths: Sequence[str | Path]) -> list[Path]:
+    """The ``.mcap`` files of a recording given as files and/or bag folders, in order.
+
+    A folder with ``metadata.yaml`` (a rosbag2 bag) gives its ``relative_file_paths``; any other
+    folder its ``*.mcap`` files. Split files (``NAME_0.mcap``, ``NAME_1.mcap``, ...) are put in
+    index order. Raises ``FileNotFoundError``/``ValueError`` naming the bad path.
+    """
+    files: list[Path] = []
+    for item in paths:
+        path = Path(item)
+        if path.is_dir():
+            meta = path / 'metadata.yaml'
+            if meta.exists():
+                info = (yaml.safe_load(meta.read_text()) or {}).get(
+                    'rosbag2_bagfile_information', {})
+                listed = [path / p for p in info.get('relative_file_paths', [])]
+                if info.get('storage_identifier') not in (None, 'mcap'):
+                    raise ValueError(f'{path}: storage {info.get("storage_identifier")!r} is '
+                                     'not MCAP; record with `ros2 bag record -s mcap` or '
+                                     'convert with `ros2 bag convert`')
+                present = [p for p in listed if p.exists()]
+                extra = sorted((p for p in path.glob('*.mcap') if p not in listed),
+                               key=_natural_key)
+                files.extend(present + extra)
+            else:
+                found = sorted(path.glob('*.mcap'), key=_natural_key)
+                if not found:
+                    raise FileNotFoundError(f'{path}: folder holds no .mcap files')
+                files.extend(found)
+        elif path.exists():
+            files.append(path)
+        else:
+            raise FileNotFoundError(f'{path}: no such file or folder')
+    if len(files) > 1:
+        files = sorted(dict.fromkeys(files), key=_natural_key)
+    return files
+
+
+def iter_messages(files: Sequence[Path], topics: Iterable[str] | None = None,
+                  problems: list[ScanProblem] | None = None,
+                  scanners: list[McapScanner] | None = None) -> Iterator[RawMessage]:
+    """Messages of ``files`` one file after the other; a broken file is reported in
+    ``problems`` (if given, else raised at its end) and reading goes on with the next file.
+    """
+    wanted = None if topics is None else list(topics)
+    for path in files:
+        scanner = McapScanner(path)
+        if scanners is not None:
+            scanners.append(scanner)
+        try:
+            yield from scanner.messages(wanted)
+        except McapFormatError as exc:
+            if problems is None:
+                raise
+            problems.append(ScanProblem(exc.path, exc.offset, exc.reason))
