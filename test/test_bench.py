@@ -1,0 +1,33 @@
+"""``igp-sim bench`` end to end: starts pump_node, drives a profile, summarises (real DDS)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+ROS_DOMAIN_ID = 64
+
+
+def test_bench_runs_a_profile_and_summarises(ros_env):
+    cmd = [sys.executable, '-m', 'igp_sim.cli.main', 'bench', '--duration', '2.5', '--json',
+           '--profile', '0:600rpm, 1:ramp 1200rpm over 0.5s', '-p', 'sample_rate:=5000.0',
+           '-p', 'publish_rate:=50.0']
+    out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    s = json.loads(out.stdout)
+    assert s['samples'] > 5000 * 1.5 and s['messages'] * 100 == s['samples']
+    assert s['missing'] == 0 and s['duplicated_or_back'] == 0
+    assert s['sample_rate_hz'] == 5000.0
+    assert s['node_exit_code'] == 0
+    assert s['p1_max_pa'] > s['p1_min_pa']
+    assert 0.5 < s['real_time_factor_seen'] < 1.5
+    assert s['diagnostics']['inputs_rejected'] == '0'
+    assert s['profile'] == '0:600rpm, 1:ramp 1200rpm over 0.5s'
+
+
+def test_bench_rejects_a_bad_profile(ros_env):
+    cmd = [sys.executable, '-m', 'igp_sim.cli.main', 'bench', '--profile', '0:1500']
+    out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert 'bad speed' in out.stderr and 'rpm' in out.stderr
