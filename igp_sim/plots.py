@@ -75,18 +75,18 @@ def volumes(results: Sequence[tuple[str, CycleResult]], path: str | Path) -> Non
 
 def pressures(results: Sequence[tuple[str, CycleResult]], path: str | Path, title: str = ''
               ) -> None:
-    """p1 and p2 over drive angle for each labelled result (MPa)."""
-    fig, ax = plt.subplots(figsize=(8, 5))
-    styles = ('-', '--', ':')
-    for (label, r), ls in zip(results, styles):
-        ax.plot(r.phi, r.p1 * 1e-6, ls=ls, color='#c0392b', label=f'p1 {label}')
-        ax.plot(r.phi, r.p2 * 1e-6, ls=ls, color='#2471a3', label=f'p2 {label}')
-    ax.axhline(results[0][1].outlet_pressure * 1e-6, color='grey', lw=0.7, ls=':')
-    ax.set_xlabel('drive angle phi [rad] (phi = 0: drive contact at P)')
-    ax.set_ylabel('trapped pressure [MPa gauge]')
-    ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    """p1 and p2 over drive angle (MPa), one panel per labelled result (own scales)."""
+    fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 4.6), squeeze=False)
+    for ax, (label, r) in zip(axes[0], results):
+        ax.plot(r.phi, r.p1 * 1e-6, color='#c0392b', label='p1 (V1)')
+        ax.plot(r.phi, r.p2 * 1e-6, color='#2471a3', ls='--', label='p2 (V2)')
+        ax.axhline(r.outlet_pressure * 1e-6, color='grey', lw=0.7, ls=':', label='outlet')
+        ax.set_xlabel('drive angle phi [rad] (phi = 0: drive contact at P)')
+        ax.set_ylabel('trapped pressure [MPa gauge]')
+        ax.set_title(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)

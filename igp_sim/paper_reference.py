@@ -1,0 +1,28 @@
+"""The paper's three simulation cases and the numbers it reports (Guo & Guan 2021, section 4).
+
+Cases (MODEL.md section 7): inlet 0, outlet 10 MPa; (i) no backlash, no groove; (ii) backlash
+0.06 mm ("0.06 m" in the paper is a typo), no groove; (iii) backlash 0.06 mm and grooves with
+edges at 0.5 pi m. Face width, speed, bulk modulus and density are not given in the paper: the
+table defaults apply.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+NO_GROOVES = {'groove_outlet_edge': -1.0, 'groove_inlet_edge': -1.0}
+
+PAPER_CASES: dict[str, dict[str, Any]] = {
+    'i': {'backlash': 0.0, **NO_GROOVES},
+    'ii': {'backlash': 6e-5, **NO_GROOVES},
+    'iii': {'backlash': 6e-5},
+}
+
+#: What the paper reports: cell minima (value as printed, "mm^3"; angle rad) and pressure peaks
+#: (MPa; the paper gives their angles as 0.12 and 0.36 rad in every case).
+PAPER_CELLS = {'V1': (2.34, 0.12), 'V2': (2.12, 0.36)}
+PAPER_PEAKS = {'i': (35.5, 40.2), 'ii': (30.2, 20.24), 'iii': (16.5, 18.2)}
+PAPER_PEAK_ANGLES = (0.12, 0.36)
+#: Geometry the paper states: base pitch (mm) and total tooth heights (mm).
+PAPER_GEOMETRY = {'base_pitch': 8.856, 'tooth_height_pinion': 6.734,
+                  'tooth_height_ring': 6.766}
