@@ -4,15 +4,17 @@
 #   scripts/bootstrap.sh --dev    plus the test tools
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# pip warns about find-links folders of this machine's pip config that may not exist: noise
+quiet() { "$@" 2> >(grep -v "is ignored: it is neither a file nor a directory" >&2); }
 PY=${PYTHON:-python3.11}
 command -v "$PY" >/dev/null 2>&1 || PY=python3
 "$PY" -c 'import sys; assert sys.version_info[:2] == (3, 11), "igp_sim needs CPython 3.11 (the ROS 2 Jazzy wheels are cp311)"'
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
-.venv/bin/python -m pip install -q --upgrade pip
+quiet .venv/bin/python -m pip install -q --upgrade pip
 req=requirements.txt
 [ "${1:-}" = "--dev" ] && req=requirements-dev.txt
-.venv/bin/python -m pip install -q -r "$req"
-.venv/bin/python -m pip install -q --no-deps -e .
+quiet .venv/bin/python -m pip install -q -r "$req"
+quiet .venv/bin/python -m pip install -q --no-deps -e .
 # The pip path: register the package in the ament index of .venv and put the node
 # executables where `ros2 run igp_sim <node>` looks (<prefix>/lib/igp_sim/).
 .venv/bin/igp-sim ros-install --prefix "$PWD/.venv" >/dev/null
