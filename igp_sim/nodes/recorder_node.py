@@ -285,13 +285,18 @@ class RecorderNode(Node):
         self._discovery_timer.cancel()
         drained = self.drain()
         try:
-            paths = self._bag.close()
+            self._bag.close()
         except (McapWriteError, OSError) as exc:
             self._fail(exc)
-            paths = list(self._bag.paths)
+        paths = list(self._bag.paths)
+        written, received = self._bag.messages_written, self._bag.message_count
+        lost = f', {received - written} received but not written' if received > written else ''
         self.get_logger().info(
-            f'stopped: {self._bag.message_count} messages in {", ".join(map(str, paths))}'
-            f' ({drained} taken at shutdown)')
+            f'stopped: {written} messages in {", ".join(map(str, paths))} ({drained} taken at '
+            f'shutdown{lost})')
+        for path in self._bag.unfinished:
+            self.get_logger().error(f'{path} has no summary (readable in order; complete it '
+                                    f'with `igp-sim recover {path}`)')
         return [str(p) for p in paths]
 
 
@@ -327,7 +332,6 @@ def _check(values: dict[str, Any]) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """Record until SIGINT/SIGTERM (exit 0); bad parameters or output exit 2, a write error 1."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: Any) -> None:
@@ -337,6 +341,7 @@ def main(args: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     if hasattr(signal, 'SIGXFSZ'):  # a file size limit: get EFBIG, not death
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: RecorderNode | None = None
     code = 0
     try:

@@ -32,7 +32,7 @@ from igp_sim.recording.metadata import (
     write_metadata_yaml,
 )
 from igp_sim.recording.qos import to_yaml
-from igp_sim.recording.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriter
+from igp_sim.recording.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriteError, McapWriter
 
 __all__ = ['OutputLayout', 'BagWriter', 'MIN_SPLIT_SIZE']
 
@@ -71,6 +71,16 @@ class OutputLayout:
 
     def prepare(self, split: bool) -> None:
         """Create the directory; refuse to overwrite an existing recording."""
+        try:
+            self._prepare(split)
+        except (FileExistsError, McapWriteError):
+            raise
+        except OSError as exc:
+            raise OSError(exc.errno, f'output {self.file_path(0, split)}: cannot create '
+                                     f'{exc.filename or self.directory}: {exc.strerror}'
+                          ) from None
+
+    def _prepare(self, split: bool) -> None:
         if self.folder_mode:
             if self.directory.exists() and not self.directory.is_dir():
                 raise FileExistsError(f'output {self.directory} exists and is not a folder')
@@ -122,6 +132,8 @@ class BagWriter:
         self._extra_metadata: dict[str, dict[str, str]] = {}
         self._topics: list[_Topic] = []
         self._files: list[FileInformation] = []
+        self._written_closed = 0
+        self._unfinished: list[Path] = []
         self.paths: list[Path] = []
         layout.prepare(self._split)
         self._writer: McapWriter | None = None
@@ -136,14 +148,24 @@ class BagWriter:
 
     @property
     def path(self) -> Path:
-        """The file being written."""
-        assert self._writer is not None
-        return self._writer.path
+        """The file being written (the last one, once closed)."""
+        return self.paths[-1]
 
     @property
     def message_count(self) -> int:
         """Messages accepted so far, all files."""
         return sum(t.message_count for t in self._topics)
+
+    @property
+    def messages_written(self) -> int:
+        """Messages in chunks on disk, all files (less than accepted after a write error)."""
+        current = self._writer.message_count if self._writer is not None else 0
+        return self._written_closed + current
+
+    @property
+    def unfinished(self) -> list[Path]:
+        """Files that were closed without a summary (``igp-sim recover`` completes them)."""
+        return list(self._unfinished)
 
     def add_topic(self, topic: TopicMetadata) -> int:
         """Register a topic; returns the handle for ``write``."""
@@ -180,7 +202,7 @@ class BagWriter:
 
     def close(self) -> list[Path]:
         """Finish the current file (and ``metadata.yaml``); returns all files written."""
-        if self._writer is not None and not self._writer.closed:
+        if self._writer is not None:
             self._close_file()
         return list(self.paths)
 
@@ -259,6 +281,10 @@ class BagWriter:
             try:
                 writer.close()
             finally:
+                self._written_closed += writer.message_count
+                self._writer = None
+                if not writer.finished:
+                    self._unfinished.append(writer.path)
                 if self.layout.folder_mode:
                     write_metadata_yaml(self.layout.directory, self.bag_metadata())
 

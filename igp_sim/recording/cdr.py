@@ -12,7 +12,9 @@ import struct
 
 import numpy as np
 
-__all__ = ['CdrError', 'Dimension', 'decode_float64', 'decode_float64_multi_array']
+__all__ = ['CdrError', 'Dimension', 'decode_float64', 'decode_float64_multi_array',
+           'encode_float64',
+           'encode_float64_multi_array']
 
 
 class CdrError(ValueError):
@@ -91,3 +93,36 @@ def decode_float64_multi_array(data: bytes) -> tuple[list[Dimension], int, np.nd
     if endian == '>':
         values = values.astype(np.float64)
     return dims, data_offset, values
+
+
+def encode_float64(value: float) -> bytes:
+    """``std_msgs/msg/Float64`` as little-endian XCDR1 (as rclpy serializes it)."""
+    return b'\x00\x01\x00\x00' + struct.pack('<d', value)
+
+
+def encode_float64_multi_array(dims: list[Dimension], values: np.ndarray,
+                               data_offset: int = 0) -> bytes:
+    """``std_msgs/msg/Float64MultiArray`` as little-endian XCDR1 (padding bytes zero)."""
+    out = bytearray(b'\x00\x01\x00\x00')
+
+    def align(n: int) -> None:
+        out.extend(b'\x00' * ((-(len(out) - 4)) % n))
+
+    def u32(value: int) -> None:
+        align(4)
+        out.extend(struct.pack('<I', value))
+
+    u32(len(dims))
+    for dim in dims:
+        label = dim.label.encode('utf-8') + b'\x00'
+        u32(len(label))
+        out.extend(label)
+        u32(dim.size)
+        u32(dim.stride)
+    u32(data_offset)
+    flat = np.ascontiguousarray(values, dtype='<f8').ravel()
+    u32(len(flat))
+    if len(flat):
+        align(8)
+        out.extend(flat.tobytes())
+    return bytes(out)

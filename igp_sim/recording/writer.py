@@ -96,6 +96,7 @@ class McapWriter:
         except OSError as exc:
             raise McapWriteError(exc.errno, f'cannot create {self.path}: {exc.strerror}') from exc
         self._pos = 0  # bytes written and known good
+        self.finished = False  # summary and footer written
         self._broken: McapWriteError | None = None
         self._closed = False
         self._schemas: dict[int, Schema] = {}
@@ -225,6 +226,7 @@ class McapWriter:
         try:
             self._emit(self._summary())
             os.fdatasync(self._fd)
+            self.finished = True
         except OSError as exc:
             try:
                 os.ftruncate(self._fd, self._pos)

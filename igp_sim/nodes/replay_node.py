@@ -1,0 +1,329 @@
+"""replay_node: play an MCAP recording (ours or rosbag2's) back onto its topics.
+
+A thin ROS 2 adapter over ``igp_sim.recording.reader``. The serialized bytes of every message
+are published as they were recorded (no deserialization), each at its recorded log time
+relative to the first one, divided by ``rate``. Publishers are created for all topics first,
+with the QoS the recording's publishers offered; playback starts ``delay`` later so subscribers
+can match. ``publish_clock`` publishes the playback time on ``/clock`` (``clock_rate`` Hz), so
+nodes with ``use_sim_time`` follow the recording.
+
+A truncated or corrupt file is played up to the break; then the error names the file and the
+byte where it breaks and the node exits with 1. SIGINT/SIGTERM stop playback (exit 0).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+from importlib import import_module
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from igp_sim.recording.qos import from_yaml, offer_for_recording, to_rclpy
+from igp_sim.recording.reader import (
+    McapFormatError,
+    McapScanner,
+    ScanProblem,
+    iter_messages,
+    recording_files,
+)
+from igp_sim.recording.schemas import normalize_type_name
+
+#: Longest single sleep while waiting for a message's time, s (keeps stop requests and /clock
+#: responsive).
+MAX_SLEEP = 0.05
+#: Sleeping ends this early and the rest is spun, for sub-millisecond timing, s.
+SPIN_MARGIN = 0.0015
+
+
+class ConfigError(ValueError):
+    """A parameter value the player cannot use."""
+
+
+def _describe(description: str, low: float | None = None, high: float | None = None,
+              integer: bool = False) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, read_only=True)
+    if integer and low is not None and high is not None:
+        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                 step=1)]
+    elif low is not None and high is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
+                                                              to_value=float(high), step=0.0)]
+    return descriptor
+
+
+PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
+    'file': ('', _describe('recording to play: an .mcap file, or a bag folder / split set '
+                           '(NAME_0.mcap, NAME_1.mcap, ...) played in order')),
+    'rate': (1.0, _describe('playback speed factor (2.0 = twice as fast)', 1e-3, 1000.0)),
+    'loop': (False, _describe('play again from the start when the end is reached')),
+    'topics': (Parameter.Type.STRING_ARRAY, _describe('topics to play (default: all)')),
+    'start_offset': (0.0, _describe('skip this much of the recording [s]', 0.0, 1e9)),
+    'publish_clock': (False, _describe('publish the playback time on /clock')),
+    'clock_rate': (100.0, _describe('/clock messages per second of wall time [Hz]', 1.0,
+                                    10000.0)),
+    'delay': (1.0, _describe('wait between creating the publishers and the first message, so '
+                             'subscribers can match [s]', 0.0, 3600.0)),
+    'queue_depth': (100, _describe('history depth of each publisher [messages]', 1, 1_000_000,
+                                   integer=True)),
+}
+
+
+class ReplayNode(Node):
+    """Publish the messages of a recording with their recorded timing."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('replay_node', **kwargs)
+        values = self._declare()
+        self._files = self._open(values['file'])
+        self._rate: float = values['rate']
+        self._loop: bool = values['loop']
+        self._offset_ns = round(values['start_offset'] * 1e9)
+        self._delay: float = values['delay']
+        self._clock_period = 1.0 / values['clock_rate']
+        wanted = values['topics']
+        self._filter = None if not wanted else {'/' + t.strip().lstrip('/') for t in wanted}
+        self._topic_pubs: dict[str, Any] = {}
+        self._first_log_time = self._create_publishers(values['queue_depth'])
+        self._clock_pub = None
+        if values['publish_clock']:
+            from rosgraph_msgs.msg import Clock
+            self._clock_type = Clock
+            self._clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.stop = threading.Event()
+        self.done = threading.Event()
+        self.problems: list[ScanProblem] = []
+        self.published = 0
+        self.max_late = 0.0
+        self._thread = threading.Thread(target=self._run, name='replay', daemon=True)
+        self.get_logger().info(
+            f'ready: playing {", ".join(str(f) for f in self._files)} at rate {self._rate:g} '
+            f'({len(self._topic_pubs)} topics: {", ".join(sorted(self._topic_pubs))})')
+
+    def start(self) -> None:
+        """Start playback in a background thread."""
+        self._thread.start()
+
+    # -- set-up -------------------------------------------------------------------------------
+
+    def _declare(self) -> dict[str, Any]:
+        values: dict[str, Any] = {}
+        for name, (default, descriptor) in PARAMETERS.items():
+            try:
+                parameter = self.declare_parameter(name, default, descriptor)
+            except Exception as exc:  # wrong type or outside the descriptor's range
+                raise ConfigError(f'parameter {name!r}: {exc}; {descriptor.description}') from None
+            value = parameter.value
+            if name == 'topics':
+                value = list(value) if value is not None else []
+            elif isinstance(default, float) and isinstance(value, int) \
+                    and not isinstance(value, bool):
+                value = float(value)
+            values[name] = value
+        for name in ('rate', 'start_offset', 'clock_rate', 'delay'):
+            value = values[name]
+            if not isinstance(value, float) or not math.isfinite(value):
+                raise ConfigError(f'parameter {name}: {value!r} is not a finite number')
+        if not values['rate'] > 0:
+            raise ConfigError(f'parameter rate: {values["rate"]!r}; must be > 0')
+        if not values['file']:
+            raise ConfigError('parameter file is required: the .mcap file or bag folder to '
+                              'play (-p file:=run.mcap)')
+        return values
+
+    def _open(self, name: str) -> list[Path]:
+        try:
+            files = recording_files([name])
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f'parameter file: {exc}') from None
+        if not files:
+            raise ConfigError(f'parameter file: {name} holds no .mcap file')
+        return files
+
+    def _create_publishers(self, depth: int) -> int | None:
+        """Publishers for every (wanted) channel of every file; returns the first log time."""
+        channels: dict[str, tuple[str, str]] = {}
+        first: int | None = None
+        for path in self._files:
+            scanned = _channels(path)
+            if scanned is None:
+                continue
+            found, start = scanned
+            channels.update({topic: v for topic, v in found.items() if topic not in channels})
+            if start is not None:
+                first = start if first is None else min(first, start)
+        for topic, (type_name, qos_text) in sorted(channels.items()):
+            if self._filter is not None and topic not in self._filter:
+                continue
+            try:
+                package, namespace, name = normalize_type_name(type_name).split('/')
+                msg_type = getattr(import_module(f'{package}.{namespace}'), name)
+            except (ValueError, ImportError, AttributeError) as exc:
+                self.get_logger().error(f'cannot play {topic}: type {type_name!r} is not '
+                                        f'installed ({exc})')
+                continue
+            try:
+                offers = from_yaml(qos_text)
+            except ValueError as exc:
+                self.get_logger().warning(f'{topic}: unreadable offered_qos_profiles ({exc}); '
+                                          'using the default QoS')
+                offers = []
+            qos = to_rclpy(offer_for_recording(offers, depth=depth))
+            self._topic_pubs[topic] = self.create_publisher(msg_type, topic, qos)
+        if self._filter is not None:
+            missing = self._filter - set(channels)
+            if missing:
+                self.get_logger().warning(f'not in the recording: {", ".join(sorted(missing))}')
+        return first
+
+    # -- playback -----------------------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            if self._delay and self.stop.wait(self._delay):
+                return
+            while not self.stop.is_set():
+                self._play_once()
+                if not self._loop or self.problems or self.published == 0:
+                    break
+        except Exception as exc:  # noqa: BLE001 - reported, then the node exits with 1
+            self.problems.append(ScanProblem(Path(str(self._files[0])), 0, f'playback: {exc}'))
+        finally:
+            self._linger()
+            self.done.set()
+
+    def _play_once(self) -> None:
+        topics = set(self._topic_pubs)
+        begin = None if self._first_log_time is None else self._first_log_time + self._offset_ns
+        wall0 = 0.0
+        last_clock = -math.inf
+        problems: list[ScanProblem] = []
+        for message in iter_messages(self._files, topics=topics, problems=problems):
+            if self.stop.is_set():
+                return
+            if begin is None:
+                begin = message.log_time + self._offset_ns
+            if message.log_time < begin:
+                continue
+            if wall0 == 0.0:
+                wall0 = time.monotonic()
+            target = wall0 + (message.log_time - begin) / 1e9 / self._rate
+            while True:
+                now = time.monotonic()
+                if self._clock_pub is not None and now - last_clock >= self._clock_period:
+                    self._publish_clock(begin + (now - wall0) * self._rate * 1e9)
+                    last_clock = now
+                remaining = target - now
+                if remaining <= 0:
+                    break
+                if remaining > SPIN_MARGIN:
+                    if self.stop.wait(min(remaining - SPIN_MARGIN, MAX_SLEEP)):
+                        return
+            late = time.monotonic() - target
+            self.max_late = max(self.max_late, late)
+            self._topic_pubs[message.topic].publish(message.data)
+            self.published += 1
+        self.problems.extend(problems)
+
+    def _publish_clock(self, playback_ns: float) -> None:
+        msg = self._clock_type()
+        ns = int(playback_ns)
+        msg.clock.sec, msg.clock.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        self._clock_pub.publish(msg)
+
+    def _linger(self) -> None:
+        """Give reliable subscribers the last messages before the process exits."""
+        for publisher in self._topic_pubs.values():
+            try:
+                publisher.wait_for_all_acked(Duration(seconds=2))
+            except Exception:  # noqa: BLE001 - best effort
+                pass
+
+
+def _channels(path: Path) -> tuple[dict[str, tuple[str, str]], int | None] | None:
+    """``{topic: (type, offered_qos_profiles)}`` and the first log time of one file.
+
+    From the summary when the file is finished, else by scanning it.
+    """
+    try:
+        from mcap.reader import make_reader
+
+        with open(path, 'rb') as f:
+            summary = make_reader(f).get_summary()
+        if summary is not None and summary.statistics is not None:
+            out = {}
+            for channel in summary.channels.values():
+                schema = summary.schemas.get(channel.schema_id)
+                out[channel.topic] = (schema.name if schema else '',
+                                      channel.metadata.get('offered_qos_profiles', ''))
+            start = summary.statistics.message_start_time if summary.statistics.message_count \
+                else None
+            return out, start
+    except Exception:  # noqa: BLE001 - unfinished or damaged: scan instead
+        pass
+    scanner = McapScanner(path)
+    first = None
+    try:
+        for message in scanner.messages():
+            first = message.log_time if first is None else min(first, message.log_time)
+    except McapFormatError:
+        pass
+    out = {}
+    for channel in scanner.channels.values():
+        schema = scanner.schemas.get(channel.schema_id)
+        out[channel.topic] = (schema.name if schema else '',
+                              channel.metadata.get('offered_qos_profiles', ''))
+    return out, first
+
+
+def main(args: list[str] | None = None) -> int:
+    """Play, then exit 0; 1 if the recording is broken; 2 for bad parameters."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    node: ReplayNode | None = None
+    try:
+        try:
+            node = ReplayNode()
+        except (ValueError, OSError) as exc:
+            print(f'replay_node: error: {exc}', file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        node.start()
+        while not stop.is_set() and not node.done.is_set():
+            executor.spin_once(timeout_sec=0.05)
+        node.stop.set()
+        node.done.wait(5.0)
+        logger = node.get_logger()
+        for problem in node.problems:
+            logger.error(f'{problem} (played the {node.published} messages before it)')
+        logger.info(f'done: published {node.published} messages, latest '
+                    f'{node.max_late * 1e3:.2f} ms behind schedule')
+        return 1 if node.problems else 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+__all__ = ['ReplayNode', 'main', 'PARAMETERS', 'ConfigError']
+
+if __name__ == '__main__':
+    sys.exit(main())
