@@ -115,7 +115,8 @@ def validate_changes(parameters: Sequence[Any], names: Iterable[str]) -> dict[st
 
 def yaml_scalar(value: Any) -> str:
     """YAML text of a value that both PyYAML and the rcl params-file parser read back as the
-    same type (a float always has a '.', so ``1e7`` is not read as a string or an int)."""
+    same type (a float always has a '.', so ``1e7`` is not read as a string or an int).
+    """
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, int):

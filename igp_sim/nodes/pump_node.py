@@ -188,7 +188,8 @@ class PumpNode(Node):
 
     def _warm_up(self) -> PressureModel:
         """Build the model and run the solver once on a throw-away stream, so that the
-        geometry and any JIT compilation are done before the clock starts; the model."""
+        geometry and any JIT compilation are done before the clock starts; the model.
+        """
         s = PressureStream(self._params, self._sample_rate)
         s.advance(self._n, *(self._inputs[name] for name in INPUTS))
         return s.model
@@ -298,11 +299,13 @@ class PumpNode(Node):
             self._start(now_ns)
         self._last_now_ns = max(self._last_now_ns, now_ns)
         due = self._due(now_ns)
-        deadline = time.perf_counter() + max(0.02, 2.0 * self._message_period)
+        # Catching up, yield to the input callbacks every half period: an input is stamped
+        # when it is taken, so waiting inputs would otherwise apply late.
+        deadline = time.perf_counter() + max(0.002, 0.5 * self._message_period)
         while self._stream.samples_produced - self._partial_len() + self._n <= due:
             if not self._produce_message():
                 break
-            if time.perf_counter() > deadline:  # let inputs in; the rest on the next tick
+            if time.perf_counter() > deadline:  # the rest on the next tick (4 per period)
                 break
 
     def _partial_len(self) -> int:
