@@ -1,0 +1,222 @@
+"""replay_node over real DDS: pump -> recorder -> file -> replay -> subscriber gives every
+sample back bit-identical and in order, with the recorded timing; rate, topic filter, start
+offset and /clock; rosbag2 bags; a broken file is played up to the break, then reported."""
+
+from __future__ import annotations
+
+import signal
+import struct
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from igp_sim.recording import schemas
+from igp_sim.recording.bag import BagWriter, OutputLayout
+from igp_sim.recording.metadata import TopicMetadata
+from igp_sim.recording.reader import McapScanner
+from igp_sim.recording.synthetic import SyntheticPump
+
+ROS_DOMAIN_ID = 55
+REPLAY = 'igp_sim.nodes.replay_node'
+RECORDER = 'igp_sim.nodes.recorder_node'
+T0 = 1_700_000_000_000_000_000
+
+
+class Sink:
+    """An in-test node taking raw messages: ``got[topic]`` = [(bytes, receive time ns)]."""
+
+    def __init__(self, context, topics: dict[str, type], use_sim_time: bool = False) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        overrides = [Parameter('use_sim_time', value=True)] if use_sim_time else []
+        self.node = rclpy.create_node('sink', context=context, parameter_overrides=overrides)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.got: dict[str, list[tuple[bytes, int]]] = {t: [] for t in topics}
+        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+        self.subs = [self.node.create_subscription(
+            msg_type, topic,
+            lambda data, info, topic=topic: self.got[topic].append(
+                (data, info['received_timestamp'])), qos, raw=True)
+            for topic, msg_type in topics.items()]
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def recorded(paths) -> dict[str, list[tuple[bytes, int]]]:
+    out: dict[str, list[tuple[bytes, int]]] = {}
+    for path in paths:
+        for message in McapScanner(path).messages():
+            out.setdefault(message.topic, []).append((message.data, message.log_time))
+    return out
+
+
+def synthetic_file(path: Path, seconds: float = 2.0, chunk_size: int = 100_000) -> Path:
+    """100 Hz of pressure and 10 Hz of speed, log times from T0."""
+    pump = SyntheticPump()
+    bag = BagWriter(OutputLayout.resolve(str(path)), chunk_size=chunk_size)
+    pressure = bag.add_topic(TopicMetadata('/pressure', 'std_msgs/msg/Float64MultiArray',
+                                           type_description_hash=schemas.type_hash(
+                                               'std_msgs/msg/Float64MultiArray')))
+    speed = bag.add_topic(TopicMetadata('/speed', 'std_msgs/msg/Float64'))
+    for i in range(round(seconds * 100)):
+        log = T0 + i * 10_000_000
+        bag.write(pressure, pump.message_bytes(i), log, log)
+        if i % 10 == 0:
+            bag.write(speed, pump.speed_bytes(), log + 1, log + 1)
+    (out,) = bag.close()
+    return out
+
+
+def assert_timing(received: list[int], recorded_times: list[int], rate: float = 1.0) -> None:
+    """Receive times follow the recorded log times (scaled by 1/rate) within a few ms."""
+    got = (np.asarray(received) - received[0]) / 1e9
+    want = (np.asarray(recorded_times) - recorded_times[0]) / 1e9 / rate
+    error = got - want
+    assert np.median(np.abs(error)) < 0.003, error
+    assert np.max(np.abs(error)) < 0.05, error
+
+
+@pytest.fixture()
+def float64_types():
+    from std_msgs.msg import Float64, Float64MultiArray
+    return Float64MultiArray, Float64
+
+
+def test_pump_recorder_replay_round_trip(tmp_path, rclpy_context, launch_node, float64_types):
+    from diagnostic_msgs.msg import DiagnosticArray
+    array, _ = float64_types
+    output = tmp_path / 'pump.mcap'
+    pump = launch_node('igp_sim.nodes.pump_node', ready='ready:')
+    recorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={output}', '-p',
+                           "topics:=['pressure', 'volume', '/diagnostics']")
+    recorder.wait_for('recording /pressure')
+    recorder.wait_for('recording /volume')
+    time.sleep(1.5)
+    assert recorder.stop(signal.SIGINT) == 0, recorder.output()
+    pump.stop(signal.SIGINT)
+    file = recorded([output])
+    assert len(file['/pressure']) > 100 and len(file['/volume']) > 100
+
+    sink = Sink(rclpy_context, {'/pressure': array, '/volume': array,
+                                '/diagnostics': DiagnosticArray})
+    try:
+        replay = launch_node(REPLAY, '--ros-args', '-p', f'file:={output}')
+        total = sum(len(v) for v in file.values())
+        assert sink.spin_until(lambda: sum(len(v) for v in sink.got.values()) >= total, 30)
+        assert replay.proc.wait(15) == 0, replay.output()
+        sink.spin_for(0.2)
+    finally:
+        sink.close()
+    for topic, messages in file.items():
+        assert [d for d, _ in sink.got[topic]] == [d for d, _ in messages], topic
+    # every sample, in order: the t column runs on the pump's exact grid without gaps
+    rows = np.concatenate([np.frombuffer(d[-(200 * 4 * 8):], dtype='<f8').reshape(-1, 4)
+                           for d, _ in sink.got['/pressure']])
+    steps = np.diff(rows[:, 0])
+    period = np.median(steps)
+    assert period > 0 and np.max(np.abs(steps - period)) < 0.1 * period  # t ~ 1e9 s: ulp 2e-7
+    assert_timing([t for _, t in sink.got['/pressure']], [t for _, t in file['/pressure']])
+
+
+def test_rate_filter_offset_and_clock(tmp_path, rclpy_context, launch_node, float64_types):
+    from rosgraph_msgs.msg import Clock
+    array, scalar = float64_types
+    path = synthetic_file(tmp_path / 'syn.mcap', seconds=2.0)
+    file = recorded([path])
+    sink = Sink(rclpy_context, {'/pressure': array, '/speed': scalar, '/clock': Clock},
+                use_sim_time=True)
+    try:
+        replay = launch_node(REPLAY, '--ros-args', '-p', f'file:={path}', '-p', 'rate:=2.0',
+                             '-p', 'start_offset:=1.0', '-p', "topics:=['pressure']", '-p',
+                             'publish_clock:=true', '-p', 'delay:=0.5')
+        expected = [m for m in file['/pressure'] if m[1] >= T0 + 1_000_000_000]
+        assert sink.spin_until(lambda: len(sink.got['/pressure']) >= len(expected), 20)
+        sim_now = sink.node.get_clock().now().nanoseconds
+        assert replay.proc.wait(15) == 0, replay.output()
+    finally:
+        sink.close()
+    assert [d for d, _ in sink.got['/pressure']] == [d for d, _ in expected]
+    assert sink.got['/speed'] == []  # filtered out
+    assert_timing([t for _, t in sink.got['/pressure']], [t for _, t in expected], rate=2.0)
+    clock = []
+    for data, _ in sink.got['/clock']:  # builtin_interfaces/Time: int32 sec, uint32 nanosec
+        sec, nanosec = struct.unpack_from('<iI', data, 4)
+        clock.append(sec * 1_000_000_000 + nanosec)
+    assert len(clock) > 20 and clock == sorted(clock)
+    assert T0 + 1_000_000_000 <= clock[0] and clock[-1] <= T0 + 2_100_000_000
+    # a node with use_sim_time follows the recording's time
+    assert T0 + 1_000_000_000 <= sim_now <= T0 + 2_100_000_000
+
+
+def test_rosbag2_bag_folder_plays(tmp_path, rclpy_context, launch_node, float64_types):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    array, _ = float64_types
+    store = get_typestore(Stores.ROS2_JAZZY)
+    pump = SyntheticPump()
+    sent = [pump.message_bytes(i) for i in range(50)]
+    bag = tmp_path / 'rosbag2_bag'
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connection = writer.add_connection('/pressure', 'std_msgs/msg/Float64MultiArray',
+                                           typestore=store)
+        for i, data in enumerate(sent):
+            writer.write(connection, T0 + i * 10_000_000, data)
+    sink = Sink(rclpy_context, {'/pressure': array})
+    try:
+        replay = launch_node(REPLAY, '--ros-args', '-p', f'file:={bag}', '-p', 'delay:=0.5')
+        assert sink.spin_until(lambda: len(sink.got['/pressure']) >= len(sent), 20)
+        assert replay.proc.wait(15) == 0, replay.output()
+    finally:
+        sink.close()
+    assert [d for d, _ in sink.got['/pressure']] == sent
+
+
+def test_truncated_file_plays_up_to_the_break_then_names_it(tmp_path, rclpy_context,
+                                                            launch_node, float64_types):
+    from mcap.reader import make_reader
+    array, _ = float64_types
+    path = synthetic_file(tmp_path / 'whole.mcap', seconds=1.0, chunk_size=60_000)
+    with open(path, 'rb') as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    cut = chunks[2].chunk_start_offset + 100
+    broken = tmp_path / 'broken.mcap'
+    broken.write_bytes(path.read_bytes()[:cut])
+    before = [d for d, t in recorded([path])['/pressure'] if t <= chunks[1].message_end_time]
+    sink = Sink(rclpy_context, {'/pressure': array})
+    try:
+        replay = launch_node(REPLAY, '--ros-args', '-p', f'file:={broken}', '-p', 'delay:=0.5')
+        code = replay.proc.wait(20)
+        sink.spin_for(0.3)
+    finally:
+        sink.close()
+    assert code == 1, replay.output()
+    assert f'{broken}: truncated record' in replay.output()
+    assert f'at byte {chunks[2].chunk_start_offset}' in replay.output()
+    assert [d for d, _ in sink.got['/pressure']] == before
+
+
+def test_missing_file_is_a_clear_error(launch_node):
+    replay = launch_node(REPLAY, '--ros-args', '-p', 'file:=/no/such/run.mcap', ready=None)
+    assert replay.proc.wait(30) == 2
+    assert 'replay_node: error: parameter file: /no/such/run.mcap: no such file' in \
+        replay.output()
