@@ -32,6 +32,8 @@ class ParameterSpec:
 
     ``low``/``high`` bound numeric values (inclusive unless ``low_open``/``high_open``);
     ``choices`` lists the allowed values of a string or enumerated integer parameter.
+    ``live`` is False for what cannot change while the pump runs: the gear and side-plate
+    geometry (the cells would have to be generated anew) and the stream's sample grid.
     """
 
     name: str
@@ -44,6 +46,7 @@ class ParameterSpec:
     low_open: bool = False
     high_open: bool = False
     choices: tuple[Any, ...] | None = None
+    live: bool = True
 
     @property
     def range_text(self) -> str:
@@ -72,29 +75,34 @@ _DEG = math.pi / 180.0
 
 #: Model parameters (MODEL.md section 6), in table order.
 MODEL_PARAMETERS: tuple[ParameterSpec, ...] = (
-    _p('module', 'm', 0.003, 'gear module m', low=1e-4, high=0.05),
+    _p('module', 'm', 0.003, 'gear module m', low=1e-4, high=0.05, live=False),
     _p('pressure_angle', 'rad', 20 * _DEG, 'reference pressure angle alpha', low=10 * _DEG,
-       high=35 * _DEG),
+       high=35 * _DEG, live=False),
     _p('teeth_pinion', '-', 13, 'teeth z1 of the external pinion (driver)', kind=int, low=6,
-       high=200),
-    _p('teeth_ring', '-', 19, 'teeth z2 of the internal ring gear', kind=int, low=8, high=400),
+       high=200, live=False),
+    _p('teeth_ring', '-', 19, 'teeth z2 of the internal ring gear', kind=int, low=8, high=400,
+       live=False),
     _p('shift_pinion', '-', 0.432, 'profile shift coefficient x1 of the pinion', low=-1.0,
-       high=2.0),
-    _p('shift_ring', '-', 0.504, 'profile shift coefficient x2 of the ring', low=-1.0, high=2.0),
-    _p('addendum_coeff', '-', 1.0, 'addendum coefficient ha*', low=0.5, high=1.5),
-    _p('clearance_coeff', '-', 0.25, 'tip clearance coefficient c*', low=0.0, high=0.6),
+       high=2.0, live=False),
+    _p('shift_ring', '-', 0.504, 'profile shift coefficient x2 of the ring', low=-1.0, high=2.0,
+       live=False),
+    _p('addendum_coeff', '-', 1.0, 'addendum coefficient ha*', low=0.5, high=1.5, live=False),
+    _p('clearance_coeff', '-', 0.25, 'tip clearance coefficient c*', low=0.0, high=0.6, live=False),
     _p('tool_fillet_coeff', '-', 0.25, 'rack cutter tip fillet radius rho_f / m', low=0.0,
-       high=0.5),
+       high=0.5, live=False),
     _p('tip_convention', '-', 'paper', 'tip radii: paper (shortened by dy m) or iso',
-       kind=str, choices=('paper', 'iso')),
-    _p('face_width', 'm', 0.020, 'face width B', low=0.0, high=1.0, low_open=True),
+       kind=str, choices=('paper', 'iso'), live=False),
+    _p('face_width', 'm', 0.020, 'face width B', low=0.0, high=1.0, low_open=True, live=False),
     _p('backlash', 'm', 6e-5, 'normal backlash hj (pinion thinned by hj/cos(alpha))', low=0.0,
-       high=1e-3),
+       high=1e-3, live=False),
     _p('groove_outlet_edge', 'm', 0.5 * math.pi * 0.003,
-       'outlet relief groove edge, x >= edge; negative = no groove', low=-1.0, high=0.2),
+       'outlet relief groove edge, x >= edge; negative = no groove', low=-1.0, high=0.2,
+       live=False),
     _p('groove_inlet_edge', 'm', 0.5 * math.pi * 0.003,
-       'inlet relief groove edge, x <= -edge; negative = no groove', low=-1.0, high=0.2),
-    _p('groove_sides', '-', 1, 'number of grooved side plates', kind=int, choices=(1, 2)),
+       'inlet relief groove edge, x <= -edge; negative = no groove', low=-1.0, high=0.2,
+       live=False),
+    _p('groove_sides', '-', 1, 'number of grooved side plates', kind=int, choices=(1, 2),
+       live=False),
     _p('leak_area_outlet', 'm^2', 0.0, 'lumped clearance leakage area of each cell to the outlet',
        low=0.0, high=1e-4),
     _p('leak_area_inlet', 'm^2', 0.0, 'lumped clearance leakage area of each cell to the inlet',
@@ -117,9 +125,9 @@ MODEL_PARAMETERS: tuple[ParameterSpec, ...] = (
 #: Parameters of the real-time stream and its node, beside the model.
 NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _p('sample_rate', 'Hz', 20_000.0, 'sampling rate of the simulated pressure transducer',
-       low=100.0, high=1e6),
+       low=100.0, high=1e6, live=False),
     _p('publish_rate', 'Hz', 100.0, 'messages per second on pressure and volume', low=1.0,
-       high=10_000.0),
+       high=10_000.0, live=False),
     _p('allow_reverse', '-', False, 'accept negative speed (pump turned backwards)', kind=bool),
 )
 

@@ -95,3 +95,15 @@ def test_paper_variant_uses_the_papers_parabolas():
     assert model.life1 == model.life2 == (0.0, pytest.approx(2 * np.pi / z))
     with pytest.raises(ValueError, match='variant'):
         PressureModel.build(ModelParameters(), 'nonsense')
+
+
+def test_live_parameter_changes_reuse_the_geometry():
+    model = PressureModel.build(ModelParameters())
+    changed = model.with_parameters(model.params.replace(bulk_modulus=1.2e9, outlet_pressure=5e6))
+    assert changed.profiles is model.profiles
+    assert changed.constants[K.C_BULK_MODULUS] == 1.2e9
+    fresh = PressureModel.build(changed.params)
+    assert np.array_equal(fresh.constants, changed.constants)
+    regenerated = model.with_parameters(model.params.replace(backlash=3e-5))
+    assert regenerated.profiles is not model.profiles
+    assert regenerated.constants[K.C_BACKLASH_AREA] == pytest.approx(3e-5 * 0.02)

@@ -21,7 +21,7 @@ from igp_sim.core.cell_polygons import GrooveTable, anchored_cells, groove_table
 from igp_sim.core.cells import CellSet
 from igp_sim.core.geometry import GearPair
 from igp_sim.core.profiles import MeshProfiles
-from igp_sim.parameters import ATMOSPHERIC_PRESSURE, ModelParameters
+from igp_sim.parameters import ATMOSPHERIC_PRESSURE, MODEL_PARAMETERS, ModelParameters
 
 VARIANTS = ('consistent', 'paper')
 
@@ -52,6 +52,22 @@ class PressureModel:
         profiles = MeshProfiles.generate(g)
         cells, geo = anchored_cells(profiles)
         grooves = groove_table(g, cells, geo, groove_points)
+        return cls._pack(params, variant, g, profiles, cells, grooves)
+
+    def with_parameters(self, params: ModelParameters) -> PressureModel:
+        """A model for ``params``, reusing this one's geometry when only ``live`` parameters
+        (fluid, leakage, ports, speed) changed, else generated anew.
+        """
+        same_geometry = all(getattr(params, row.name) == getattr(self.params, row.name)
+                            for row in MODEL_PARAMETERS if not row.live)
+        if not same_geometry:
+            return self.build(params, self.variant, len(self.tables[0]))
+        return self._pack(params, self.variant, self.geometry, self.profiles, self.cells,
+                          self.grooves)
+
+    @classmethod
+    def _pack(cls, params: ModelParameters, variant: str, g: GearPair, profiles: MeshProfiles,
+              cells: CellSet, grooves: GrooveTable) -> PressureModel:
         c = np.zeros(K.C_SIZE)
         c[K.C_FACE_WIDTH] = params.face_width
         c[K.C_BULK_MODULUS] = params.bulk_modulus
@@ -75,13 +91,12 @@ class PressureModel:
             c[base_life], c[base_life + 1] = birth, death
         c[K.C_A1:K.C_A1 + 3] = coeffs[0]
         c[K.C_A2:K.C_A2 + 3] = coeffs[1]
-        tables = []
         for name, base in (('V1', K.C_GROOVE1), ('V2', K.C_GROOVE2)):
             grid = grooves.phi[name]
             c[base], c[base + 1] = grid[0], grid[1] - grid[0]
-        tables = (grooves.outlet['V1'], grooves.inlet['V1'], grooves.outlet['V2'],
-                  grooves.inlet['V2'])
-        tables = tuple(np.ascontiguousarray(t, dtype=np.float64) for t in tables)
+        tables = tuple(np.ascontiguousarray(t, dtype=np.float64) for t in (
+            grooves.outlet['V1'], grooves.inlet['V1'], grooves.outlet['V2'],
+            grooves.inlet['V2']))
         return cls(params, variant, g, profiles, cells, grooves, c, tables)
 
     # --- lives and volumes ---------------------------------------------------------------------

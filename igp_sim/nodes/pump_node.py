@@ -55,15 +55,10 @@ from igp_sim.parameters import (
 #: Every parameter of the node, in table order.
 ALL_PARAMETERS = MODEL_PARAMETERS + NODE_PARAMETERS
 
-#: Parameters fixed at start. Gear and side-plate geometry cannot change on a running pump
-#: (and would need the cell geometry recomputed); sample_rate and publish_rate define the
-#: sample grid and the message size, which consumers rely on staying constant.
-READ_ONLY = frozenset(
-    spec(name).name for name in (
-        'module', 'pressure_angle', 'teeth_pinion', 'teeth_ring', 'shift_pinion', 'shift_ring',
-        'addendum_coeff', 'clearance_coeff', 'tool_fillet_coeff', 'tip_convention',
-        'face_width', 'backlash', 'groove_outlet_edge', 'groove_inlet_edge', 'groove_sides',
-        'sample_rate', 'publish_rate'))
+#: Parameters fixed at start (``live=False`` in the table): the gear and side-plate geometry
+#: cannot change on a running pump, and sample_rate/publish_rate define the sample grid and the
+#: message size that consumers rely on.
+READ_ONLY = frozenset(row.name for row in ALL_PARAMETERS if not row.live)
 
 #: Inputs that arrive as messages as well as parameters; they take effect at the next sample.
 INPUTS = ('speed', 'inlet_pressure', 'outlet_pressure')
@@ -267,9 +262,9 @@ class PumpNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         if set(model) - set(INPUTS):
             # Build the model here, not in the stream: a set that the core cannot build is
-            # rejected, and the cost is paid once, now (the stream lags meanwhile).
+            # rejected. Only live parameters can change, so the geometry is reused (cheap).
             try:
-                built = PressureModel.build(params, self._model.variant)
+                built = self._model.with_parameters(params)
             except Exception as exc:  # noqa: BLE001 - reported to the caller
                 return SetParametersResult(
                     successful=False, reason=f'the pump model cannot be built with '
