@@ -75,7 +75,7 @@ def write_stream(output: str, n: int = 60, flush_every: int = 0, **kwargs) -> Ba
     for j, (topic, log, data) in enumerate(expected_messages(n)):
         bag.write(handles[topic], data, log, log - 1000, sequence=j + 1)
         if flush_every and j % flush_every == flush_every - 1:
-            bag.flush()
+            bag.flush(wait=True)
     return bag
 
 
@@ -168,11 +168,12 @@ def test_every_compression_reads_back(tmp_path, compression):
 
 
 def test_unfinished_file_is_readable_up_to_the_last_flush_and_recovers(tmp_path):
-    bag = write_stream(str(tmp_path / 'live.mcap'), n=60, flush_every=25)
+    bag = write_stream(str(tmp_path / 'live.mcap'), n=60, flush_every=25,
+                       chunk_size=10_000_000)  # only flushes close chunks
     flushed_size = bag._writer.size  # what a SIGKILL now would leave on disk
     flushed = bag._writer.message_count
     live = bag.path
-    torn = bag._writer._chunk_indexes[-1].chunk_start_offset + 40  # inside the last chunk
+    torn = bag._writer._chunks[-1].index.chunk_start_offset + 40  # inside the last chunk
     for cut, name in ((flushed_size, 'killed.mcap'), (torn, 'torn.mcap')):
         crash = tmp_path / name
         with open(live, 'rb') as src, open(crash, 'wb') as dst:

@@ -195,10 +195,13 @@ class BagWriter:
         if log_time > self._file_last:
             self._file_last = log_time
 
-    def flush(self) -> None:
-        """Put everything received so far on disk (close the chunk, fdatasync)."""
+    def flush(self, wait: bool = False) -> None:
+        """Put everything received so far on disk (close the chunk, fdatasync); ``wait`` for it.
+
+        Without ``wait`` the write and fdatasync happen in the writer's thread, shortly after.
+        """
         assert self._writer is not None
-        self._writer.flush()
+        self._writer.flush(wait)
 
     def close(self) -> list[Path]:
         """Finish the current file (and ``metadata.yaml``); returns all files written."""
