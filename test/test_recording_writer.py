@@ -354,3 +354,50 @@ def test_full_disk_without_room_for_the_summary_stays_a_valid_prefix(tmp_path):
     shutil.copy(output, tmp_path / 'copy.mcap')
     assert recover(tmp_path / 'copy.mcap').message_count == on_disk == bag.messages_written
     assert bag.unfinished == [output]
+
+
+def test_indexes_point_at_the_messages_and_crcs_hold(recording):
+    """What indexed readers (Foxglove, the C++ reader rosbag2 uses) rely on."""
+    import struct
+    import zlib
+
+    import zstandard
+
+    data = recording.read_bytes()
+    with open(recording, 'rb') as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert sum(1 for _ in reader.iter_messages()) == summary.statistics.message_count
+    # Footer: summary CRC covers the summary section and the footer's first fields.
+    assert data[-8:] == b'\x89MCAP0\r\n' and data[:8] == b'\x89MCAP0\r\n'
+    footer = data[-8 - 29:-8]
+    opcode, length, summary_start, offset_start, crc = struct.unpack('<BQQQI', footer)
+    assert (opcode, length) == (0x02, 20)
+    assert zlib.crc32(data[summary_start:-8 - 4]) == crc
+    assert data[summary_start - 13] == 0x0F  # DataEnd right before the summary
+    total = 0
+    for chunk in summary.chunk_indexes:
+        assert data[chunk.chunk_start_offset] == 0x06
+        body = data[chunk.chunk_start_offset + 9:chunk.chunk_start_offset + chunk.chunk_length]
+        start, end, size, chunk_crc = struct.unpack_from('<QQQI', body)
+        assert (start, end) == (chunk.message_start_time, chunk.message_end_time)
+        records = zstandard.ZstdDecompressor().decompress(body[-chunk.compressed_size:],
+                                                          max_output_size=size)
+        assert zlib.crc32(records) == chunk_crc and len(records) == chunk.uncompressed_size
+        index_end = chunk.chunk_start_offset + chunk.chunk_length + chunk.message_index_length
+        for channel_id, offset in chunk.message_index_offsets.items():
+            assert offset < index_end and data[offset] == 0x07
+            (cid, nbytes) = struct.unpack_from('<HI', data, offset + 9)
+            assert cid == channel_id
+            entries = struct.unpack_from(f'<{nbytes // 8}Q', data, offset + 15)
+            for log_time, position in zip(entries[::2], entries[1::2]):
+                assert records[position] == 0x05
+                message_channel, _, message_time = struct.unpack_from('<HIQ', records,
+                                                                      position + 9)
+                assert (message_channel, message_time) == (channel_id, log_time)
+                assert start <= log_time <= end
+                total += 1
+    assert total == summary.statistics.message_count
+    for index in summary.metadata_indexes:
+        assert data[index.offset] == 0x0C
+        assert struct.unpack_from('<Q', data, index.offset + 1)[0] + 9 == index.length

@@ -14,6 +14,7 @@ import pytest
 
 from igp_sim.recording import schemas
 from igp_sim.recording.bag import BagWriter, OutputLayout
+from igp_sim.recording.dataset import load_recording
 from igp_sim.recording.metadata import TopicMetadata
 from igp_sim.recording.reader import McapScanner
 from igp_sim.recording.synthetic import SyntheticPump
@@ -115,6 +116,11 @@ def test_pump_recorder_replay_round_trip(tmp_path, rclpy_context, launch_node, f
     pump.stop(signal.SIGINT)
     file = recorded([output])
     assert len(file['/pressure']) > 100 and len(file['/volume']) > 100
+    # the recorder stored the pump's parameters, and the analysis finds them
+    recording = load_recording([output])
+    assert recording.parameter('node') == '/pump_node'
+    assert recording.parameter('teeth_pinion') == '13'
+    assert recording.lost_messages == 0 and recording.problems == []
 
     sink = Sink(rclpy_context, {'/pressure': array, '/volume': array,
                                 '/diagnostics': DiagnosticArray})
