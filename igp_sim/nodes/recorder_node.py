@@ -163,7 +163,8 @@ class RecorderNode(Node):
             return
         offers = [from_rclpy(info.qos_profile) for info in infos]
         request = request_for_offers(offers, depth=self._queue_depth)
-        hashes = {str(info.topic_type_hash) for info in infos} - {'', 'None'}
+        hashes = {str(info.topic_type_hash) for info in infos}
+        hashes = {h for h in hashes if h.startswith('RIHS01_')}
         digest = sorted(hashes)[0] if hashes else type_hash(type_name)
         handle = self._bag.add_topic(TopicMetadata(
             name=topic, type=type_name, serialization_format='cdr',

@@ -30,7 +30,8 @@ class CycleTable:
 
     ``cycle`` is the absolute cycle number ``floor(theta / cycle_angle)``; ``*_max_angle`` the
     drive angle of the peak, wrapped to [0, 2 pi); ``*_max_phase`` its angle from the start of
-    the mesh cycle, [0, cycle_angle); ``speed`` the mean drive speed over the cycle.
+    the mesh cycle, [0, cycle_angle); ``speed`` the drive speed over the cycle (least-squares
+    slope of the drive angle over time).
     """
 
     teeth_pinion: int
@@ -90,6 +91,23 @@ def segments(t: np.ndarray, max_step: float | None = None) -> list[slice]:
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
+def _cycle_slopes(t: np.ndarray, theta: np.ndarray, starts: np.ndarray,
+                  lengths: np.ndarray) -> np.ndarray:
+    """Least-squares d theta / d t over each cycle (rad/s); NaN for a single sample.
+
+    Times and angles are taken relative to each cycle's first sample, so large absolute
+    times (epoch seconds) cost no precision in the sums.
+    """
+    tl = t - np.repeat(t[starts], lengths)
+    al = theta - np.repeat(theta[starts], lengths)
+    n = lengths.astype(np.float64)
+    st, sa = np.add.reduceat(tl, starts), np.add.reduceat(al, starts)
+    stt, sta = np.add.reduceat(tl * tl, starts), np.add.reduceat(tl * al, starts)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        slope = (sta - st * sa / n) / (stt - st * st / n)
+    return np.where(lengths > 1, slope, np.nan)
+
+
 def _segment_cycles(t: np.ndarray, angle: np.ndarray, p1: np.ndarray, p2: np.ndarray,
                     cycle_angle: float, offset: int) -> dict[str, np.ndarray]:
     theta = np.unwrap(angle)
@@ -106,9 +124,7 @@ def _segment_cycles(t: np.ndarray, angle: np.ndarray, p1: np.ndarray, p2: np.nda
     complete = np.ones(len(starts), dtype=bool)
     complete[0] = complete[-1] = False
     out['complete'] = complete
-    with np.errstate(invalid='ignore', divide='ignore'):
-        out['speed'] = np.where(lengths > 1, (theta[last] - theta[starts]) /
-                                (t[last] - t[starts]), np.nan)
+    out['speed'] = _cycle_slopes(t, theta, starts, lengths)
     for name, p in (('p1', p1), ('p2', p2)):
         with np.errstate(invalid='ignore'):
             peak = np.fmax.reduceat(p, starts)
