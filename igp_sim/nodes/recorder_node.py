@@ -25,6 +25,7 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -103,8 +104,12 @@ class RecorderNode(Node):
         self._unusable: dict[str, str] = {}  # topic -> why it cannot be recorded (warned once)
         self._queue_depth: int = values['queue_depth']
         self._pump_params_pending = False
-        self._flush_timer = self.create_timer(values['flush_interval'] / 2, self._flush)
-        self._discovery_timer = self.create_timer(values['discovery_interval'], self._discover)
+        # Steady time: the flush bound holds with use_sim_time too, whatever /clock does.
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._flush_timer = self.create_timer(values['flush_interval'] / 2, self._flush,
+                                              clock=self._steady)
+        self._discovery_timer = self.create_timer(values['discovery_interval'], self._discover,
+                                                  clock=self._steady)
         self._discover()
         self.get_logger().info(
             f'ready: recording to {self._bag.path} ({len(self._topics)} topics: '
@@ -206,8 +211,13 @@ class RecorderNode(Node):
         except (McapWriteError, OSError) as exc:
             self._fail(exc)
 
-    def drain(self) -> int:
-        """Take and write every message already received; return how many."""
+    def drain(self, until_ns: int | None = None) -> int:
+        """Take and write every message received before ``until_ns`` (default: now).
+
+        Messages that keep arriving meanwhile do not make this endless: taking stops at the
+        first one received after ``until_ns`` (which is still written).
+        """
+        until_ns = time.time_ns() if until_ns is None else until_ns
         count = 0
         for subscription, handle in self._subs.values():
             with subscription.handle:
@@ -217,6 +227,8 @@ class RecorderNode(Node):
                         break
                     self._store(handle, taken[0], taken[1])
                     count += 1
+                    if (taken[1].get('received_timestamp') or 0) > until_ns:
+                        break
         return count
 
     # -- pump parameters ----------------------------------------------------------------------
@@ -263,7 +275,7 @@ class RecorderNode(Node):
                                        'are not stored')
 
         deadline = time.monotonic() + 10.0
-        timer = self.create_timer(0.2, ask)
+        timer = self.create_timer(0.2, ask, clock=self._steady)
 
     # -- durability ---------------------------------------------------------------------------
 
