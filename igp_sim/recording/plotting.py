@@ -155,7 +155,9 @@ def plot_recording(recording: PumpRecording, table: CycleTable, output: str | Pa
                   label='per mesh cycle (from drive angle)')
     commanded = _speed_on_sim_time(recording)
     if commanded is not None:
-        ax_speed.step(commanded[0] - t0, commanded[1], where='post', color='C2', lw=1.0,
+        times = np.append(commanded[0], max(float(t[-1]), float(commanded[0][-1]))) - t0
+        values = np.append(commanded[1], commanded[1][-1])  # hold the last value to the end
+        ax_speed.step(times, values, where='post', color='C2', lw=1.0,
                       label=f'{recording.scalars["speed"].topic} (commanded)')
     if good.any():
         low, high = float(table.speed[good].min()), float(table.speed[good].max())
