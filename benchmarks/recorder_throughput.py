@@ -5,7 +5,8 @@
    to a recorder_node process (default parameters); then it waits until every message is
    acknowledged, stops the recorder (SIGINT) and reads the file: each message carries its
    index, so drops, duplicates and reordering show. Figures: messages/s and MB/s of message
-   data, drops, recorder CPU (% of one core, /proc) and peak memory.
+   data recorded (over the publishing time), drops, recorder CPU (% of one core, /proc, until
+   the last acknowledgement) and peak memory.
 
    The same is done with a baseline subscriber that only takes the raw messages (no file) to
    separate what DDS loses from what the recorder loses, and with two transports: FastDDS's
@@ -191,6 +192,7 @@ def run_rate(context: object, rate: float, duration: float, folder: Path, env: d
             ahead = wall0 + (i + 1) / rate - time.monotonic()
             if ahead > 0.0005:
                 time.sleep(ahead)
+        published = time.monotonic() - wall0
         pub.wait_for_all_acked(Duration(seconds=30))
         elapsed = time.monotonic() - wall0
         cpu = cpu_seconds(child.proc.pid) - cpu0
@@ -215,8 +217,9 @@ def run_rate(context: object, rate: float, duration: float, folder: Path, env: d
         'sink': sink, 'offered_rate': rate, 'messages': count, 'received': len(seen),
         'drops': count - len(set(seen)), 'duplicates': len(seen) - len(set(seen)),
         'in_order': seen == sorted(seen), 'exit_code': code,
-        'rate': round(len(seen) / elapsed), 'mb_per_s': round(
-            len(seen) * len(data[0]) / elapsed / 1e6, 1),
+        'rate': round(len(seen) / published), 'mb_per_s': round(
+            len(seen) * len(data[0]) / published / 1e6, 1),
+        'ack_wait_s': round(elapsed - published, 3),
         'message_bytes': len(data[0]), 'cpu_percent': round(100 * cpu / elapsed, 1),
         'peak_rss_mb': round(rss, 1),
     }
