@@ -11,6 +11,8 @@ the tooth pair (rad), omega the drive speed (rad/s).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from igp_sim.core.jit import jit
@@ -42,19 +44,19 @@ VARIANT_CONSISTENT = 0.0
 VARIANT_PAPER = 1.0
 
 
-@jit
+@jit(inline=True)
 def orifice_flow(area: float, dp: float, k: float, dpt: float) -> tuple[float, float]:
     """Flow (m^3/s) through ``area`` (m^2) at pressure difference dp (Pa), and d(flow)/d(dp)."""
     if area <= 0.0:
         return 0.0, 0.0
     s = dp * dp + dpt * dpt
-    root = s ** 0.25
-    q = k * area * dp / root
-    dq = k * area * (0.5 * dp * dp + dpt * dpt) / (s * root)
-    return q, dq
+    # q = k A dp / s^(1/4), dq = k A (dp^2/2 + dpt^2) / s^(5/4); sqrt and one division are
+    # several times cheaper than s ** 0.25 and two divisions
+    ka = k * area / (s * math.sqrt(math.sqrt(s)))
+    return ka * dp * s, ka * (0.5 * dp * dp + dpt * dpt)
 
 
-@jit
+@jit(inline=True)
 def bulk_modulus(p: float, c: np.ndarray) -> tuple[float, float]:
     """Effective bulk modulus (Pa) at gauge pressure p, and its derivative d(beta)/dp."""
     beta = c[C_BULK_MODULUS]
@@ -73,7 +75,7 @@ def bulk_modulus(p: float, c: np.ndarray) -> tuple[float, float]:
     return beta * num / den, beta * (dx * den - num * dden) / (den * den)
 
 
-@jit
+@jit(inline=True)
 def table_value(table: np.ndarray, first: float, step: float, phi: float) -> float:
     """Linear interpolation in a uniform table, 0 outside it."""
     if step <= 0.0 or table.shape[0] < 2:
@@ -88,14 +90,14 @@ def table_value(table: np.ndarray, first: float, step: float, phi: float) -> flo
     return table[i] * (1.0 - f) + table[i + 1] * f
 
 
-@jit
+@jit(inline=True)
 def cell_area(c: np.ndarray, base: int, phi: float) -> tuple[float, float]:
     """Area (m^2) and d(area)/dphi (m^2/rad) of the parabola stored at c[base:base + 3]."""
     return (c[base] + phi * (c[base + 1] + phi * c[base + 2]),
             c[base + 1] + 2.0 * phi * c[base + 2])
 
 
-@jit
+@jit(inline=True)
 def flow_areas(c: np.ndarray, phi: float, g_out1: np.ndarray, g_in1: np.ndarray,
                g_out2: np.ndarray, g_in2: np.ndarray
                ) -> tuple[float, float, float, float, float]:
@@ -122,6 +124,73 @@ def flow_areas(c: np.ndarray, phi: float, g_out1: np.ndarray, g_in1: np.ndarray,
     return a1o, gi1 + leak_i, a12, go2 + leak_o, a2i
 
 
+@jit(inline=True)
+def cell_geometry(c: np.ndarray, phi: float, omega: float, alive1: bool, alive2: bool,
+                  g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray, g_in2: np.ndarray
+                  ) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """Everything of the rates that depends on phi and omega only (not on the pressures).
+
+    Returns (a1o, a1i, a12, a2o, a2i, 1/V1, dV1/dt, 1/V2, dV2/dt) in m^2, 1/m^3 and m^3/s:
+    the flow areas of ``flow_areas`` with the V1 - V2 gap closed unless both cells are alive,
+    and zeros for a cell that is not alive. The Newton iterations of a stage (fixed phi)
+    reuse it and only evaluate the orifice flows.
+    """
+    width = c[C_FACE_WIDTH]
+    a1o, a1i, a12, a2o, a2i = flow_areas(c, phi, g_out1, g_in1, g_out2, g_in2)
+    if not (alive1 and alive2):
+        a12 = 0.0
+    inv1 = 0.0
+    dvdt1 = 0.0
+    inv2 = 0.0
+    dvdt2 = 0.0
+    if alive1:
+        area, rate = cell_area(c, C_A1, phi)
+        inv1 = 1.0 / (width * area)
+        dvdt1 = width * rate * omega
+    if alive2:
+        area, rate = cell_area(c, C_A2, phi)
+        inv2 = 1.0 / (width * area)
+        dvdt2 = width * rate * omega
+    return a1o, a1i, a12, a2o, a2i, inv1, dvdt1, inv2, dvdt2
+
+
+@jit(inline=True)
+def geometry_rates(c: np.ndarray, geo: tuple[float, float, float, float, float, float, float,
+                                             float, float],
+                   p1: float, p2: float, p_in: float, p_out: float, alive1: bool, alive2: bool
+                   ) -> tuple[float, float, float, float, float, float]:
+    """``pressure_rates`` from a precomputed ``cell_geometry`` tuple ``geo``."""
+    a1o, a1i, a12, a2o, a2i, inv1, dvdt1, inv2, dvdt2 = geo
+    k = c[C_FLOW_COEFF]
+    dpt = c[C_TRANSITION]
+    q12, dq12 = orifice_flow(a12, p1 - p2, k, dpt)
+    f1 = 0.0
+    f2 = 0.0
+    j11 = 0.0
+    j12 = 0.0
+    j21 = 0.0
+    j22 = 0.0
+    if alive1:
+        qo, dqo = orifice_flow(a1o, p1 - p_out, k, dpt)
+        qi, dqi = orifice_flow(a1i, p1 - p_in, k, dpt)
+        beta, dbeta = bulk_modulus(p1, c)
+        net = -dvdt1 - qo - qi - q12
+        b = beta * inv1
+        f1 = b * net
+        j11 = dbeta * inv1 * net - b * (dqo + dqi + dq12)
+        j12 = b * dq12
+    if alive2:
+        qo, dqo = orifice_flow(a2o, p2 - p_out, k, dpt)
+        qi, dqi = orifice_flow(a2i, p2 - p_in, k, dpt)
+        beta, dbeta = bulk_modulus(p2, c)
+        net = -dvdt2 - qo - qi + q12
+        b = beta * inv2
+        f2 = b * net
+        j22 = dbeta * inv2 * net - b * (dqo + dqi + dq12)
+        j21 = b * dq12
+    return f1, f2, j11, j12, j21, j22
+
+
 @jit
 def pressure_rates(c: np.ndarray, phi: float, p1: float, p2: float, omega: float,
                    p_in: float, p_out: float, alive1: bool, alive2: bool,
@@ -132,42 +201,8 @@ def pressure_rates(c: np.ndarray, phi: float, p1: float, p2: float, omega: float
 
     A cell that is not ``alive`` has zero rate and no coupling.
     """
-    k = c[C_FLOW_COEFF]
-    dpt = c[C_TRANSITION]
-    width = c[C_FACE_WIDTH]
-    a1o, a1i, a12, a2o, a2i = flow_areas(c, phi, g_out1, g_in1, g_out2, g_in2)
-    if not (alive1 and alive2):
-        a12 = 0.0
-    q12, dq12 = orifice_flow(a12, p1 - p2, k, dpt)
-    f1 = 0.0
-    f2 = 0.0
-    j11 = 0.0
-    j12 = 0.0
-    j21 = 0.0
-    j22 = 0.0
-    if alive1:
-        area, rate = cell_area(c, C_A1, phi)
-        vol = width * area
-        dvdt = width * rate * omega
-        qo, dqo = orifice_flow(a1o, p1 - p_out, k, dpt)
-        qi, dqi = orifice_flow(a1i, p1 - p_in, k, dpt)
-        beta, dbeta = bulk_modulus(p1, c)
-        net = -dvdt - qo - qi - q12
-        f1 = beta / vol * net
-        j11 = dbeta / vol * net - beta / vol * (dqo + dqi + dq12)
-        j12 = beta / vol * dq12
-    if alive2:
-        area, rate = cell_area(c, C_A2, phi)
-        vol = width * area
-        dvdt = width * rate * omega
-        qo, dqo = orifice_flow(a2o, p2 - p_out, k, dpt)
-        qi, dqi = orifice_flow(a2i, p2 - p_in, k, dpt)
-        beta, dbeta = bulk_modulus(p2, c)
-        net = -dvdt - qo - qi + q12
-        f2 = beta / vol * net
-        j22 = dbeta / vol * net - beta / vol * (dqo + dqi + dq12)
-        j21 = beta / vol * dq12
-    return f1, f2, j11, j12, j21, j22
+    geo = cell_geometry(c, phi, omega, alive1, alive2, g_out1, g_in1, g_out2, g_in2)
+    return geometry_rates(c, geo, p1, p2, p_in, p_out, alive1, alive2)
 
 
 def sealed_cell_pressure(p_birth: float, v_birth: float, v: np.ndarray | float,

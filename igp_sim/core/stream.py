@@ -9,6 +9,17 @@ Sample k lies at ``start_time + k / sample_rate`` exactly (never accumulated). S
 initial state; ``advance(n, ...)`` integrates the n intervals that end at the next n samples
 with the inputs given, so a new speed acts from the interval after the last sample already
 produced.
+
+Turning forward (speed > 0), pairs enter at the bottom of their span (first birth) and cells
+are born at the outlet pressure; turning backward, pairs enter from the top of their span (last
+death) and cells are born at the inlet pressure. A model set with ``set_model`` applies to the
+pairs that enter after the call (from the next cell birth on). Cells already alive at the start
+are put on the solution they would have at the first speed (warm start).
+
+The whole chunk (all samples x active pairs x steps, births, deaths and the output) runs in one
+compiled function, ``_advance_chunk``, over small arrays: the active pairs sit in a ring of
+slots, the models they were admitted with in a table of model rows. The stepping scheme itself
+is ``stepping.advance_pair``.
 """
 
 from __future__ import annotations
@@ -18,15 +29,39 @@ import math
 
 import numpy as np
 
+from igp_sim.core import kernel as K
+from igp_sim.core import stepping as S
+from igp_sim.core.jit import jit
 from igp_sim.core.pressure import PressureModel
-from igp_sim.core.stepping import integrate
 from igp_sim.parameters import ModelParameters
 
 PRESSURE_CHANNELS = ('t', 'angle', 'p1', 'p2')
 VOLUME_CHANNELS = ('t', 'angle', 'V1', 'V2', 'V')
 
-#: Largest drive-angle step of the integrator, rad (about 240 steps per mesh period at z1 = 13).
-MAX_STEP_ANGLE = 2e-3
+#: Local error tolerance of a step, relative to |p| + the port pressure scale (see ``_p_ref``).
+RTOL = 2e-3
+#: Largest drive-angle step of the integrator, rad (steps also end on every sample).
+MAX_STEP_ANGLE = 0.05
+#: Smallest pressure scale of the error tolerance, Pa.
+P_REF_MIN = 1e6
+
+# --- layout of a slot's integer row ------------------------------------------------------------
+I_ACTIVE = 0  # 1 while the slot holds a pair
+I_PAIR = 1  # the pair's index k
+I_MODEL = 2  # its model row
+I_ORDER = 3  # admission order (larger = admitted later)
+I_STAMP1 = 4  # birth order of its V1 (-1: not born)
+I_STAMP2 = 5  # birth order of its V2
+I_SIZE = 6
+
+# --- layout of the stream's counters -----------------------------------------------------------
+N_UP = 0  # next pair to admit turning forward
+N_DOWN = 1  # next pair to admit turning backward
+N_STAMP = 2  # next birth / admission stamp
+N_FAILURES = 3  # steps accepted without Newton convergence
+N_MODEL = 4  # model row of pairs admitted from now on
+N_FULL = 5  # set if a pair found no free slot (the slots are resized and the chunk redone)
+N_SIZE = 6
 
 
 @dataclasses.dataclass
@@ -55,11 +90,197 @@ class StreamChunk:
         return np.column_stack([self.t, self.angle, self.V1, self.V2, self.V])
 
 
-@dataclasses.dataclass
-class _Pair:
-    model: PressureModel
-    p1: float = math.nan
-    p2: float = math.nan
+# --- compiled orchestration ----------------------------------------------------------------------
+@jit
+def _span(c: np.ndarray) -> tuple[float, float]:
+    """First birth and last death of a model's cells, rad."""
+    return (min(c[K.C_BIRTH1], c[K.C_BIRTH2]), max(c[K.C_DEATH1], c[K.C_DEATH2]))
+
+
+@jit
+def _admit(k: int, ints: np.ndarray, state: np.ndarray, counters: np.ndarray) -> int:
+    """Put pair k (model ``counters[N_MODEL]``, no cells yet) in a free slot; -1 if none."""
+    for s in range(ints.shape[0]):
+        if ints[s, I_ACTIVE] == 0:
+            ints[s, I_ACTIVE] = 1
+            ints[s, I_PAIR] = k
+            ints[s, I_MODEL] = counters[N_MODEL]
+            ints[s, I_ORDER] = counters[N_STAMP]
+            ints[s, I_STAMP1] = -1
+            ints[s, I_STAMP2] = -1
+            counters[N_STAMP] += 1
+            state[s, :] = 0.0
+            state[s, S.S_P1] = math.nan
+            state[s, S.S_P2] = math.nan
+            return s
+    counters[N_FULL] = 1
+    return -1
+
+
+@jit
+def _advance_slot(s: int, phi: float, dt: float, omega: float, p_in: float, p_out: float,
+                  period: float, ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
+                  consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray, rtol: float,
+                  p_ref: float, max_step_angle: float) -> None:
+    """Advance the pair in slot s for dt s from the drive angle phi; stamp its births."""
+    m = ints[s, I_MODEL]
+    n1 = lengths[m, 0]
+    n2 = lengths[m, 1]
+    births, failures = S.advance_pair(
+        consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
+        tables[m, 3, :n2], state[s], phi - ints[s, I_PAIR] * period, dt, omega, p_in, p_out,
+        rtol, p_ref, max_step_angle)
+    if births & 1:
+        ints[s, I_STAMP1] = counters[N_STAMP]
+        counters[N_STAMP] += 1
+    if births & 2:
+        ints[s, I_STAMP2] = counters[N_STAMP]
+        counters[N_STAMP] += 1
+    counters[N_FAILURES] += failures
+
+
+@jit
+def _sample(phi: float, period: float, ints: np.ndarray, state: np.ndarray,
+            consts: np.ndarray, out: np.ndarray, j: int) -> None:
+    """Write p1, p2, V1, V2, V of sample j (rows 2..6 of out) from the active pairs: each
+    channel from the most recently born existing cell of its kind, V from the most recently
+    admitted pair where both cells exist.
+    """
+    best1 = -1
+    best2 = -1
+    best = -1
+    p1 = p2 = v1 = v2 = v = math.nan
+    for s in range(ints.shape[0]):
+        if ints[s, I_ACTIVE] == 0:
+            continue
+        c = consts[ints[s, I_MODEL]]
+        local = phi - ints[s, I_PAIR] * period
+        width = c[K.C_FACE_WIDTH]
+        a1 = math.nan
+        a2 = math.nan
+        if c[K.C_BIRTH1] <= local <= c[K.C_DEATH1]:
+            a1 = (c[K.C_A1] + local * (c[K.C_A1 + 1] + local * c[K.C_A1 + 2])) * width
+            if ints[s, I_STAMP1] > best1 and not math.isnan(state[s, S.S_P1]):
+                best1 = ints[s, I_STAMP1]
+                p1 = state[s, S.S_P1]
+                v1 = a1
+        if c[K.C_BIRTH2] <= local <= c[K.C_DEATH2]:
+            a2 = (c[K.C_A2] + local * (c[K.C_A2 + 1] + local * c[K.C_A2 + 2])) * width
+            if ints[s, I_STAMP2] > best2 and not math.isnan(state[s, S.S_P2]):
+                best2 = ints[s, I_STAMP2]
+                p2 = state[s, S.S_P2]
+                v2 = a2
+        if not (math.isnan(a1) or math.isnan(a2)) and ints[s, I_ORDER] > best:
+            best = ints[s, I_ORDER]
+            v = a1 + a2
+    out[2, j] = p1
+    out[3, j] = p2
+    out[4, j] = v1
+    out[5, j] = v2
+    out[6, j] = v
+
+
+@jit
+def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: float,
+                   p_in: float, p_out: float, inputs_changed: bool, period: float,
+                   angle: np.ndarray, ints: np.ndarray, state: np.ndarray,
+                   counters: np.ndarray, consts: np.ndarray, tables: np.ndarray,
+                   lengths: np.ndarray, rtol: float, p_ref: float, max_step_angle: float,
+                   out: np.ndarray) -> int:
+    """Produce samples first .. first + n - 1 into out (7 x n: t, unwrapped angle, p1, p2,
+    V1, V2, V). angle[0] is the drive angle of the last sample (rad), updated. Returns the
+    number of samples produced (less than n only if a pair found no free slot).
+    """
+    if inputs_changed:  # the stored rates belong to the old inputs
+        for s in range(ints.shape[0]):
+            state[s, S.S_FVALID] = 0.0
+    phi = angle[0]
+    for j in range(n):
+        k = first + j
+        if k > 0:
+            phi_end = phi + omega * dt
+            c = consts[counters[N_MODEL]]
+            lo, hi = _span(c)
+            if omega > 0.0:
+                while counters[N_UP] * period + lo <= phi_end:
+                    if _admit(counters[N_UP], ints, state, counters) < 0:
+                        angle[0] = phi
+                        return j
+                    counters[N_UP] += 1
+            elif omega < 0.0:
+                while counters[N_DOWN] * period + hi >= phi_end:
+                    if _admit(counters[N_DOWN], ints, state, counters) < 0:
+                        angle[0] = phi
+                        return j
+                    counters[N_DOWN] -= 1
+            for s in range(ints.shape[0]):
+                if ints[s, I_ACTIVE] == 0:
+                    continue
+                _advance_slot(s, phi, dt, omega, p_in, p_out, period, ints, state, counters,
+                              consts, tables, lengths, rtol, p_ref, max_step_angle)
+                pair = ints[s, I_PAIR]
+                lo_s, hi_s = _span(consts[ints[s, I_MODEL]])
+                local_end = phi_end - pair * period
+                if omega > 0.0 and local_end > hi_s:
+                    ints[s, I_ACTIVE] = 0
+                    counters[N_DOWN] = max(counters[N_DOWN], pair)
+                elif omega < 0.0 and local_end < lo_s:
+                    ints[s, I_ACTIVE] = 0
+                    counters[N_UP] = min(counters[N_UP], pair)
+            phi = phi_end
+        out[0, j] = start_time + k * dt
+        out[1, j] = phi
+        _sample(phi, period, ints, state, consts, out, j)
+    angle[0] = phi
+    return n
+
+
+@jit
+def _warm_start(phi: float, omega: float, p_in: float, p_out: float, period: float,
+                ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
+                consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray, rtol: float,
+                p_ref: float, max_step_angle: float) -> bool:
+    """Admit the pairs alive at drive angle phi and put their cells on the solution they have
+    after entering their span at speed omega (> 0: from the first birth, < 0: from the last
+    death; 0: cells at the outlet pressure). Births are stamped in the order they happened.
+    Returns False if the slots are too few.
+    """
+    lo, hi = _span(consts[counters[N_MODEL]])
+    k_lo = math.floor((phi - hi) / period) + 1
+    k_hi = math.floor((phi - lo) / period)
+    counters[N_UP] = k_hi + 1
+    counters[N_DOWN] = k_lo - 1
+    count = k_hi - k_lo + 1
+    for i in range(count):
+        # in the order the pairs entered: ascending k forward, descending backward
+        k = k_lo + i if omega >= 0.0 else k_hi - i
+        s = _admit(k, ints, state, counters)
+        if s < 0:
+            return False
+        local = phi - k * period
+        c = consts[counters[N_MODEL]]
+        if omega == 0.0:
+            if c[K.C_BIRTH1] <= local <= c[K.C_DEATH1]:
+                state[s, S.S_P1] = p_out
+                ints[s, I_STAMP1] = counters[N_STAMP]
+                counters[N_STAMP] += 1
+            if c[K.C_BIRTH2] <= local <= c[K.C_DEATH2]:
+                state[s, S.S_P2] = p_out
+                ints[s, I_STAMP2] = counters[N_STAMP]
+                counters[N_STAMP] += 1
+            continue
+        entry = lo if omega > 0.0 else hi
+        travel = (local - entry) / omega
+        if travel > 0.0:
+            _advance_slot(s, entry + k * period, travel, omega, p_in, p_out, period, ints,
+                          state, counters, consts, tables, lengths, rtol, p_ref,
+                          max_step_angle)
+    return True
+
+
+def _p_ref(p_in: float, p_out: float) -> float:
+    """Pressure scale of the error tolerance, Pa."""
+    return max(abs(p_in), abs(p_out), P_REF_MIN)
 
 
 class PressureStream:
@@ -77,12 +298,19 @@ class PressureStream:
         self.start_time = float(start_time)
         self.samples_produced = 0
         self.status = 'ok'
-        self._phi = float(start_angle)  # unwrapped drive angle, rad
         self._period = model.geometry.mesh_period
-        self._pairs: dict[int, _Pair] = {}
-        self._next_pair = math.floor((self._phi - model.span[1]) / self._period) + 1
+        self._angle = np.array([float(start_angle)])  # unwrapped drive angle, rad
+        self._counters = np.zeros(N_SIZE, dtype=np.int64)
+        self._rows: list[PressureModel | None] = []
+        self._consts = np.zeros((0, K.C_SIZE))
+        self._tables = np.zeros((0, 4, 0))
+        self._lengths = np.zeros((0, 2), dtype=np.int64)
+        self._ints = np.zeros((0, I_SIZE), dtype=np.int64)
+        self._state = np.zeros((0, S.S_SIZE))
+        self._counters[N_MODEL] = self._store(model)
+        self._fit_slots()
         self._warm = False
-        self._failures = 0
+        self._inputs: tuple[float, float, float] | None = None
 
     # --- state ---------------------------------------------------------------------------------
     @property
@@ -103,7 +331,7 @@ class PressureStream:
     @property
     def angle(self) -> float:
         """Drive angle of the last sample, rad (unwrapped)."""
-        return self._phi
+        return float(self._angle[0])
 
     def set_parameters(self, params: ModelParameters) -> None:
         """Build a model for ``params``; new tooth pairs (next cell birth on) use it."""
@@ -113,7 +341,53 @@ class PressureStream:
         """Use a pre-built model from the next cell birth on (teeth_pinion must not change)."""
         if not math.isclose(model.geometry.mesh_period, self._period, rel_tol=1e-12):
             raise ValueError('teeth_pinion cannot change while the stream runs')
+        self._counters[N_MODEL] = self._store(model)
         self._model = model
+        self._fit_slots()
+
+    # --- model rows and slots ------------------------------------------------------------------
+    def _store(self, model: PressureModel) -> int:
+        """The model row holding ``model``: an existing one, a free one, or a new one."""
+        used = {int(m) for a, m in zip(self._ints[:, I_ACTIVE], self._ints[:, I_MODEL]) if a}
+        if self._rows:
+            used.add(int(self._counters[N_MODEL]))
+        for row, held in enumerate(self._rows):
+            if held is model:
+                return row
+        free = [row for row in range(len(self._rows)) if row not in used]
+        if free:
+            row = free[0]
+        else:
+            row = len(self._rows)
+            self._rows.append(None)
+            self._consts = np.vstack([self._consts, np.zeros((1, K.C_SIZE))])
+            self._lengths = np.vstack([self._lengths, np.zeros((1, 2), dtype=np.int64)])
+            self._tables = np.concatenate(
+                [self._tables, np.zeros((1,) + self._tables.shape[1:])], axis=0)
+        length = max(len(t) for t in model.tables)
+        if length > self._tables.shape[2]:
+            grown = np.zeros(self._tables.shape[:2] + (length,))
+            grown[:, :, :self._tables.shape[2]] = self._tables
+            self._tables = grown
+        self._rows[row] = model
+        self._consts[row] = model.constants
+        self._tables[row] = 0.0
+        for j, table in enumerate(model.tables):
+            self._tables[row, j, :len(table)] = table
+        self._lengths[row] = (len(model.tables[0]), len(model.tables[2]))
+        if len(model.tables[1]) != len(model.tables[0]) or \
+                len(model.tables[3]) != len(model.tables[2]):
+            raise ValueError('the outlet and inlet groove tables of a cell must share a grid')
+        return row
+
+    def _fit_slots(self, extra: int = 0) -> None:
+        """Enough pair slots for the longest span of the models in use (plus ``extra``)."""
+        spans = [m.span[1] - m.span[0] for m in self._rows if m is not None]
+        need = int(max(spans) / self._period) + 2 + extra
+        have = self._ints.shape[0]
+        if need > have:
+            self._ints = np.vstack([self._ints, np.zeros((need - have, I_SIZE), np.int64)])
+            self._state = np.vstack([self._state, np.zeros((need - have, S.S_SIZE))])
 
     # --- integration ---------------------------------------------------------------------------
     def advance(self, n: int, speed: float, inlet_pressure: float, outlet_pressure: float
@@ -125,77 +399,44 @@ class PressureStream:
                 raise ValueError(f'{name} must be finite, got {value!r}')
         if n < 0:
             raise ValueError(f'sample count must be >= 0, got {n}')
-        out = np.full((7, n), np.nan)
-        dt = 1.0 / self.sample_rate
+        omega, p_in, p_out = float(speed), float(inlet_pressure), float(outlet_pressure)
         if not self._warm:
-            self._warm_start(speed, inlet_pressure, outlet_pressure)
-        for j in range(n):
-            k = self.samples_produced
-            if k > 0:
-                self._step(dt, speed, inlet_pressure, outlet_pressure)
-            out[0, j] = self.start_time + k * dt
-            out[1:, j] = self._sample()
-            self.samples_produced += 1
+            self._warm_start(omega, p_in, p_out)
+        inputs = (omega, p_in, p_out)
+        changed = inputs != self._inputs
+        self._inputs = inputs
+        out = np.empty((7, n))
+        done = 0
+        while True:
+            part = out if done == 0 else np.empty((7, n - done))
+            count = _advance_chunk(n - done, self.samples_produced, self.start_time,
+                                   1.0 / self.sample_rate, omega, p_in, p_out, changed,
+                                   self._period, self._angle, self._ints, self._state,
+                                   self._counters, self._consts, self._tables, self._lengths,
+                                   RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, part)
+            if done:
+                out[:, done:] = part
+            self.samples_produced += count
+            done += count
+            changed = False
+            if done >= n:
+                break
+            # a pair found no free slot: more slots, and go on from there
+            self._counters[N_FULL] = 0
+            self._fit_slots(extra=self._ints.shape[0])
+        failures = int(self._counters[N_FAILURES])
+        if failures:
+            self.status = f'Newton did not converge in {failures} steps'
         out[1] = np.mod(out[1], 2 * math.pi)
         return StreamChunk(*out)
 
-    def _admit_pairs(self, phi_max: float) -> None:
-        """Create the pairs whose first birth lies at or before phi_max."""
-        while self._phi_of(self._next_pair) + self._model.span[0] <= phi_max:
-            self._pairs[self._next_pair] = _Pair(self._model)
-            self._next_pair += 1
-
-    def _phi_of(self, k: int) -> float:
-        return k * self._period
-
     def _warm_start(self, speed: float, p_in: float, p_out: float) -> None:
-        """Put the cells that already exist at the start on their periodic solution."""
+        """Put the cells that already exist at the start on their solution."""
         self._warm = True
-        self._admit_pairs(self._phi)
-        omega = speed if speed > 0 else self._model.params.speed
-        for k, pair in self._pairs.items():
-            local = self._phi - self._phi_of(k)
-            first = pair.model.span[0]
-            if local <= first:
-                continue
-            if omega > 0:
-                _, pair.p1, pair.p2, _ = integrate(
-                    pair.model.constants, first, (local - first) / omega, omega, math.nan,
-                    math.nan, p_in, p_out, MAX_STEP_ANGLE, 1.0 / self.sample_rate,
-                    *pair.model.tables)
-            else:
-                alive1, alive2 = pair.model.alive(local)
-                pair.p1 = p_out if alive1 else math.nan
-                pair.p2 = p_out if alive2 else math.nan
-
-    def _step(self, dt: float, omega: float, p_in: float, p_out: float) -> None:
-        phi_end = self._phi + omega * dt
-        self._admit_pairs(max(self._phi, phi_end))
-        for k in list(self._pairs):
-            pair = self._pairs[k]
-            local = self._phi - self._phi_of(k)
-            _, pair.p1, pair.p2, ok = integrate(
-                pair.model.constants, local, dt, omega, pair.p1, pair.p2, p_in, p_out,
-                MAX_STEP_ANGLE, dt, *pair.model.tables)
-            if not ok:
-                self._failures += 1
-                self.status = f'Newton did not converge in {self._failures} steps'
-            end_local = phi_end - self._phi_of(k)
-            if end_local > pair.model.span[1]:
-                del self._pairs[k]
-        self._phi = phi_end
-
-    def _sample(self) -> tuple[float, float, float, float, float, float]:
-        """(angle, p1, p2, V1, V2, V) of the newest pair that has each cell."""
-        p1 = p2 = v1 = v2 = v = math.nan
-        for k in sorted(self._pairs, reverse=True):
-            pair = self._pairs[k]
-            local = self._phi - self._phi_of(k)
-            a1, a2, both = pair.model.volumes(local)
-            if math.isnan(p1) and not math.isnan(a1) and not math.isnan(pair.p1):
-                p1, v1 = pair.p1, float(a1)
-            if math.isnan(p2) and not math.isnan(a2) and not math.isnan(pair.p2):
-                p2, v2 = pair.p2, float(a2)
-            if math.isnan(v) and not math.isnan(both):
-                v = float(both)
-        return self._phi, p1, p2, v1, v2, v
+        omega = speed if speed != 0.0 else self._model.params.speed
+        while not _warm_start(self.angle, omega, p_in, p_out, self._period, self._ints,
+                              self._state, self._counters, self._consts, self._tables,
+                              self._lengths, RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE):
+            self._ints[:] = 0
+            self._counters[N_FULL] = 0
+            self._fit_slots(extra=self._ints.shape[0])
