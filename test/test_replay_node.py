@@ -226,3 +226,19 @@ def test_missing_file_is_a_clear_error(launch_node):
     assert replay.proc.wait(30) == 2
     assert 'replay_node: error: parameter file: /no/such/run.mcap: no such file' in \
         replay.output()
+
+
+def test_loop_plays_again_until_sigint(tmp_path, rclpy_context, launch_node, float64_types):
+    array, _ = float64_types
+    path = synthetic_file(tmp_path / 'short.mcap', seconds=0.3)
+    once = [d for d, _ in recorded([path])['/pressure']]
+    sink = Sink(rclpy_context, {'/pressure': array})
+    try:
+        replay = launch_node(REPLAY, '--ros-args', '-p', f'file:={path}', '-p', 'loop:=true',
+                             '-p', 'delay:=0.5', '-p', 'rate:=3.0')
+        assert sink.spin_until(lambda: len(sink.got['/pressure']) >= 3 * len(once), 20)
+        assert replay.stop(signal.SIGINT) == 0, replay.output()
+    finally:
+        sink.close()
+    got = [d for d, _ in sink.got['/pressure']]
+    assert got[:3 * len(once)] == once * 3
