@@ -144,21 +144,33 @@ class RecorderNode(Node):
     # -- discovery ----------------------------------------------------------------------------
 
     def _discover(self) -> None:
+        if self.failed is not None:
+            return
         for topic in self._topics:
             if topic in self._subs or topic in self._unusable:
                 continue
             infos = self.get_publishers_info_by_topic(topic)
-            if infos:
+            if not infos:
+                continue
+            try:
                 self._subscribe(topic, infos)
+            except (McapWriteError, OSError) as exc:
+                self._fail(exc)
+                return
 
     def _subscribe(self, topic: str, infos: list[Any]) -> None:
         types = sorted({info.topic_type for info in infos})
-        type_name = normalize_type_name(types[0])
+        try:
+            type_name = normalize_type_name(types[0])
+        except ValueError as exc:
+            self._unusable[topic] = str(exc)
+            self.get_logger().error(f'cannot record {topic}: {exc}')
+            return
         if len(types) > 1:
             self.get_logger().warning(
                 f'{topic}: publishers of several types ({", ".join(types)}); recording '
                 f'{type_name} only')
-        infos = [i for i in infos if normalize_type_name(i.topic_type) == type_name]
+        infos = [i for i in infos if i.topic_type == types[0]]
         try:
             package, namespace, name = type_name.split('/')
             msg_type = getattr(import_module(f'{package}.{namespace}'), name)
