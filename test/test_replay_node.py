@@ -106,7 +106,8 @@ def test_pump_recorder_replay_round_trip(tmp_path, rclpy_context, launch_node, f
     from diagnostic_msgs.msg import DiagnosticArray
     array, _ = float64_types
     output = tmp_path / 'pump.mcap'
-    pump = launch_node('igp_sim.nodes.pump_node', ready='ready:')
+    pump = launch_node('igp_sim.nodes.pump_node', ready=None)
+    pump.wait_for('ready:', timeout=120)  # a cold numba cache compiles first
     recorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={output}', '-p',
                            "topics:=['pressure', 'volume', '/diagnostics']")
     recorder.wait_for('recording /pressure')
