@@ -10,11 +10,13 @@ the stage points come from the stage equations themselves (no extra evaluation),
 embedded third-order error estimate of Hosea and Shampine (1996), filtered through
 (I - d h J)^-1 for the stiff components.
 
-``advance_pair`` moves one pair across one sample interval: it splits the interval at the
+``advance_pair`` steps one pair until its state reaches (or passes) the next sample time:
+steps are chosen by the error estimate alone, not by the sample grid, and end exactly on the
 cells' births and deaths (the topology switches there; stage angles are kept strictly inside
-the current topology interval), and covers each piece with steps chosen by the error estimate
-and landed exactly on the piece's end. The step suggestion is part of the pair's state, so the
-result depends only on the inputs, never on how the caller groups samples.
+the current topology interval). A sample inside the last step is read from its cubic Hermite
+interpolant (``sample_pair``); the step may reach past the sample, and is cut back to it
+(``truncate_pair``) only if the inputs change there. The step suggestion is part of the pair's
+state, so at constant inputs the result does not depend on how the caller groups samples.
 """
 
 from __future__ import annotations
@@ -37,25 +39,46 @@ E1 = 1.0 / 3.0
 E2 = -2.0 * D / 3.0
 
 # --- layout of one pair's state vector ----------------------------------------------------------
-S_P1 = 0  # gauge pressure of V1, Pa (NaN: no cell)
+# The state holds the pair's last step, from relative time S_START to S_END (s, relative to
+# the caller's current sample time, which the caller moves with ``shift_pair``).
+S_P1 = 0  # gauge pressure of V1 at the end of the step, Pa (NaN: no cell)
 S_P2 = 1  # gauge pressure of V2, Pa
-S_STEP = 2  # suggested step, rad of drive angle (0: none yet)
-S_F1 = 3  # dp1/dt at the state, Pa/s (valid while S_FVALID == 1)
-S_F2 = 4
-S_FVALID = 5  # 1.0 if S_F1, S_F2 belong to the current state, topology and inputs
-S_TOPOLOGY = 6  # alive1 + 2 alive2 the state was last advanced with (-1: a cell just born)
-S_SIZE = 7
+S_F1 = 2  # dp1/dt at the end of the step, Pa/s
+S_F2 = 3
+S_Q1 = 4  # p1 at the start of the step, Pa
+S_Q2 = 5
+S_G1 = 6  # dp1/dt at the start of the step, Pa/s
+S_G2 = 7
+S_START = 8  # start of the step, s (relative)
+S_END = 9  # end of the step, s (relative)
+S_STEP = 10  # suggested step, rad of drive angle
+S_KIND = 11  # interpolant of the step: 0 none (a point), 1 linear, 2 cubic Hermite
+S_TOPOLOGY = 12  # alive1 + 2 alive2 of the step (-1: a cell was just born)
+S_FVALID = 13  # 1.0 if S_F1, S_F2 belong to the current inputs
+S_SIZE = 14
+
+KIND_POINT = 0.0
+KIND_LINEAR = 1.0
+KIND_CUBIC = 2.0
+
 
 #: Newton iterations before a stage counts as failed (the step is then retried shorter).
 NEWTON_ITERATIONS = 12
+#: Halvings of a Newton correction that increased the residual, per stage.
+NEWTON_HALVINGS = 4
+#: The same for the backward Euler layer step (one per birth or switch; it must not fail).
+LAYER_ITERATIONS = 60
+LAYER_HALVINGS = 40
 #: Newton stops when each correction is below NEWTON_FRACTION of the error tolerance.
 NEWTON_FRACTION = 0.3
 #: Stage angles stay this far inside the topology interval, rad (see ``_inside``).
 EVENT_GUARD = 1e-12
 #: The backward Euler step across the fast layer after a birth or a topology switch, rad.
-LAYER_STEP_ANGLE = 1e-4
+LAYER_STEP_ANGLE = 3e-3
 #: First TR-BDF2 step after the layer step, rad of drive angle (the controller grows it).
-FIRST_STEP_ANGLE = 2e-4
+FIRST_STEP_ANGLE = 1e-3
+#: Smallest step suggestion, rad.
+MIN_STEP_ANGLE = 1e-9
 #: Shortest step the controller may take, s; below it a step is accepted as it is.
 MIN_STEP_TIME = 1e-10
 _GROW = 4.0
@@ -84,19 +107,33 @@ def _inside(phi: float, lo: float, hi: float) -> float:
 def _solve_stage(c: np.ndarray, geo: tuple[float, float, float, float, float, float, float,
                                            float, float],
                  a: float, r1: float, r2: float, y1: float, y2: float, alive1: bool,
-                 alive2: bool, p_in: float, p_out: float, tol1: float, tol2: float
+                 alive2: bool, p_in: float, p_out: float, tol1: float, tol2: float,
+                 iterations: int, halvings: int
                  ) -> tuple[float, float, float, float, float, float, bool]:
-    """Solve y = r + a f(y) by Newton from the guess y; tolerances tol1, tol2 in Pa.
+    """Solve y = r + a f(y) by damped Newton from the guess y; tolerances tol1, tol2 in Pa.
 
-    Returns (y1, y2, j11, j12, j21, j22, converged) with the Jacobian (1/s) of the last
-    iteration.
+    A correction that increases the residual is halved (up to ``halvings`` times per solve):
+    the orifice law q ~ sqrt(dp) makes plain Newton overshoot the port pressure when a cell
+    starts far from it. Returns (y1, y2, j11, j12, j21, j22, converged) after at most
+    ``iterations`` iterations, with the Jacobian (1/s) of the last one.
     """
     j11 = j12 = j21 = j22 = 0.0
-    for _ in range(NEWTON_ITERATIONS):
+    d1 = d2 = 0.0
+    last = math.inf
+    for _ in range(iterations):
         f1, f2, j11, j12, j21, j22 = K.geometry_rates(c, geo, y1, y2, p_in, p_out, alive1,
                                                       alive2)
         g1 = y1 - r1 - a * f1
         g2 = y2 - r2 - a * f2
+        residual = abs(g1) * tol2 + abs(g2) * tol1  # |g1|/tol1 + |g2|/tol2, times tol1 tol2
+        if residual > last and halvings > 0:
+            d1 *= 0.5  # back to the middle of the last correction
+            d2 *= 0.5
+            y1 += d1
+            y2 += d2
+            halvings -= 1
+            continue
+        last = residual
         m11 = 1.0 - a * j11
         m12 = -a * j12
         m21 = -a * j21
@@ -135,7 +172,8 @@ def trbdf2_step(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2
                           g_out1, g_in1, g_out2, g_in2)
     q1, q2, _, _, _, _, ok = _solve_stage(c, geo, a, y1 + a * f1, y2 + a * f2,
                                           y1 + GAMMA * h * f1, y2 + GAMMA * h * f2, alive1,
-                                          alive2, p_in, p_out, n1, n2)
+                                          alive2, p_in, p_out, n1, n2, NEWTON_ITERATIONS,
+                                          NEWTON_HALVINGS)
     if not ok:
         return y1, y2, f1, f2, math.inf, False
     fg1 = (q1 - y1) / a - f1
@@ -147,7 +185,7 @@ def trbdf2_step(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2
                           g_out1, g_in1, g_out2, g_in2)
     z1, z2, j11, j12, j21, j22, ok = _solve_stage(
         c, geo, a, r1, r2, q1 + (1.0 - GAMMA) * h * fg1, q2 + (1.0 - GAMMA) * h * fg2,
-        alive1, alive2, p_in, p_out, n1, n2)
+        alive1, alive2, p_in, p_out, n1, n2, NEWTON_ITERATIONS, NEWTON_HALVINGS)
     if not ok:
         return y1, y2, f1, f2, math.inf, False
     e1 = (z1 - r1) / a  # rates at the new state, from the stage equation
@@ -204,23 +242,42 @@ def euler_step(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2:
                           g_out1, g_in1, g_out2, g_in2)
     z1, z2, _, _, _, _, ok = _solve_stage(c, geo, h, y1, y2, y1, y2, alive1, alive2, p_in,
                                           p_out, NEWTON_FRACTION * tol1,
-                                          NEWTON_FRACTION * tol2)
+                                          NEWTON_FRACTION * tol2, LAYER_ITERATIONS,
+                                          LAYER_HALVINGS)
     return z1, z2, (z1 - y1) / h, (z2 - y2) / h, ok
+
+
+@jit(inline=True)
+def _accept(st: np.ndarray, h: float, z1: float, z2: float, e1: float, e2: float,
+            kind: float) -> None:
+    """Make the step of h s that ended in (z, e) the pair's last step."""
+    st[S_Q1] = st[S_P1]
+    st[S_Q2] = st[S_P2]
+    st[S_G1] = st[S_F1]
+    st[S_G2] = st[S_F2]
+    st[S_START] = st[S_END]
+    st[S_END] += h
+    st[S_P1] = z1 if not math.isnan(st[S_P1]) else math.nan
+    st[S_P2] = z2 if not math.isnan(st[S_P2]) else math.nan
+    st[S_F1] = e1
+    st[S_F2] = e2
+    st[S_KIND] = kind
 
 
 @jit
 def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
-                 g_in2: np.ndarray, st: np.ndarray, phi: float, duration: float,
-                 omega: float, p_in: float, p_out: float, rtol: float, p_ref: float,
-                 max_step_angle: float) -> tuple[int, int]:
-    """Advance one tooth pair (state ``st``, layout S_*) for ``duration`` s at ``omega``
-    (rad/s) from its local drive angle phi (rad), with port pressures p_in, p_out (Pa).
+                 g_in2: np.ndarray, st: np.ndarray, local: float, omega: float, p_in: float,
+                 p_out: float, rtol: float, p_ref: float, max_step_angle: float
+                 ) -> tuple[int, int]:
+    """Step one tooth pair (state ``st``, layout S_*) until its last step ends at or after the
+    current sample (relative time 0), where its local drive angle is ``local`` (rad); speed
+    omega (rad/s), port pressures p_in, p_out (Pa).
 
     A cell that comes into existence is born at the outlet pressure turning forward (at the
     inlet pressure turning backward); a cell outside its life is NaN. Local error per step
-    <= rtol (|p| + p_ref) (Pa); steps <= max_step_angle (rad). Returns (births, failures):
-    bit 0/1 of births set if V1/V2 was born, and the number of steps accepted without
-    Newton convergence.
+    <= rtol (|p| + p_ref) (Pa); steps <= max_step_angle (rad); at omega = 0 steps end on the
+    sample. Returns (births, failures): bit 0/1 of births set if V1/V2 was born, and the
+    number of steps accepted without Newton convergence.
     """
     b1 = c[K.C_BIRTH1]
     d1 = c[K.C_DEATH1]
@@ -228,18 +285,23 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
     d2 = c[K.C_DEATH2]
     born = p_out if omega >= 0.0 else p_in
     speed = abs(omega)
+    inv_speed = 1.0 / speed if speed > 0.0 else 0.0
+    max_step = max_step_angle * inv_speed
     births = 0
     failures = 0
-    remaining = duration
-    while remaining > 0.0:
-        # the piece up to the next event in the direction of travel
-        piece = remaining
+    h_try = math.inf
+    while st[S_END] < 0.0:
+        t = st[S_END]
+        phi = local + omega * t
+        # time to the next event in the direction of travel; the topology up to there
+        to_event = -t if omega == 0.0 else math.inf
         if omega != 0.0:
+            inv = 1.0 / omega
             for e in (b1, d1, b2, d2):
-                te = (e - phi) / omega
-                if te > 1e-15 and te < piece:
-                    piece = te
-        mid = phi + 0.5 * piece * omega
+                te = (e - phi) * inv
+                if te > 1e-15 and te < to_event:
+                    to_event = te
+        mid = phi + 0.5 * omega * min(to_event, 1.0)
         alive1 = b1 <= mid <= d1
         alive2 = b2 <= mid <= d2
         lo = -math.inf
@@ -250,93 +312,163 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
             if e > mid and e < hi:
                 hi = e
         topology = (1.0 if alive1 else 0.0) + (2.0 if alive2 else 0.0)
-        if alive1:
-            if math.isnan(st[S_P1]):
-                st[S_P1] = born
-                births |= 1
-                st[S_TOPOLOGY] = -1.0
-        else:
+        if not alive1:
             st[S_P1] = math.nan
-        if alive2:
-            if math.isnan(st[S_P2]):
-                st[S_P2] = born
-                births |= 2
-                st[S_TOPOLOGY] = -1.0
-        else:
+        elif math.isnan(st[S_P1]):
+            st[S_P1] = born
+            births |= 1
+            st[S_TOPOLOGY] = -1.0
+        if not alive2:
             st[S_P2] = math.nan
-        if alive1 or alive2:
-            y1 = st[S_P1] if alive1 else 0.0
-            y2 = st[S_P2] if alive2 else 0.0
-            left = piece
-            if st[S_TOPOLOGY] != topology:
-                # a birth or a switch of flow paths: a fast layer, crossed by one short
-                # backward Euler step, then short steps for the controller to grow
-                h = min(left, LAYER_STEP_ANGLE / speed) if speed > 0.0 else left
-                while True:
-                    z1, z2, f1, f2, ok = euler_step(
-                        c, phi, h, omega, y1, y2, alive1, alive2, p_in, p_out, lo, hi,
-                        rtol * (abs(y1) + p_ref), rtol * (abs(y2) + p_ref), g_out1, g_in1,
-                        g_out2, g_in2)
-                    if ok or h <= MIN_STEP_TIME:
-                        break
-                    h *= _SHRINK
-                if not ok:
-                    failures += 1
-                y1 = _floor(c, z1)
-                y2 = _floor(c, z2)
-                phi += h * omega
-                left -= h
-                st[S_STEP] = min(FIRST_STEP_ANGLE, max_step_angle)
-            elif st[S_FVALID] != 1.0:
-                f1, f2, _, _, _, _ = K.pressure_rates(c, _inside(phi, lo, hi), y1, y2, omega,
-                                                      p_in, p_out, alive1, alive2, g_out1,
-                                                      g_in1, g_out2, g_in2)
-            else:
-                f1 = st[S_F1]
-                f2 = st[S_F2]
-            h_try = math.inf
-            while left > 0.0:
-                # step suggestion in time; spread evenly so the last step lands on the end
-                suggest = st[S_STEP] / speed if speed > 0.0 and st[S_STEP] > 0.0 else left
-                h = min(suggest, h_try, max_step_angle / speed if speed > 0.0 else left)
-                h = left / math.ceil(left / h) if h < left else left
-                tol1 = rtol * (abs(y1) + p_ref)
-                tol2 = rtol * (abs(y2) + p_ref)
-                z1, z2, e1, e2, err, ok = trbdf2_step(c, phi, h, omega, y1, y2, f1, f2, alive1,
-                                                      alive2, p_in, p_out, lo, hi, tol1, tol2,
-                                                      g_out1, g_in1, g_out2, g_in2)
-                if (not ok or err > 1.0) and h > MIN_STEP_TIME:
-                    fac = _SHRINK if not ok else max(_SHRINK, _SAFETY / _root(err))
-                    h_try = h * fac
-                    if speed > 0.0:
-                        st[S_STEP] = h_try * speed
-                    continue
-                if not ok:
-                    failures += 1
-                fac = _GROW if err <= 0.0 else min(_GROW, max(_SHRINK, _SAFETY / _root(err)))
-                if speed > 0.0:
-                    # a step shortened to land on the end says nothing against the suggestion
-                    grown = h * fac * speed
-                    if fac >= 1.0 and h < suggest:
-                        grown = max(grown, st[S_STEP])
-                    st[S_STEP] = min(grown, max_step_angle)
-                h_try = math.inf
-                y1 = _floor(c, z1)
-                y2 = _floor(c, z2)
-                f1 = e1
-                f2 = e2
-                phi += h * omega
-                left -= h
-            if alive1:
-                st[S_P1] = y1
-            if alive2:
-                st[S_P2] = y2
+        elif math.isnan(st[S_P2]):
+            st[S_P2] = born
+            births |= 2
+            st[S_TOPOLOGY] = -1.0
+        if not (alive1 or alive2):  # nothing to integrate up to the next event
+            st[S_Q1] = st[S_Q2] = math.nan
+            st[S_START] = t
+            st[S_END] = t + to_event if to_event < math.inf else 0.0
+            st[S_KIND] = KIND_POINT
+            st[S_TOPOLOGY] = 0.0
+            continue
+        y1 = st[S_P1] if alive1 else 0.0
+        y2 = st[S_P2] if alive2 else 0.0
+        tol1 = rtol * (abs(y1) + p_ref)
+        tol2 = rtol * (abs(y2) + p_ref)
+        if st[S_TOPOLOGY] != topology:
+            # a birth or a switch of flow paths: a fast layer, crossed by one backward Euler
+            # step, then TR-BDF2 steps for the controller to grow
+            # (ending on the sample if that comes first: no interpolation across the layer)
+            h = min(to_event, LAYER_STEP_ANGLE * inv_speed) if speed > 0.0 else to_event
+            if 0.0 < -t < h:
+                h = -t
+            while True:
+                z1, z2, e1, e2, ok = euler_step(c, phi, h, omega, y1, y2, alive1, alive2,
+                                                p_in, p_out, lo, hi, tol1, tol2, g_out1,
+                                                g_in1, g_out2, g_in2)
+                if ok or h <= MIN_STEP_TIME:
+                    break
+                h *= _SHRINK
+            if not ok:
+                failures += 1
+            _accept(st, h, _floor(c, z1), _floor(c, z2), e1, e2, KIND_LINEAR)
+            st[S_STEP] = min(FIRST_STEP_ANGLE, max_step_angle)
+            st[S_TOPOLOGY] = topology
+            st[S_FVALID] = 1.0
+            continue
+        if st[S_FVALID] == 1.0:
+            f1 = st[S_F1]
+            f2 = st[S_F2]
+        else:
+            f1, f2, _, _, _, _ = K.pressure_rates(c, _inside(phi, lo, hi), y1, y2, omega, p_in,
+                                                  p_out, alive1, alive2, g_out1, g_in1,
+                                                  g_out2, g_in2)
             st[S_F1] = f1
             st[S_F2] = f2
             st[S_FVALID] = 1.0
-            st[S_TOPOLOGY] = topology
+        # the step: the suggestion, spread evenly over the rest of the way to an event
+        suggest = max(st[S_STEP], MIN_STEP_ANGLE) * inv_speed if speed > 0.0 else to_event
+        h = min(suggest, h_try, max_step) if speed > 0.0 else min(to_event, h_try)
+        if h < to_event:
+            if to_event < 4.0 * h:
+                h = to_event / math.ceil(to_event / h)
         else:
-            phi += piece * omega
-            st[S_TOPOLOGY] = 0.0
-        remaining -= piece
+            h = to_event
+        z1, z2, e1, e2, err, ok = trbdf2_step(c, phi, h, omega, y1, y2, f1, f2, alive1, alive2,
+                                              p_in, p_out, lo, hi, tol1, tol2, g_out1, g_in1,
+                                              g_out2, g_in2)
+        if (not ok or err > 1.0) and h > MIN_STEP_TIME:
+            h_try = h * (_SHRINK if not ok else max(_SHRINK, _SAFETY / _root(err)))
+            st[S_STEP] = h_try * speed
+            continue
+        if not ok:
+            failures += 1
+        fac = _GROW if err <= 0.0 else min(_GROW, max(_SHRINK, _SAFETY / _root(err)))
+        if h_try < math.inf:  # just rejected: no growth (fewer rejections in a row)
+            fac = min(fac, 1.0)
+        if speed > 0.0:
+            # a step shortened to land on an event says nothing against the suggestion
+            grown = h * fac * speed
+            if fac >= 1.0 and h < suggest:
+                grown = max(grown, st[S_STEP])
+            st[S_STEP] = min(grown, max_step_angle)
+        h_try = math.inf
+        _accept(st, h, _floor(c, z1), _floor(c, z2), e1, e2, KIND_CUBIC)
     return births, failures
+
+
+@jit(inline=True)
+def shift_pair(st: np.ndarray, dt: float) -> None:
+    """Move the caller's current sample dt s on: the relative times of the state drop."""
+    st[S_START] -= dt
+    st[S_END] -= dt
+
+
+@jit(inline=True)
+def sample_pair(st: np.ndarray) -> tuple[float, float]:
+    """(p1, p2) at the current sample (relative time 0, inside the last step), Pa."""
+    a = st[S_START]
+    b = st[S_END]
+    if st[S_KIND] == KIND_POINT or b - a <= 0.0 or b <= 0.0:
+        return st[S_P1], st[S_P2]
+    h = b - a
+    s = -a / h
+    if st[S_KIND] == KIND_LINEAR:
+        return (st[S_Q1] + s * (st[S_P1] - st[S_Q1]), st[S_Q2] + s * (st[S_P2] - st[S_Q2]))
+    # cubic Hermite on (y0, f0) at a and (y1, f1) at b
+    s2 = s * s
+    s3 = s2 * s
+    h00 = 2.0 * s3 - 3.0 * s2 + 1.0
+    h10 = (s3 - 2.0 * s2 + s) * h
+    h01 = 3.0 * s2 - 2.0 * s3
+    h11 = (s3 - s2) * h
+    return (h00 * st[S_Q1] + h10 * st[S_G1] + h01 * st[S_P1] + h11 * st[S_F1],
+            h00 * st[S_Q2] + h10 * st[S_G2] + h01 * st[S_P2] + h11 * st[S_F2])
+
+
+@jit
+def truncate_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
+                  g_in2: np.ndarray, st: np.ndarray, local: float, omega: float,
+                  p_in: float, p_out: float, rtol: float, p_ref: float) -> int:
+    """Cut the last step back to the current sample (relative time 0, local drive angle
+    ``local``): redo it from its start with the same inputs (omega, p_in, p_out: the old
+    ones) and the new, shorter length. Used when the inputs change at this sample. Returns 1
+    if Newton did not converge, else 0.
+    """
+    st[S_FVALID] = 0.0
+    a = st[S_START]
+    if st[S_END] <= 0.0 or st[S_KIND] == KIND_POINT or a >= 0.0:
+        return 0
+    h = -a
+    phi = local + omega * a
+    b1 = c[K.C_BIRTH1]
+    d1 = c[K.C_DEATH1]
+    b2 = c[K.C_BIRTH2]
+    d2 = c[K.C_DEATH2]
+    alive1 = not math.isnan(st[S_Q1])
+    alive2 = not math.isnan(st[S_Q2])
+    mid = phi + 0.5 * omega * h
+    lo = -math.inf
+    hi = math.inf
+    for e in (b1, d1, b2, d2):
+        if e <= mid and e > lo:
+            lo = e
+        if e > mid and e < hi:
+            hi = e
+    y1 = st[S_Q1] if alive1 else 0.0
+    y2 = st[S_Q2] if alive2 else 0.0
+    tol1 = rtol * (abs(y1) + p_ref)
+    tol2 = rtol * (abs(y2) + p_ref)
+    if st[S_KIND] == KIND_LINEAR:
+        z1, z2, e1, e2, ok = euler_step(c, phi, h, omega, y1, y2, alive1, alive2, p_in, p_out,
+                                        lo, hi, tol1, tol2, g_out1, g_in1, g_out2, g_in2)
+    else:
+        z1, z2, e1, e2, _, ok = trbdf2_step(c, phi, h, omega, y1, y2, st[S_G1], st[S_G2],
+                                            alive1, alive2, p_in, p_out, lo, hi, tol1, tol2,
+                                            g_out1, g_in1, g_out2, g_in2)
+    st[S_P1] = _floor(c, z1) if alive1 else math.nan
+    st[S_P2] = _floor(c, z2) if alive2 else math.nan
+    st[S_F1] = e1
+    st[S_F2] = e2
+    st[S_END] = 0.0
+    return 0 if ok else 1

@@ -91,15 +91,18 @@ class StreamChunk:
 
 
 # --- compiled orchestration ----------------------------------------------------------------------
-@jit
+@jit(inline=True)
 def _span(c: np.ndarray) -> tuple[float, float]:
     """First birth and last death of a model's cells, rad."""
     return (min(c[K.C_BIRTH1], c[K.C_BIRTH2]), max(c[K.C_DEATH1], c[K.C_DEATH2]))
 
 
 @jit
-def _admit(k: int, ints: np.ndarray, state: np.ndarray, counters: np.ndarray) -> int:
-    """Put pair k (model ``counters[N_MODEL]``, no cells yet) in a free slot; -1 if none."""
+def _admit(k: int, entry: float, ints: np.ndarray, state: np.ndarray,
+           counters: np.ndarray) -> int:
+    """Put pair k (model ``counters[N_MODEL]``, no cells yet) in a free slot, its state at
+    relative time ``entry`` (s, <= 0: when it entered its span); -1 if no slot is free.
+    """
     for s in range(ints.shape[0]):
         if ints[s, I_ACTIVE] == 0:
             ints[s, I_ACTIVE] = 1
@@ -109,26 +112,27 @@ def _admit(k: int, ints: np.ndarray, state: np.ndarray, counters: np.ndarray) ->
             ints[s, I_STAMP1] = -1
             ints[s, I_STAMP2] = -1
             counters[N_STAMP] += 1
-            state[s, :] = 0.0
-            state[s, S.S_P1] = math.nan
-            state[s, S.S_P2] = math.nan
+            st = state[s]
+            st[:] = 0.0
+            st[S.S_P1] = st[S.S_P2] = st[S.S_Q1] = st[S.S_Q2] = math.nan
+            st[S.S_START] = st[S.S_END] = entry
             return s
     counters[N_FULL] = 1
     return -1
 
 
 @jit
-def _advance_slot(s: int, phi: float, dt: float, omega: float, p_in: float, p_out: float,
-                  period: float, ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
+def _advance_slot(s: int, phi: float, omega: float, p_in: float, p_out: float, period: float,
+                  ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
                   consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray, rtol: float,
                   p_ref: float, max_step_angle: float) -> None:
-    """Advance the pair in slot s for dt s from the drive angle phi; stamp its births."""
+    """Step the pair in slot s up to the current sample (drive angle phi); stamp its births."""
     m = ints[s, I_MODEL]
     n1 = lengths[m, 0]
     n2 = lengths[m, 1]
     births, failures = S.advance_pair(
         consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
-        tables[m, 3, :n2], state[s], phi - ints[s, I_PAIR] * period, dt, omega, p_in, p_out,
+        tables[m, 3, :n2], state[s], phi - ints[s, I_PAIR] * period, omega, p_in, p_out,
         rtol, p_ref, max_step_angle)
     if births & 1:
         ints[s, I_STAMP1] = counters[N_STAMP]
@@ -139,12 +143,13 @@ def _advance_slot(s: int, phi: float, dt: float, omega: float, p_in: float, p_ou
     counters[N_FAILURES] += failures
 
 
-@jit
+@jit(inline=True)
 def _sample(phi: float, period: float, ints: np.ndarray, state: np.ndarray,
             consts: np.ndarray, out: np.ndarray, j: int) -> None:
-    """Write p1, p2, V1, V2, V of sample j (rows 2..6 of out) from the active pairs: each
-    channel from the most recently born existing cell of its kind, V from the most recently
-    admitted pair where both cells exist.
+    """Write p1, p2, V1, V2, V of sample j (rows 2..6 of out) from the active pairs.
+
+    Each channel comes from the most recently born existing cell of its kind, V from the most
+    recently admitted pair where both cells exist.
     """
     best1 = -1
     best2 = -1
@@ -158,17 +163,18 @@ def _sample(phi: float, period: float, ints: np.ndarray, state: np.ndarray,
         width = c[K.C_FACE_WIDTH]
         a1 = math.nan
         a2 = math.nan
+        q1, q2 = S.sample_pair(state[s])
         if c[K.C_BIRTH1] <= local <= c[K.C_DEATH1]:
             a1 = (c[K.C_A1] + local * (c[K.C_A1 + 1] + local * c[K.C_A1 + 2])) * width
-            if ints[s, I_STAMP1] > best1 and not math.isnan(state[s, S.S_P1]):
+            if ints[s, I_STAMP1] > best1 and not math.isnan(q1):
                 best1 = ints[s, I_STAMP1]
-                p1 = state[s, S.S_P1]
+                p1 = q1
                 v1 = a1
         if c[K.C_BIRTH2] <= local <= c[K.C_DEATH2]:
             a2 = (c[K.C_A2] + local * (c[K.C_A2 + 1] + local * c[K.C_A2 + 2])) * width
-            if ints[s, I_STAMP2] > best2 and not math.isnan(state[s, S.S_P2]):
+            if ints[s, I_STAMP2] > best2 and not math.isnan(q2):
                 best2 = ints[s, I_STAMP2]
-                p2 = state[s, S.S_P2]
+                p2 = q2
                 v2 = a2
         if not (math.isnan(a1) or math.isnan(a2)) and ints[s, I_ORDER] > best:
             best = ints[s, I_ORDER]
@@ -181,43 +187,64 @@ def _sample(phi: float, period: float, ints: np.ndarray, state: np.ndarray,
 
 
 @jit
-def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: float,
-                   p_in: float, p_out: float, inputs_changed: bool, period: float,
-                   angle: np.ndarray, ints: np.ndarray, state: np.ndarray,
-                   counters: np.ndarray, consts: np.ndarray, tables: np.ndarray,
-                   lengths: np.ndarray, rtol: float, p_ref: float, max_step_angle: float,
-                   out: np.ndarray) -> int:
-    """Produce samples first .. first + n - 1 into out (7 x n: t, unwrapped angle, p1, p2,
-    V1, V2, V). angle[0] is the drive angle of the last sample (rad), updated. Returns the
-    number of samples produced (less than n only if a pair found no free slot).
+def _truncate(phi: float, omega: float, p_in: float, p_out: float, period: float,
+              ints: np.ndarray, state: np.ndarray, counters: np.ndarray, consts: np.ndarray,
+              tables: np.ndarray, lengths: np.ndarray, rtol: float, p_ref: float) -> None:
+    """Cut every pair's last step back to the current sample (drive angle phi), with the
+    inputs it was taken with: the inputs change here.
     """
-    if inputs_changed:  # the stored rates belong to the old inputs
-        for s in range(ints.shape[0]):
-            state[s, S.S_FVALID] = 0.0
+    for s in range(ints.shape[0]):
+        if ints[s, I_ACTIVE] == 0:
+            continue
+        m = ints[s, I_MODEL]
+        n1 = lengths[m, 0]
+        n2 = lengths[m, 1]
+        counters[N_FAILURES] += S.truncate_pair(
+            consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
+            tables[m, 3, :n2], state[s], phi - ints[s, I_PAIR] * period, omega, p_in, p_out,
+            rtol, p_ref)
+
+
+@jit
+def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: float,
+                   p_in: float, p_out: float, period: float, angle: np.ndarray,
+                   ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
+                   consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray, rtol: float,
+                   p_ref: float, max_step_angle: float, out: np.ndarray) -> int:
+    """Produce samples first .. first + n - 1 into out (7 x n: t, unwrapped angle, p1, p2,
+    V1, V2, V). angle[0] is the drive angle of the last sample (rad), updated.
+
+    Returns the number of samples produced (less than n only if a pair found no free slot).
+    """
     phi = angle[0]
     for j in range(n):
         k = first + j
         if k > 0:
             phi_end = phi + omega * dt
+            for s in range(ints.shape[0]):
+                if ints[s, I_ACTIVE] == 1:
+                    S.shift_pair(state[s], dt)
             c = consts[counters[N_MODEL]]
             lo, hi = _span(c)
             if omega > 0.0:
                 while counters[N_UP] * period + lo <= phi_end:
-                    if _admit(counters[N_UP], ints, state, counters) < 0:
-                        angle[0] = phi
+                    entry = (lo - (phi_end - counters[N_UP] * period)) / omega
+                    if _admit(counters[N_UP], min(entry, 0.0), ints, state, counters) < 0:
                         return j
                     counters[N_UP] += 1
             elif omega < 0.0:
                 while counters[N_DOWN] * period + hi >= phi_end:
-                    if _admit(counters[N_DOWN], ints, state, counters) < 0:
-                        angle[0] = phi
+                    entry = (hi - (phi_end - counters[N_DOWN] * period)) / omega
+                    if _admit(counters[N_DOWN], min(entry, 0.0), ints, state, counters) < 0:
                         return j
                     counters[N_DOWN] -= 1
             for s in range(ints.shape[0]):
                 if ints[s, I_ACTIVE] == 0:
                     continue
-                _advance_slot(s, phi, dt, omega, p_in, p_out, period, ints, state, counters,
-                              consts, tables, lengths, rtol, p_ref, max_step_angle)
+                if state[s, S.S_END] < 0.0:  # its last step ends before this sample
+                    _advance_slot(s, phi_end, omega, p_in, p_out, period, ints, state,
+                                  counters, consts, tables, lengths, rtol, p_ref,
+                                  max_step_angle)
                 pair = ints[s, I_PAIR]
                 lo_s, hi_s = _span(consts[ints[s, I_MODEL]])
                 local_end = phi_end - pair * period
@@ -228,10 +255,10 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
                     ints[s, I_ACTIVE] = 0
                     counters[N_UP] = min(counters[N_UP], pair)
             phi = phi_end
+            angle[0] = phi
         out[0, j] = start_time + k * dt
         out[1, j] = phi
         _sample(phi, period, ints, state, consts, out, j)
-    angle[0] = phi
     return n
 
 
@@ -243,6 +270,7 @@ def _warm_start(phi: float, omega: float, p_in: float, p_out: float, period: flo
     """Admit the pairs alive at drive angle phi and put their cells on the solution they have
     after entering their span at speed omega (> 0: from the first birth, < 0: from the last
     death; 0: cells at the outlet pressure). Births are stamped in the order they happened.
+
     Returns False if the slots are too few.
     """
     lo, hi = _span(consts[counters[N_MODEL]])
@@ -254,27 +282,26 @@ def _warm_start(phi: float, omega: float, p_in: float, p_out: float, period: flo
     for i in range(count):
         # in the order the pairs entered: ascending k forward, descending backward
         k = k_lo + i if omega >= 0.0 else k_hi - i
-        s = _admit(k, ints, state, counters)
+        local = phi - k * period
+        entry = 0.0
+        if omega != 0.0:
+            entry = min(((lo if omega > 0.0 else hi) - local) / omega, 0.0)
+        s = _admit(k, entry, ints, state, counters)
         if s < 0:
             return False
-        local = phi - k * period
-        c = consts[counters[N_MODEL]]
-        if omega == 0.0:
-            if c[K.C_BIRTH1] <= local <= c[K.C_DEATH1]:
-                state[s, S.S_P1] = p_out
-                ints[s, I_STAMP1] = counters[N_STAMP]
-                counters[N_STAMP] += 1
-            if c[K.C_BIRTH2] <= local <= c[K.C_DEATH2]:
-                state[s, S.S_P2] = p_out
-                ints[s, I_STAMP2] = counters[N_STAMP]
-                counters[N_STAMP] += 1
+        if omega != 0.0:
+            _advance_slot(s, phi, omega, p_in, p_out, period, ints, state, counters, consts,
+                          tables, lengths, rtol, p_ref, max_step_angle)
             continue
-        entry = lo if omega > 0.0 else hi
-        travel = (local - entry) / omega
-        if travel > 0.0:
-            _advance_slot(s, entry + k * period, travel, omega, p_in, p_out, period, ints,
-                          state, counters, consts, tables, lengths, rtol, p_ref,
-                          max_step_angle)
+        c = consts[counters[N_MODEL]]
+        if c[K.C_BIRTH1] <= local <= c[K.C_DEATH1]:
+            state[s, S.S_P1] = p_out
+            ints[s, I_STAMP1] = counters[N_STAMP]
+            counters[N_STAMP] += 1
+        if c[K.C_BIRTH2] <= local <= c[K.C_DEATH2]:
+            state[s, S.S_P2] = p_out
+            ints[s, I_STAMP2] = counters[N_STAMP]
+            counters[N_STAMP] += 1
     return True
 
 
@@ -403,22 +430,26 @@ class PressureStream:
         if not self._warm:
             self._warm_start(omega, p_in, p_out)
         inputs = (omega, p_in, p_out)
-        changed = inputs != self._inputs
-        self._inputs = inputs
+        if inputs != self._inputs and n > 0:
+            # the pairs' last steps may reach past the last sample: cut them back there
+            old_omega, old_p_in, old_p_out = self._inputs
+            _truncate(self.angle, old_omega, old_p_in, old_p_out, self._period, self._ints,
+                      self._state, self._counters, self._consts, self._tables,
+                      self._lengths, RTOL, _p_ref(old_p_in, old_p_out))
+            self._inputs = inputs
         out = np.empty((7, n))
         done = 0
         while True:
             part = out if done == 0 else np.empty((7, n - done))
             count = _advance_chunk(n - done, self.samples_produced, self.start_time,
-                                   1.0 / self.sample_rate, omega, p_in, p_out, changed,
-                                   self._period, self._angle, self._ints, self._state,
-                                   self._counters, self._consts, self._tables, self._lengths,
-                                   RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, part)
+                                   1.0 / self.sample_rate, omega, p_in, p_out, self._period,
+                                   self._angle, self._ints, self._state, self._counters,
+                                   self._consts, self._tables, self._lengths, RTOL,
+                                   _p_ref(p_in, p_out), MAX_STEP_ANGLE, part)
             if done:
                 out[:, done:] = part
             self.samples_produced += count
             done += count
-            changed = False
             if done >= n:
                 break
             # a pair found no free slot: more slots, and go on from there
@@ -434,6 +465,7 @@ class PressureStream:
         """Put the cells that already exist at the start on their solution."""
         self._warm = True
         omega = speed if speed != 0.0 else self._model.params.speed
+        self._inputs = (omega, p_in, p_out)
         while not _warm_start(self.angle, omega, p_in, p_out, self._period, self._ints,
                               self._state, self._counters, self._consts, self._tables,
                               self._lengths, RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE):
