@@ -7,7 +7,8 @@ For each speed (rpm) it starts pump_node at the default rates (20 kHz, 100 messa
 - real-time factor: simulated time received / wall time, and the node's final lag;
 - publish-period jitter: p50/p99/max of the message inter-arrival times at the subscriber;
 - step latency: from publishing the step to receiving the first sample that reflects it, and
-  the sample's own time minus the publish time (both clocks are the wall clock).
+  the sample's own clock time (``stream_start_s`` from diagnostics + its ``t``) minus the
+  publish time (both on the wall clock).
 
     python benchmarks/pump_node.py [--duration 30] [--speeds 1500 3000 6000] [--json]
 
@@ -72,7 +73,8 @@ def measure(context: object, rpm: float, duration: float, extra: list[str]) -> d
         sample = hit[0] + 1  # w[i] is the interval that ends at sample i + 1
         message = np.searchsorted(np.cumsum([len(c) for c in chunks]), sample, side='right')
         latency_delivery = arrivals[message] - step_mono
-        latency_sample = rows[sample, 0] - step_wall
+        # t is s since the stream start: back to the (wall) clock
+        latency_sample = float(diag.get('stream_start_s', 'nan')) + rows[sample, 0] - step_wall
     periods = np.diff(arrivals[arrivals <= wall1]) * 1e3
     in_window = arrivals <= wall1
     n_window = int(sum(len(c) for c, keep in zip(chunks, in_window) if keep))

@@ -19,6 +19,9 @@ def test_bench_runs_a_profile_and_summarises(ros_env):
     assert s['samples'] > 5000 * 1.5 and s['messages'] * 100 == s['samples']
     assert s['missing'] == 0 and s['duplicated_or_back'] == 0
     assert s['sample_rate_hz'] == 5000.0
+    # t is s since the stream start (not epoch seconds); its clock time is in diagnostics
+    assert 0.0 <= s['t_first'] < s['t_last'] < 60.0
+    assert float(s['diagnostics']['stream_start_s']) > 1e9
     assert s['node_exit_code'] == 0
     assert s['p1_max_pa'] > s['p1_min_pa']
     assert 0.5 < s['real_time_factor_seen'] < 1.5

@@ -4,6 +4,7 @@ input, parameters, diagnostics. One node process serves the whole module."""
 from __future__ import annotations
 
 import math
+import re
 import time
 
 import numpy as np
@@ -30,9 +31,14 @@ def node(launch_node):
 
 @pytest.fixture(scope='module')
 def listener(rclpy_context, node):
+    """The test's node; ``listener.stream_start`` is the clock time (s) of the stream's first
+    sample from /diagnostics (``stream_start_s``): sample t lies at clock stream_start + t."""
     lis = Listener(rclpy_context, 'test_listener', topics=('pressure', 'volume'))
     assert lis.spin_until(lambda: min(len(s) for s in lis.streams.values()) >= 3, 20), \
         node.output()
+    assert lis.spin_until(lambda: lis.diagnostics and math.isfinite(
+        float(lis.last_diagnostic()['stream_start_s'])), 5), node.output()
+    lis.stream_start = float(lis.last_diagnostic()['stream_start_s'])
     yield lis
     lis.close()
 
@@ -76,7 +82,7 @@ def fresh(listener, seconds, topic='pressure', skip=0.0):
     """The samples from ``skip`` to ``seconds`` s of node (wall) clock time from now.
 
     Waits for them by sample time, so a node lagging behind the clock is not a failure."""
-    t0 = time.time() + skip
+    t0 = time.time() - listener.stream_start + skip  # as t: s since the stream start
     t1 = t0 + seconds - skip
     stream = listener.streams[topic]
     assert listener.spin_until(lambda: stream and stream[-1][2][-1, 0] >= t1, 15)
@@ -113,13 +119,16 @@ def test_stream_is_continuous_across_many_messages(listener):
     t = p[:, 0]
     index = np.round((t - t[0]) * RATE)
     np.testing.assert_array_equal(index, np.arange(len(t)))  # none lost, duplicated or shifted
-    np.testing.assert_allclose(np.diff(t), 1.0 / RATE, rtol=0, atol=1e-6)  # t ~ 1.8e9 s
+    first = round(t[0] * RATE)  # t is sample k's k / RATE, exactly
+    np.testing.assert_array_equal(t, (first + np.arange(len(t))) / RATE)
+    np.testing.assert_allclose(np.diff(t), 1.0 / RATE, rtol=0, atol=1e-12)
     n = min(len(p), len(v))
     np.testing.assert_array_equal(p[:n, :2], v[:n, :2])  # same t and angle on both topics
     for cell in (0, 1):  # no non-finite pressure for an existing cell
         exists = np.isfinite(v[:n, 2 + cell])
         assert np.isfinite(p[:n, 2 + cell][exists]).all()
-    assert abs(t[-1] - time.time()) < 1.0  # t is the node's (wall) clock
+    # t counts from the stream start, which is on the node's (wall) clock
+    assert abs(listener.stream_start + t[-1] - time.time()) < 1.0
 
 
 def test_speed_step_takes_effect_within_a_publish_period(listener, inputs):
@@ -134,7 +143,7 @@ def test_speed_step_takes_effect_within_a_publish_period(listener, inputs):
     first = changed[0]
     assert np.all(np.abs(w[:first] - 100.0) < 1e-6)
     assert np.all(np.abs(w[first:] - 400.0) < 1e-6)
-    t_change = rows[first, 0]
+    t_change = listener.stream_start + rows[first, 0]  # on the clock
     assert t_change - sent < 0.05, 'the step applied later than the sample after its arrival'
     assert t_change - sent > -0.01
 
@@ -216,7 +225,7 @@ def test_descriptors_come_from_the_table(listener):
     assert "'paper'" in d['tip_convention'].additional_constraints
 
 
-def test_diagnostics(listener):
+def test_diagnostics(listener, node):
     diag = diagnostic_after(listener, time.monotonic())
     for key in ('real_time_factor', 'lag_s', 'samples_produced', 'inputs_rejected',
                 'solver_status', 'cpu_percent', 'solver_speed_x_realtime'):
@@ -225,3 +234,8 @@ def test_diagnostics(listener):
     assert abs(float(diag['real_time_factor']) - 1.0) < 0.2
     assert float(diag['lag_s']) < 0.05
     assert int(diag['samples_produced']) > 0
+    # the stream start's clock time: logged at start, exact to the ns in diagnostics
+    logged = re.findall(r'stream started at clock t=(\d+\.\d{9}) s', node.output())
+    assert logged == [diag['stream_start_s']]
+    assert abs(float(diag['sim_time_s']) - time.time()) < 1.0
+    assert 0 < float(diag['sim_time_s']) - float(diag['stream_start_s']) < 3600

@@ -1,9 +1,11 @@
 """pump_node with use_sim_time driven in lockstep by a test node publishing /clock and inputs:
-two runs are bit-identical, and equal a PressureStream driven offline with the same inputs."""
+two runs are bit-identical, and equal a PressureStream driven offline with the same inputs; t
+counts from the stream start, also after a restart when the clock jumps back."""
 
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -25,6 +27,13 @@ TICKS = 12
 INPUTS = {5: [('speed', 300.0)], 8: [('speed', math.nan), ('outlet_pressure', 5e6)]}
 
 
+def tick(publisher, ns):
+    """Publish /clock = ``ns``."""
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = divmod(ns, 10**9)
+    publisher.publish(msg)
+
+
 def drive(launch_node, context, name):
     """One lockstep run; the pressure and volume samples (M x 4, M x 5)."""
     node = launch_node('igp_sim.nodes.pump_node', '--ros-args', '-p', 'use_sim_time:=true')
@@ -37,18 +46,12 @@ def drive(launch_node, context, name):
         assert lis.spin_until(lambda: clock.get_subscription_count() and all(
             p.get_subscription_count() for p in pubs.values()) and all(
             s.get_publisher_count() for s in lis.subs), 20)
-
-        def tick(ns):
-            msg = Clock()
-            msg.clock.sec, msg.clock.nanosec = divmod(ns, 10**9)
-            clock.publish(msg)
-
         for _ in range(5):  # hold the start time until the node has surely seen it
-            tick(T0_NS)
+            tick(clock, T0_NS)
             lis.spin_for(0.05)
         stream = lis.streams['pressure']
         for i in range(1, TICKS + 1):
-            tick(T0_NS + i * TICK_NS)
+            tick(clock, T0_NS + i * TICK_NS)
             assert lis.spin_until(lambda i=i: len(stream) == i and
                                   len(lis.streams['volume']) == i, 10), node.output()
             for topic, value in INPUTS.get(i, ()):
@@ -58,6 +61,9 @@ def drive(launch_node, context, name):
                 lis.spin_for(0.1)  # received before the next tick
         lis.spin_for(0.1)
         assert len(stream) == TICKS  # nothing published beyond the clock
+        # the clock time of t = 0, logged once
+        starts = re.findall(r'stream started at clock t=(\S+) s', node.output())
+        assert starts == ['100.000000000'], node.output()
         return lis.rows('pressure'), lis.rows('volume')
     finally:
         lis.close()
@@ -71,8 +77,9 @@ def runs(launch_node, rclpy_context):
 
 def offline():
     """The same samples from a PressureStream: an input received at clock time T applies
-    from the first sample after T; the node advances message by message."""
-    stream = PressureStream(ModelParameters(), RATE, start_time=T0_NS * 1e-9)
+    from the first sample after T; the node advances message by message. Its t is the node's:
+    k / RATE, s since the stream start."""
+    stream = PressureStream(ModelParameters(), RATE)
     inputs = {'speed': 157.08, 'inlet_pressure': 0.0, 'outlet_pressure': 1e7}
     events = {}  # sample index -> changes
     for i, changes in INPUTS.items():
@@ -88,6 +95,7 @@ def offline():
                                          inputs['outlet_pressure']))
     p = np.concatenate([c.pressure_rows() for c in chunks])
     v = np.concatenate([c.volume_rows() for c in chunks])
+    p[:, 0] = v[:, 0] = np.arange(len(p)) / RATE
     return p, v
 
 
@@ -99,9 +107,12 @@ def test_two_lockstep_runs_are_bit_identical(runs):
 
 
 def test_samples_lie_on_the_exact_grid(runs):
-    t = runs[0][0][:, 0]
-    np.testing.assert_array_equal(t, T0_NS * 1e-9 + np.arange(len(t)) * (1.0 / RATE))
+    p, v = runs[0]
+    t = p[:, 0]
+    # sample k: t = k / RATE exactly, s since the stream start (clock T0), first t = 0
+    np.testing.assert_array_equal(t, np.arange(len(t)) / RATE)
     np.testing.assert_allclose(np.diff(t), 1.0 / RATE, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(v[:, 0], t)
 
 
 def test_equals_the_offline_stream(runs):
@@ -124,3 +135,50 @@ def test_speed_step_applies_from_the_sample_after_its_arrival(runs):
     step = 5 * N  # arrived at clock T0 + 5 ticks = the time of sample 5 N
     np.testing.assert_allclose(w[:step], 157.08, rtol=1e-9)
     np.testing.assert_allclose(w[step:], 300.0, rtol=1e-9)
+
+
+def test_clock_jump_back_restarts_the_stream_from_t_0(launch_node, rclpy_context):
+    """A clock that jumps back by more than a publish period restarts the stream at the new
+    time: logged, counted, t from 0 again, and stream_start_s is the new start."""
+    node = launch_node('igp_sim.nodes.pump_node', '--ros-args', '-p', 'use_sim_time:=true')
+    lis = Listener(rclpy_context, 'jumper', topics=('pressure',))
+    clock = lis.node.create_publisher(
+        Clock, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    stream = lis.streams['pressure']
+    jump_ns = T0_NS // 2  # 50 s
+    try:
+        assert lis.spin_until(lambda: clock.get_subscription_count() and all(
+            s.get_publisher_count() for s in lis.subs), 20)
+        for _ in range(5):
+            tick(clock, T0_NS)
+            lis.spin_for(0.05)
+        for i in (1, 2):
+            tick(clock, T0_NS + i * TICK_NS)
+            assert lis.spin_until(lambda i=i: len(stream) == i, 10), node.output()
+        for _ in range(5):  # back by 50 s, held until the node has surely seen it
+            tick(clock, jump_ns)
+            lis.spin_for(0.05)
+        for i in (1, 2):
+            tick(clock, jump_ns + i * TICK_NS)
+            assert lis.spin_until(lambda i=i: len(stream) == 2 + i, 10), node.output()
+        lis.spin_for(0.1)
+        assert len(stream) == 4
+        t = np.concatenate([rows[:, 0] for _, _, rows in stream])
+        grid = np.arange(2 * N) / RATE
+        np.testing.assert_array_equal(t, np.concatenate([grid, grid]))
+        out = node.output()
+        assert re.findall(r'stream started at clock t=(\S+) s', out) == [
+            '100.000000000', '50.000000000'], out
+        assert 'the clock jumped back by 50.020000 s: restarting the stream' in out
+        for _ in range(2):  # a status surely sent after the last tick
+            count = len(lis.diagnostics)
+            assert lis.spin_until(lambda count=count: len(lis.diagnostics) > count, 5)
+        diag = lis.last_diagnostic()
+        assert diag['stream_start_s'] == '50.000000000'
+        assert diag['clock_jumps'] == '1'
+        assert diag['sim_time_s'] == '50.020000000'
+        # lag = clock 50.02 s - (start 50 s + t of the last sample, 399 / RATE)
+        assert abs(float(diag['lag_s']) - 1.0 / RATE) < 1e-12
+    finally:
+        lis.close()
+        assert node.stop() == 0

@@ -26,6 +26,7 @@ def test_params_file(launch_node, tmp_path):
     node = launch_node(MODULE, '--ros-args', '--params-file', str(path))
     assert 'ready: 10000 samples/s, 200 samples per message' in node.output()
     assert 'speed 100 rad/s' in node.output()
+    node.wait_for('stream started at clock t=')  # the clock time of t = 0, logged
     assert node.stop(signal.SIGTERM) == 0
 
 

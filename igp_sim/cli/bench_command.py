@@ -3,7 +3,9 @@
 The bench starts pump_node as a child process (unless ``--no-launch``), and a second node in
 this process publishes the speed profile on ``speed`` and records ``pressure`` and
 ``/diagnostics``. After ``--duration`` s it stops the node with SIGINT and prints the samples
-received, their continuity, the peaks of p1/p2 and the real-time factor seen.
+received, their continuity, the peaks of p1/p2 and the real-time factor seen. Sample times
+are pump_node's ``t``: s since the stream's first sample (its clock time is the node's
+``stream_start_s`` diagnostic).
 
 DDS traffic stays on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to LOCALHOST.
 """
@@ -159,7 +161,9 @@ class BenchClient:
 
 def summarise(chunks: list[np.ndarray], arrivals: list[float], sample_rate: float | None
               ) -> dict[str, Any]:
-    """Continuity, peaks and real-time factor of recorded ``t,angle,p1,p2`` rows."""
+    """Continuity, peaks and real-time factor of recorded ``t,angle,p1,p2`` rows (``t`` in s
+    since the stream start; only differences of it are used, and it is reported as is).
+    """
     out: dict[str, Any] = {'messages': len(chunks)}
     if not chunks:
         return {**out, 'samples': 0}
@@ -262,7 +266,8 @@ def format_summary(s: dict[str, Any]) -> str:
         f'  samples received    {s["samples"]} in {s["messages"]} messages at '
         f'{s["sample_rate_hz"]:g} Hz ({s["missing"]} missing, {s["duplicated_or_back"]} '
         'duplicated or out of order)',
-        f'  sim time            {s["t_first"]:.6f} .. {s["t_last"]:.6f} s',
+        f'  sim time            {s["t_first"]:.6f} .. {s["t_last"]:.6f} s since the stream '
+        f'start (clock t={d.get("stream_start_s", "?")} s)',
     ]
     for name in ('p1', 'p2'):
         if f'{name}_max_pa' in s:

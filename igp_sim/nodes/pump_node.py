@@ -8,10 +8,13 @@ A thin ROS 2 adapter over ``igp_sim.core.stream.PressureStream``. Interface (rel
   ``std_msgs/Float64MultiArray``, N samples x K channels row-major, NaN where a cell does not
   exist; and ``/diagnostics`` at 1 Hz.
 
-Timing: sample k lies at ``start + k / sample_rate`` of the node clock (wall time, or ``/clock``
-with ``use_sim_time``); ``start`` is the first clock reading (the first non-zero ``/clock``).
-Every message holds exactly N = round(sample_rate / publish_rate) samples and is published as
-soon as the clock has passed its last sample. An input (message or parameter) received at clock
+Timing: the stream starts at the first reading of the node clock (wall time, or the first
+non-zero ``/clock`` with ``use_sim_time``), logged as "stream started at clock t=... s" and
+reported as ``stream_start_s`` in diagnostics. The ``t`` channel is simulation time since the
+stream's first sample: sample k has ``t = k / sample_rate`` exactly (t = 0 first) and lies at
+clock time ``start + t``; a restart (the clock jumped back) starts again from t = 0. Every
+message holds exactly N = round(sample_rate / publish_rate) samples and is published as soon
+as the clock has passed its last sample. An input (message or parameter) received at clock
 time T applies from the first sample after T. The samples are a function of the clock readings
 at which inputs arrive, never of when the timer fires: with ``use_sim_time`` the output is
 bit-identical for the same sequence of clock ticks and inputs. See docs/pump_node.md.
@@ -117,7 +120,7 @@ class PumpNode(Node):
         self._last_now_ns = 0
         self._partial: list[Any] = []  # chunks of the message being assembled
         self._last_good = [math.nan, math.nan]  # last finite p1, p2 (for the hold)
-        self._last_t = math.nan  # time of the last published sample, s
+        self._last_t = math.nan  # t of the last published sample, s since the stream start
 
         # counters for diagnostics
         self._messages = 0
@@ -177,9 +180,11 @@ class PumpNode(Node):
         while self._events:  # anything queued before the (re)start applies from sample 0
             self._apply_event(self._events.popleft())
         self._start_ns = now_ns
-        self._stream = PressureStream(self._model, self._sample_rate, start_time=now_ns * 1e-9)
+        self._stream = PressureStream(self._model, self._sample_rate)
         self._partial = []
         self._last_now_ns = now_ns
+        self._last_t = math.nan
+        self.get_logger().info(f'stream started at clock t={_clock_text(now_ns)} s')
 
     def _warm_up(self) -> PressureModel:
         """Build the model and run the solver once on a throw-away stream, so that the
@@ -290,7 +295,7 @@ class PumpNode(Node):
             self._clock_jumps += 1
             self.get_logger().warning(
                 f'the clock jumped back by {(self._last_now_ns - now_ns) * 1e-9:.6f} s: '
-                f'restarting the stream at t={now_ns * 1e-9:.6f} s')
+                'restarting the stream (t from 0 again)')
             self._start(now_ns)
         self._last_now_ns = max(self._last_now_ns, now_ns)
         due = self._due(now_ns)
@@ -336,6 +341,9 @@ class PumpNode(Node):
         else:
             p_rows = np.concatenate([c.pressure_rows() for c in chunks])
             v_rows = np.concatenate([c.volume_rows() for c in chunks])
+        # t = k / sample_rate exactly (a correctly rounded division, not an accumulated or
+        # multiplied step), the same on both topics
+        p_rows[:, 0] = v_rows[:, 0] = np.arange(start, end) / self._sample_rate
         self._hold_nonfinite(p_rows, v_rows)
         self._publish(self._pub_pressure, self._layout_p, p_rows)
         self._publish(self._pub_volume, self._layout_v, v_rows)
@@ -388,8 +396,11 @@ class PumpNode(Node):
         cpu_percent = 100.0 * (cpu1 - cpu) / max(wall1 - wall, 1e-9)
         started = self._stream is not None
         if started:
-            last = self._last_t if math.isfinite(self._last_t) else self._start_ns * 1e-9
-            lag = max(0.0, sim_now - last)
+            # clock now - (stream start + t of the last published sample); before the first
+            # message, the stream start (t = 0). Differences in integer ns: no rounding of the
+            # clock's epoch seconds.
+            last = self._last_t if math.isfinite(self._last_t) else 0.0
+            lag = max(0.0, (now_ns - self._start_ns) * 1e-9 - last)
         else:
             lag = 0.0
         solver = self._stream.status if started else 'not started'
@@ -430,8 +441,8 @@ class PumpNode(Node):
             'cpu_percent': cpu_percent,
             'nonfinite_pressures_held': self._replaced,
             'clock_jumps': self._clock_jumps,
-            'sim_time_s': sim_now,
-            'stream_start_s': self._start_ns * 1e-9 if started else math.nan,
+            'sim_time_s': _clock_text(now_ns),
+            'stream_start_s': _clock_text(self._start_ns) if started else math.nan,
             'speed_rad_s': self._inputs['speed'],
             'inlet_pressure_pa': self._inputs['inlet_pressure'],
             'outlet_pressure_pa': self._inputs['outlet_pressure'],
@@ -466,6 +477,12 @@ def parameters_markdown() -> str:
     notes.update({name: 'yes, from the next cell birth' for name in _MODEL_NAMES
                   if name not in READ_ONLY and name not in INPUTS})
     return ros_params.markdown_table(ALL_PARAMETERS, READ_ONLY, notes)
+
+
+def _clock_text(ns: int) -> str:
+    """A clock time in s, exact to the ns (a double would round epoch seconds to 0.24 us)."""
+    sign, ns = ('-', -ns) if ns < 0 else ('', ns)
+    return f'{sign}{ns // 10**9}.{ns % 10**9:09d}'
 
 
 def _text(value: Any) -> str:
