@@ -98,6 +98,41 @@ def cell_area(c: np.ndarray, base: int, phi: float) -> tuple[float, float]:
 
 
 @jit(inline=True)
+def table_pair(table_a: np.ndarray, table_b: np.ndarray, first: float, step: float,
+               phi: float) -> tuple[float, float]:
+    """``table_value`` of two tables on the same grid (the index is found once)."""
+    n = table_a.shape[0]
+    if step <= 0.0 or n < 2:
+        return 0.0, 0.0
+    x = (phi - first) / step
+    if x < 0.0 or x > n - 1:
+        return 0.0, 0.0
+    i = int(x)
+    if i >= n - 1:
+        return table_a[n - 1], table_b[n - 1]
+    f = x - i
+    return (table_a[i] * (1.0 - f) + table_a[i + 1] * f,
+            table_b[i] * (1.0 - f) + table_b[i + 1] * f)
+
+
+@jit(inline=True)
+def path_areas(c: np.ndarray, phi: float, go1: float, gi1: float, go2: float, gi2: float
+               ) -> tuple[float, float, float, float, float]:
+    """``flow_areas`` from the groove areas (m^2) of V1 and V2 at phi (outlet, inlet)."""
+    ah = c[C_BACKLASH_AREA]
+    leak_o = c[C_LEAK_OUTLET]
+    leak_i = c[C_LEAK_INLET]
+    if c[C_VARIANT] == VARIANT_PAPER:
+        return go1 + leak_o, leak_i, ah, leak_o, gi2 + leak_i
+    b2 = c[C_BIRTH2]
+    d1 = c[C_DEATH1]
+    a1o = go1 + leak_o + (ah if phi < b2 else 0.0)
+    a12 = ah if (phi >= b2 and phi <= d1) else 0.0
+    a2i = gi2 + leak_i + (ah if phi > d1 else 0.0)
+    return a1o, gi1 + leak_i, a12, go2 + leak_o, a2i
+
+
+@jit(inline=True)
 def flow_areas(c: np.ndarray, phi: float, g_out1: np.ndarray, g_in1: np.ndarray,
                g_out2: np.ndarray, g_in2: np.ndarray
                ) -> tuple[float, float, float, float, float]:
@@ -107,21 +142,11 @@ def flow_areas(c: np.ndarray, phi: float, g_out1: np.ndarray, g_in1: np.ndarray,
     and V2 coexist they share the gap; after V1 dies V2's gap opens to the inlet. The paper
     variant fixes V1 -> outlet (groove), V2 -> inlet (groove) and V1 - V2 (gap) for all time.
     """
-    ah = c[C_BACKLASH_AREA]
-    leak_o = c[C_LEAK_OUTLET]
-    leak_i = c[C_LEAK_INLET]
     go1 = table_value(g_out1, c[C_GROOVE1], c[C_GROOVE1 + 1], phi)
     gi1 = table_value(g_in1, c[C_GROOVE1], c[C_GROOVE1 + 1], phi)
     go2 = table_value(g_out2, c[C_GROOVE2], c[C_GROOVE2 + 1], phi)
     gi2 = table_value(g_in2, c[C_GROOVE2], c[C_GROOVE2 + 1], phi)
-    if c[C_VARIANT] == VARIANT_PAPER:
-        return go1 + leak_o, leak_i, ah, leak_o, gi2 + leak_i
-    b2 = c[C_BIRTH2]
-    d1 = c[C_DEATH1]
-    a1o = go1 + leak_o + (ah if phi < b2 else 0.0)
-    a12 = ah if (phi >= b2 and phi <= d1) else 0.0
-    a2i = gi2 + leak_i + (ah if phi > d1 else 0.0)
-    return a1o, gi1 + leak_i, a12, go2 + leak_o, a2i
+    return path_areas(c, phi, go1, gi1, go2, gi2)
 
 
 @jit(inline=True)
@@ -136,7 +161,13 @@ def cell_geometry(c: np.ndarray, phi: float, omega: float, alive1: bool, alive2:
     reuse it and only evaluate the orifice flows.
     """
     width = c[C_FACE_WIDTH]
-    a1o, a1i, a12, a2o, a2i = flow_areas(c, phi, g_out1, g_in1, g_out2, g_in2)
+    # the grooves of a cell that is not alive are not needed (its areas are never used)
+    go1 = gi1 = go2 = gi2 = 0.0
+    if alive1:
+        go1, gi1 = table_pair(g_out1, g_in1, c[C_GROOVE1], c[C_GROOVE1 + 1], phi)
+    if alive2:
+        go2, gi2 = table_pair(g_out2, g_in2, c[C_GROOVE2], c[C_GROOVE2 + 1], phi)
+    a1o, a1i, a12, a2o, a2i = path_areas(c, phi, go1, gi1, go2, gi2)
     if not (alive1 and alive2):
         a12 = 0.0
     inv1 = 0.0

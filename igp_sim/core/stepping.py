@@ -69,6 +69,9 @@ NEWTON_HALVINGS = 4
 #: The same for the backward Euler layer step (one per birth or switch; it must not fail).
 LAYER_ITERATIONS = 60
 LAYER_HALVINGS = 40
+#: Safety factor on Newton's quadratic error estimate d^2 / (4 dp) (0: always iterate until
+#: the correction is below tolerance).
+NEWTON_BEND = 1.0
 #: Newton stops when each correction is below NEWTON_FRACTION of the error tolerance.
 NEWTON_FRACTION = 0.3
 #: Stage angles stay this far inside the topology interval, rad (see ``_inside``).
@@ -120,6 +123,8 @@ def _solve_stage(c: np.ndarray, geo: tuple[float, float, float, float, float, fl
     j11 = j12 = j21 = j22 = 0.0
     d1 = d2 = 0.0
     last = math.inf
+    quadratic = NEWTON_BEND > 0.0 and c[K.C_AIR_FRACTION] <= 0.0  # else beta(p) bends too
+    dpt = c[K.C_TRANSITION]
     for _ in range(iterations):
         f1, f2, j11, j12, j21, j22 = K.geometry_rates(c, geo, y1, y2, p_in, p_out, alive1,
                                                       alive2)
@@ -148,7 +153,39 @@ def _solve_stage(c: np.ndarray, geo: tuple[float, float, float, float, float, fl
         y2 -= d2
         if abs(d1) <= tol1 and abs(d2) <= tol2:
             return y1, y2, j11, j12, j21, j22, True
+        if quadratic:
+            # Newton's error after this correction d is about d^2 / (4 dp) for the orifice
+            # law (q'' / q' = -1 / (2 dp)), dp the pressure difference across the most bent
+            # open orifice; accept without another evaluation when that is below tolerance
+            # and no orifice changes sign (its law is not smooth there)
+            step = abs(d1) + abs(d2)
+            bend = _orifice_distance(geo, y1, y2, p_in, p_out, alive1, alive2, dpt)
+            if step < bend and NEWTON_BEND * step * step <= bend * min(tol1, tol2):
+                return y1, y2, j11, j12, j21, j22, True
     return y1, y2, j11, j12, j21, j22, False
+
+
+@jit(inline=True)
+def _orifice_distance(geo: tuple[float, float, float, float, float, float, float, float,
+                                 float],
+                      y1: float, y2: float, p_in: float, p_out: float, alive1: bool,
+                      alive2: bool, dpt: float) -> float:
+    """Smallest |dp| (Pa, at least the transition pressure dpt) over the open orifices."""
+    a1o, a1i, a12, a2o, a2i = geo[0], geo[1], geo[2], geo[3], geo[4]
+    d = math.inf
+    if alive1:
+        if a1o > 0.0:
+            d = min(d, abs(y1 - p_out))
+        if a1i > 0.0:
+            d = min(d, abs(y1 - p_in))
+    if alive2:
+        if a2o > 0.0:
+            d = min(d, abs(y2 - p_out))
+        if a2i > 0.0:
+            d = min(d, abs(y2 - p_in))
+    if a12 > 0.0:
+        d = min(d, abs(y1 - y2))
+    return max(d, dpt)
 
 
 @jit

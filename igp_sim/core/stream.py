@@ -42,6 +42,7 @@ VOLUME_CHANNELS = ('t', 'angle', 'V1', 'V2', 'V')
 RTOL = 2e-3
 #: Largest drive-angle step of the integrator, rad (steps also end on every sample).
 MAX_STEP_ANGLE = 0.05
+TWO_PI = 2.0 * math.pi
 #: Smallest pressure scale of the error tolerance, Pa.
 P_REF_MIN = 1e6
 
@@ -52,7 +53,13 @@ I_MODEL = 2  # its model row
 I_ORDER = 3  # admission order (larger = admitted later)
 I_STAMP1 = 4  # birth order of its V1 (-1: not born)
 I_STAMP2 = 5  # birth order of its V2
-I_SIZE = 6
+I_FROZEN = 6  # 1 while the pair is not integrated (every cell of it has a newer one)
+I_SIZE = 7
+
+#: Column of a slot's float row (after the stepping state) with the local drive angle at
+#: which the pair was frozen, rad.
+F_FROZEN_AT = S.S_SIZE
+F_SIZE = S.S_SIZE + 1
 
 # --- layout of the stream's counters -----------------------------------------------------------
 N_UP = 0  # next pair to admit turning forward
@@ -111,6 +118,7 @@ def _admit(k: int, entry: float, ints: np.ndarray, state: np.ndarray,
             ints[s, I_ORDER] = counters[N_STAMP]
             ints[s, I_STAMP1] = -1
             ints[s, I_STAMP2] = -1
+            ints[s, I_FROZEN] = 0
             counters[N_STAMP] += 1
             st = state[s]
             st[:] = 0.0
@@ -186,6 +194,54 @@ def _sample(phi: float, period: float, ints: np.ndarray, state: np.ndarray,
     out[6, j] = v
 
 
+@jit(inline=True)
+def _superseded(s: int, local: float, omega: float, ints: np.ndarray, state: np.ndarray,
+                c: np.ndarray) -> bool:
+    """Whether no channel can report slot s (local drive angle ``local``, model constants c)
+    until a newer cell dies: each of its cells either has a newer existing cell of its kind
+    in another slot, or is gone for good in the direction omega (not merely unborn).
+    """
+    own1 = not math.isnan(state[s, S.S_P1])
+    own2 = not math.isnan(state[s, S.S_P2])
+    if not (own1 or own2):
+        return False
+    done1 = own1 or (local > c[K.C_DEATH1] if omega > 0.0 else local < c[K.C_BIRTH1])
+    done2 = own2 or (local > c[K.C_DEATH2] if omega > 0.0 else local < c[K.C_BIRTH2])
+    if not (done1 and done2):
+        return False
+    newer1 = not own1
+    newer2 = not own2
+    for o in range(ints.shape[0]):
+        if o == s or ints[o, I_ACTIVE] == 0:
+            continue
+        if own1 and ints[o, I_STAMP1] > ints[s, I_STAMP1] and not math.isnan(state[o, S.S_P1]):
+            newer1 = True
+        if own2 and ints[o, I_STAMP2] > ints[s, I_STAMP2] and not math.isnan(state[o, S.S_P2]):
+            newer2 = True
+    return newer1 and newer2
+
+
+@jit
+def _thaw(s: int, phi: float, p_in: float, p_out: float, period: float, ints: np.ndarray,
+          state: np.ndarray, counters: np.ndarray, consts: np.ndarray, tables: np.ndarray,
+          lengths: np.ndarray, rtol: float, p_ref: float, max_step_angle: float) -> None:
+    """Bring a frozen pair up to the current sample (drive angle phi): from where it was
+    frozen at the mean speed since then (exact if the speed did not change).
+    """
+    st = state[s]
+    local = phi - ints[s, I_PAIR] * period
+    mean = (local - st[F_FROZEN_AT]) / -st[S.S_END] if st[S.S_END] < 0.0 else 0.0
+    _advance_slot(s, phi, mean, p_in, p_out, period, ints, state, counters, consts, tables,
+                  lengths, rtol, p_ref, max_step_angle)
+    m = ints[s, I_MODEL]
+    n1 = lengths[m, 0]
+    n2 = lengths[m, 1]
+    counters[N_FAILURES] += S.truncate_pair(
+        consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
+        tables[m, 3, :n2], st, local, mean, p_in, p_out, rtol, p_ref)
+    ints[s, I_FROZEN] = 0
+
+
 @jit
 def _truncate(phi: float, omega: float, p_in: float, p_out: float, period: float,
               ints: np.ndarray, state: np.ndarray, counters: np.ndarray, consts: np.ndarray,
@@ -211,8 +267,8 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
                    ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
                    consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray, rtol: float,
                    p_ref: float, max_step_angle: float, out: np.ndarray) -> int:
-    """Produce samples first .. first + n - 1 into out (7 x n: t, unwrapped angle, p1, p2,
-    V1, V2, V). angle[0] is the drive angle of the last sample (rad), updated.
+    """Produce samples first .. first + n - 1 into out (7 x n: t, angle in [0, 2 pi), p1,
+    p2, V1, V2, V). angle[0] is the drive angle of the last sample (rad), updated.
 
     Returns the number of samples produced (less than n only if a pair found no free slot).
     """
@@ -241,13 +297,22 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
             for s in range(ints.shape[0]):
                 if ints[s, I_ACTIVE] == 0:
                     continue
-                if state[s, S.S_END] < 0.0:  # its last step ends before this sample
-                    _advance_slot(s, phi_end, omega, p_in, p_out, period, ints, state,
-                                  counters, consts, tables, lengths, rtol, p_ref,
-                                  max_step_angle)
+                local_end = phi_end - ints[s, I_PAIR] * period
+                c_s = consts[ints[s, I_MODEL]]
+                if ints[s, I_FROZEN] == 1:
+                    if omega != 0.0 and not _superseded(s, local_end, omega, ints, state, c_s):
+                        _thaw(s, phi_end, p_in, p_out, period, ints, state, counters, consts,
+                              tables, lengths, rtol, p_ref, max_step_angle)
+                elif state[s, S.S_END] < 0.0:  # its last step ends before this sample
+                    if omega != 0.0 and _superseded(s, local_end, omega, ints, state, c_s):
+                        ints[s, I_FROZEN] = 1
+                        state[s, F_FROZEN_AT] = local_end + omega * state[s, S.S_END]
+                    else:
+                        _advance_slot(s, phi_end, omega, p_in, p_out, period, ints, state,
+                                      counters, consts, tables, lengths, rtol, p_ref,
+                                      max_step_angle)
                 pair = ints[s, I_PAIR]
-                lo_s, hi_s = _span(consts[ints[s, I_MODEL]])
-                local_end = phi_end - pair * period
+                lo_s, hi_s = _span(c_s)
                 if omega > 0.0 and local_end > hi_s:
                     ints[s, I_ACTIVE] = 0
                     counters[N_DOWN] = max(counters[N_DOWN], pair)
@@ -257,7 +322,7 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
             phi = phi_end
             angle[0] = phi
         out[0, j] = start_time + k * dt
-        out[1, j] = phi
+        out[1, j] = phi % TWO_PI  # as np.mod: in [0, 2 pi)
         _sample(phi, period, ints, state, consts, out, j)
     return n
 
@@ -333,7 +398,7 @@ class PressureStream:
         self._tables = np.zeros((0, 4, 0))
         self._lengths = np.zeros((0, 2), dtype=np.int64)
         self._ints = np.zeros((0, I_SIZE), dtype=np.int64)
-        self._state = np.zeros((0, S.S_SIZE))
+        self._state = np.zeros((0, F_SIZE))
         self._counters[N_MODEL] = self._store(model)
         self._fit_slots()
         self._warm = False
@@ -414,16 +479,18 @@ class PressureStream:
         have = self._ints.shape[0]
         if need > have:
             self._ints = np.vstack([self._ints, np.zeros((need - have, I_SIZE), np.int64)])
-            self._state = np.vstack([self._state, np.zeros((need - have, S.S_SIZE))])
+            self._state = np.vstack([self._state, np.zeros((need - have, F_SIZE))])
 
     # --- integration ---------------------------------------------------------------------------
     def advance(self, n: int, speed: float, inlet_pressure: float, outlet_pressure: float
                 ) -> StreamChunk:
         """Produce the next ``n`` samples with ``speed`` (rad/s) and port pressures (Pa gauge)."""
-        for name, value in (('speed', speed), ('inlet_pressure', inlet_pressure),
-                            ('outlet_pressure', outlet_pressure)):
-            if not math.isfinite(value):
-                raise ValueError(f'{name} must be finite, got {value!r}')
+        if not (math.isfinite(speed) and math.isfinite(inlet_pressure) and
+                math.isfinite(outlet_pressure)):
+            for name, value in (('speed', speed), ('inlet_pressure', inlet_pressure),
+                                ('outlet_pressure', outlet_pressure)):
+                if not math.isfinite(value):
+                    raise ValueError(f'{name} must be finite, got {value!r}')
         if n < 0:
             raise ValueError(f'sample count must be >= 0, got {n}')
         omega, p_in, p_out = float(speed), float(inlet_pressure), float(outlet_pressure)
@@ -458,7 +525,6 @@ class PressureStream:
         failures = int(self._counters[N_FAILURES])
         if failures:
             self.status = f'Newton did not converge in {failures} steps'
-        out[1] = np.mod(out[1], 2 * math.pi)
         return StreamChunk(*out)
 
     def _warm_start(self, speed: float, p_in: float, p_out: float) -> None:
