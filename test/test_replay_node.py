@@ -112,6 +112,7 @@ def test_pump_recorder_replay_round_trip(tmp_path, rclpy_context, launch_node, f
                            "topics:=['pressure', 'volume', '/diagnostics']")
     recorder.wait_for('recording /pressure')
     recorder.wait_for('recording /volume')
+    recorder.wait_for('stored ', timeout=30)  # the pump's parameters (a loaded machine is slow)
     time.sleep(1.5)
     assert recorder.stop(signal.SIGINT) == 0, recorder.output()
     pump.stop(signal.SIGINT)
@@ -140,7 +141,7 @@ def test_pump_recorder_replay_round_trip(tmp_path, rclpy_context, launch_node, f
                            for d, _ in sink.got['/pressure']])
     steps = np.diff(rows[:, 0])
     period = np.median(steps)
-    assert period > 0 and np.max(np.abs(steps - period)) < 0.1 * period  # t ~ 1e9 s: ulp 2e-7
+    assert period > 0 and np.max(np.abs(steps - period)) < 1e-12  # t = k / sample_rate
     assert_timing([t for _, t in sink.got['/pressure']], [t for _, t in file['/pressure']])
 
 
