@@ -188,12 +188,12 @@ def _orifice_distance(geo: tuple[float, float, float, float, float, float, float
     return max(d, dpt)
 
 
-@jit
-def trbdf2_step(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2: float,
-                f1: float, f2: float, alive1: bool, alive2: bool, p_in: float, p_out: float,
-                lo: float, hi: float, tol1: float, tol2: float, g_out1: np.ndarray,
-                g_in1: np.ndarray, g_out2: np.ndarray, g_in2: np.ndarray
-                ) -> tuple[float, float, float, float, float, bool]:
+@jit(inline=True)
+def _trbdf2(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2: float,
+            f1: float, f2: float, alive1: bool, alive2: bool, p_in: float, p_out: float,
+            lo: float, hi: float, tol1: float, tol2: float, g_out1: np.ndarray,
+            g_in1: np.ndarray, g_out2: np.ndarray, g_in2: np.ndarray
+            ) -> tuple[float, float, float, float, float, bool]:
     """One TR-BDF2 step of h s from drive angle phi, state y with rates f (Pa, Pa/s).
 
     [lo, hi] is the topology interval (rad); tol1, tol2 the local error tolerances (Pa) of
@@ -204,27 +204,38 @@ def trbdf2_step(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2
     a = D * h
     n1 = NEWTON_FRACTION * tol1
     n2 = NEWTON_FRACTION * tol2
-    # trapezoidal stage to phi + gamma h omega; Euler predictor
-    geo = K.cell_geometry(c, _inside(phi + GAMMA * h * omega, lo, hi), omega, alive1, alive2,
-                          g_out1, g_in1, g_out2, g_in2)
-    q1, q2, _, _, _, _, ok = _solve_stage(c, geo, a, y1 + a * f1, y2 + a * f2,
-                                          y1 + GAMMA * h * f1, y2 + GAMMA * h * f2, alive1,
-                                          alive2, p_in, p_out, n1, n2, NEWTON_ITERATIONS,
-                                          NEWTON_HALVINGS)
-    if not ok:
-        return y1, y2, f1, f2, math.inf, False
-    fg1 = (q1 - y1) / a - f1
-    fg2 = (q2 - y2) / a - f2
-    # BDF2 stage to phi + h omega; Euler predictor from the stage point
-    r1 = _W * q1 - _V * y1
-    r2 = _W * q2 - _V * y2
-    geo = K.cell_geometry(c, _inside(phi + h * omega, lo, hi), omega, alive1, alive2,
-                          g_out1, g_in1, g_out2, g_in2)
-    z1, z2, j11, j12, j21, j22, ok = _solve_stage(
-        c, geo, a, r1, r2, q1 + (1.0 - GAMMA) * h * fg1, q2 + (1.0 - GAMMA) * h * fg2,
-        alive1, alive2, p_in, p_out, n1, n2, NEWTON_ITERATIONS, NEWTON_HALVINGS)
-    if not ok:
-        return y1, y2, f1, f2, math.inf, False
+    q1 = q2 = fg1 = fg2 = z1 = z2 = j11 = j12 = j21 = j22 = 0.0
+    r1 = r2 = 0.0
+    for stage in range(2):  # one loop, so the Newton code is compiled once
+        if stage == 0:
+            # trapezoidal stage to phi + gamma h omega; Euler predictor
+            at = phi + GAMMA * h * omega
+            r1 = y1 + a * f1
+            r2 = y2 + a * f2
+            x1 = y1 + GAMMA * h * f1
+            x2 = y2 + GAMMA * h * f2
+        else:
+            # BDF2 stage to phi + h omega; Euler predictor from the stage point
+            at = phi + h * omega
+            r1 = _W * q1 - _V * y1
+            r2 = _W * q2 - _V * y2
+            x1 = q1 + (1.0 - GAMMA) * h * fg1
+            x2 = q2 + (1.0 - GAMMA) * h * fg2
+        geo = K.cell_geometry(c, _inside(at, lo, hi), omega, alive1, alive2, g_out1, g_in1,
+                              g_out2, g_in2)
+        x1, x2, j11, j12, j21, j22, ok = _solve_stage(c, geo, a, r1, r2, x1, x2, alive1,
+                                                      alive2, p_in, p_out, n1, n2,
+                                                      NEWTON_ITERATIONS, NEWTON_HALVINGS)
+        if not ok:
+            return y1, y2, f1, f2, math.inf, False
+        if stage == 0:
+            q1 = x1
+            q2 = x2
+            fg1 = (q1 - y1) / a - f1  # rates at the stage point, from its equation
+            fg2 = (q2 - y2) / a - f2
+        else:
+            z1 = x1
+            z2 = x2
     e1 = (z1 - r1) / a  # rates at the new state, from the stage equation
     e2 = (z2 - r2) / a
     # embedded estimate, filtered by (I - a J)^-1
@@ -243,6 +254,39 @@ def trbdf2_step(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2
     if alive2:
         err = max(err, abs(err2) / tol2)
     return z1, z2, e1, e2, err, True
+
+
+@jit
+def trbdf2_step(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2: float,
+                f1: float, f2: float, alive1: bool, alive2: bool, p_in: float, p_out: float,
+                lo: float, hi: float, tol1: float, tol2: float, g_out1: np.ndarray,
+                g_in1: np.ndarray, g_out2: np.ndarray, g_in2: np.ndarray
+                ) -> tuple[float, float, float, float, float, bool]:
+    """``_trbdf2`` as a function of its own (inlined only where it is hot: advance_pair)."""
+    return _trbdf2(c, phi, h, omega, y1, y2, f1, f2, alive1, alive2, p_in, p_out, lo, hi, tol1,
+                   tol2, g_out1, g_in1, g_out2, g_in2)
+
+
+def area_kinks(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
+               g_in2: np.ndarray) -> np.ndarray:
+    """Angles (rad) where a groove flow area starts or stops being zero (sorted).
+
+    The tables are interpolated linearly, so an area opens from (or closes to) zero with a
+    kink at a table node; the solution is not smooth there (throttled on one side, sealed on
+    the other), a step across it commits an error its estimate does not see in full, so
+    ``advance_pair`` ends steps on these angles.
+    """
+    out = []
+    for base, tables in ((K.C_GROOVE1, (g_out1, g_in1)), (K.C_GROOVE2, (g_out2, g_in2))):
+        first, step = c[base], c[base + 1]
+        for table in tables:
+            if len(table) < 2 or step <= 0:
+                continue
+            zero = np.asarray(table) <= 0.0
+            edges = np.flatnonzero(zero[:-1] != zero[1:])  # between node i and i + 1
+            nodes = np.where(zero[edges], edges, edges + 1)  # the zero node of each edge
+            out.extend(first + step * nodes)
+    return np.unique(np.asarray(out, dtype=np.float64))
 
 
 @jit(inline=True)
@@ -303,7 +347,8 @@ def _accept(st: np.ndarray, h: float, z1: float, z2: float, e1: float, e2: float
 
 @jit
 def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
-                 g_in2: np.ndarray, st: np.ndarray, local: float, omega: float, p_in: float,
+                 g_in2: np.ndarray, kinks: np.ndarray, st: np.ndarray, local: float,
+                 omega: float, p_in: float,
                  p_out: float, rtol: float, p_ref: float, max_step_angle: float
                  ) -> tuple[int, int]:
     """Step one tooth pair (state ``st``, layout S_*) until its last step ends at or after the
@@ -403,34 +448,57 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
             st[S_F1] = f1
             st[S_F2] = f2
             st[S_FVALID] = 1.0
-        # the step: the suggestion, spread evenly over the rest of the way to an event
-        suggest = max(st[S_STEP], MIN_STEP_ANGLE) * inv_speed if speed > 0.0 else to_event
-        h = min(suggest, h_try, max_step) if speed > 0.0 else min(to_event, h_try)
-        if h < to_event:
-            if to_event < 4.0 * h:
-                h = to_event / math.ceil(to_event / h)
-        else:
-            h = to_event
-        z1, z2, e1, e2, err, ok = trbdf2_step(c, phi, h, omega, y1, y2, f1, f2, alive1, alive2,
-                                              p_in, p_out, lo, hi, tol1, tol2, g_out1, g_in1,
-                                              g_out2, g_in2)
-        if (not ok or err > 1.0) and h > MIN_STEP_TIME:
-            h_try = h * (_SHRINK if not ok else max(_SHRINK, _SAFETY / _root(err)))
-            st[S_STEP] = h_try * speed
-            continue
-        if not ok:
-            failures += 1
-        fac = _GROW if err <= 0.0 else min(_GROW, max(_SHRINK, _SAFETY / _root(err)))
-        if h_try < math.inf:  # just rejected: no growth (fewer rejections in a row)
-            fac = min(fac, 1.0)
-        if speed > 0.0:
-            # a step shortened to land on an event says nothing against the suggestion
-            grown = h * fac * speed
-            if fac >= 1.0 and h < suggest:
-                grown = max(grown, st[S_STEP])
-            st[S_STEP] = min(grown, max_step_angle)
-        h_try = math.inf
-        _accept(st, h, _floor(c, z1), _floor(c, z2), e1, e2, KIND_CUBIC)
+        # TR-BDF2 steps across this piece (up to the event or the next kink of a flow area,
+        # or past the sample)
+        to_end = to_event
+        if omega != 0.0:
+            for e in kinks:
+                te = (e - phi) * inv
+                if te > 1e-15 and te < to_end:
+                    to_end = te
+        piece_end = t + to_end
+        while True:
+            left = piece_end - t
+            # the suggestion, spread evenly over the rest of the way to an event
+            suggest = max(st[S_STEP], MIN_STEP_ANGLE) * inv_speed if speed > 0.0 else left
+            h = min(suggest, h_try, max_step) if speed > 0.0 else min(left, h_try)
+            if h >= left:
+                h = left
+            elif left < 4.0 * h:  # the last few steps to the end of the piece: equal ones
+                h = left / math.ceil(left / h)
+            z1, z2, e1, e2, err, ok = _trbdf2(c, local + omega * t, h, omega, y1, y2, f1, f2,
+                                              alive1, alive2, p_in, p_out, lo, hi, tol1, tol2,
+                                              g_out1, g_in1, g_out2, g_in2)
+            if (not ok or err > 1.0) and h > MIN_STEP_TIME:
+                h_try = h * (_SHRINK if not ok else max(_SHRINK, _SAFETY / _root(err)))
+                st[S_STEP] = h_try * speed
+                continue
+            if not ok:
+                failures += 1
+            fac = _GROW if err <= 0.0 else min(_GROW, max(_SHRINK, _SAFETY / _root(err)))
+            if h_try < math.inf:  # just rejected: no growth (fewer rejections in a row)
+                fac = min(fac, 1.0)
+            if speed > 0.0:
+                # a step shortened to land on an event says nothing against the suggestion
+                grown = h * fac * speed
+                if fac >= 1.0 and h < suggest:
+                    grown = max(grown, st[S_STEP])
+                st[S_STEP] = min(grown, max_step_angle)
+            h_try = math.inf
+            y1 = _floor(c, z1)
+            y2 = _floor(c, z2)
+            f1 = e1
+            f2 = e2
+            _accept(st, h, y1, y2, e1, e2, KIND_CUBIC)
+            t = st[S_END]
+            if t >= 0.0 or h >= left:
+                break
+            if not alive1:
+                y1 = 0.0
+            if not alive2:
+                y2 = 0.0
+            tol1 = rtol * (abs(y1) + p_ref)
+            tol2 = rtol * (abs(y2) + p_ref)
     return births, failures
 
 

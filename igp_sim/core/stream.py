@@ -132,16 +132,16 @@ def _admit(k: int, entry: float, ints: np.ndarray, state: np.ndarray,
 @jit
 def _advance_slot(s: int, phi: float, omega: float, p_in: float, p_out: float, period: float,
                   ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
-                  consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray, rtol: float,
-                  p_ref: float, max_step_angle: float) -> None:
+                  consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray,
+                  kinks: np.ndarray, rtol: float, p_ref: float, max_step_angle: float) -> None:
     """Step the pair in slot s up to the current sample (drive angle phi); stamp its births."""
     m = ints[s, I_MODEL]
     n1 = lengths[m, 0]
     n2 = lengths[m, 1]
     births, failures = S.advance_pair(
         consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
-        tables[m, 3, :n2], state[s], phi - ints[s, I_PAIR] * period, omega, p_in, p_out,
-        rtol, p_ref, max_step_angle)
+        tables[m, 3, :n2], kinks[m, :lengths[m, 2]], state[s],
+        phi - ints[s, I_PAIR] * period, omega, p_in, p_out, rtol, p_ref, max_step_angle)
     if births & 1:
         ints[s, I_STAMP1] = counters[N_STAMP]
         counters[N_STAMP] += 1
@@ -171,7 +171,9 @@ def _sample(phi: float, period: float, ints: np.ndarray, state: np.ndarray,
         width = c[K.C_FACE_WIDTH]
         a1 = math.nan
         a2 = math.nan
-        q1, q2 = S.sample_pair(state[s])
+        q1 = q2 = math.nan  # a frozen pair has a newer cell of each kind: never reported
+        if ints[s, I_FROZEN] == 0:
+            q1, q2 = S.sample_pair(state[s])
         if c[K.C_BIRTH1] <= local <= c[K.C_DEATH1]:
             a1 = (c[K.C_A1] + local * (c[K.C_A1 + 1] + local * c[K.C_A1 + 2])) * width
             if ints[s, I_STAMP1] > best1 and not math.isnan(q1):
@@ -224,7 +226,8 @@ def _superseded(s: int, local: float, omega: float, ints: np.ndarray, state: np.
 @jit
 def _thaw(s: int, phi: float, p_in: float, p_out: float, period: float, ints: np.ndarray,
           state: np.ndarray, counters: np.ndarray, consts: np.ndarray, tables: np.ndarray,
-          lengths: np.ndarray, rtol: float, p_ref: float, max_step_angle: float) -> None:
+          lengths: np.ndarray, kinks: np.ndarray, rtol: float, p_ref: float,
+          max_step_angle: float) -> None:
     """Bring a frozen pair up to the current sample (drive angle phi): from where it was
     frozen at the mean speed since then (exact if the speed did not change).
     """
@@ -232,7 +235,7 @@ def _thaw(s: int, phi: float, p_in: float, p_out: float, period: float, ints: np
     local = phi - ints[s, I_PAIR] * period
     mean = (local - st[F_FROZEN_AT]) / -st[S.S_END] if st[S.S_END] < 0.0 else 0.0
     _advance_slot(s, phi, mean, p_in, p_out, period, ints, state, counters, consts, tables,
-                  lengths, rtol, p_ref, max_step_angle)
+                  lengths, kinks, rtol, p_ref, max_step_angle)
     m = ints[s, I_MODEL]
     n1 = lengths[m, 0]
     n2 = lengths[m, 1]
@@ -265,8 +268,9 @@ def _truncate(phi: float, omega: float, p_in: float, p_out: float, period: float
 def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: float,
                    p_in: float, p_out: float, period: float, angle: np.ndarray,
                    ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
-                   consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray, rtol: float,
-                   p_ref: float, max_step_angle: float, out: np.ndarray) -> int:
+                   consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray,
+                   kinks: np.ndarray, rtol: float, p_ref: float, max_step_angle: float,
+                   out: np.ndarray) -> int:
     """Produce samples first .. first + n - 1 into out (7 x n: t, angle in [0, 2 pi), p1,
     p2, V1, V2, V). angle[0] is the drive angle of the last sample (rad), updated.
 
@@ -302,14 +306,14 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
                 if ints[s, I_FROZEN] == 1:
                     if omega != 0.0 and not _superseded(s, local_end, omega, ints, state, c_s):
                         _thaw(s, phi_end, p_in, p_out, period, ints, state, counters, consts,
-                              tables, lengths, rtol, p_ref, max_step_angle)
+                              tables, lengths, kinks, rtol, p_ref, max_step_angle)
                 elif state[s, S.S_END] < 0.0:  # its last step ends before this sample
                     if omega != 0.0 and _superseded(s, local_end, omega, ints, state, c_s):
                         ints[s, I_FROZEN] = 1
                         state[s, F_FROZEN_AT] = local_end + omega * state[s, S.S_END]
                     else:
                         _advance_slot(s, phi_end, omega, p_in, p_out, period, ints, state,
-                                      counters, consts, tables, lengths, rtol, p_ref,
+                                      counters, consts, tables, lengths, kinks, rtol, p_ref,
                                       max_step_angle)
                 pair = ints[s, I_PAIR]
                 lo_s, hi_s = _span(c_s)
@@ -330,8 +334,8 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
 @jit
 def _warm_start(phi: float, omega: float, p_in: float, p_out: float, period: float,
                 ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
-                consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray, rtol: float,
-                p_ref: float, max_step_angle: float) -> bool:
+                consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray,
+                kinks: np.ndarray, rtol: float, p_ref: float, max_step_angle: float) -> bool:
     """Admit the pairs alive at drive angle phi and put their cells on the solution they have
     after entering their span at speed omega (> 0: from the first birth, < 0: from the last
     death; 0: cells at the outlet pressure). Births are stamped in the order they happened.
@@ -356,7 +360,7 @@ def _warm_start(phi: float, omega: float, p_in: float, p_out: float, period: flo
             return False
         if omega != 0.0:
             _advance_slot(s, phi, omega, p_in, p_out, period, ints, state, counters, consts,
-                          tables, lengths, rtol, p_ref, max_step_angle)
+                          tables, lengths, kinks, rtol, p_ref, max_step_angle)
             continue
         c = consts[counters[N_MODEL]]
         if c[K.C_BIRTH1] <= local <= c[K.C_DEATH1]:
@@ -396,7 +400,8 @@ class PressureStream:
         self._rows: list[PressureModel | None] = []
         self._consts = np.zeros((0, K.C_SIZE))
         self._tables = np.zeros((0, 4, 0))
-        self._lengths = np.zeros((0, 2), dtype=np.int64)
+        self._lengths = np.zeros((0, 3), dtype=np.int64)  # table, table, kink counts
+        self._kinks = np.zeros((0, 0))
         self._ints = np.zeros((0, I_SIZE), dtype=np.int64)
         self._state = np.zeros((0, F_SIZE))
         self._counters[N_MODEL] = self._store(model)
@@ -453,7 +458,8 @@ class PressureStream:
             row = len(self._rows)
             self._rows.append(None)
             self._consts = np.vstack([self._consts, np.zeros((1, K.C_SIZE))])
-            self._lengths = np.vstack([self._lengths, np.zeros((1, 2), dtype=np.int64)])
+            self._lengths = np.vstack([self._lengths, np.zeros((1, 3), dtype=np.int64)])
+            self._kinks = np.vstack([self._kinks, np.zeros((1, self._kinks.shape[1]))])
             self._tables = np.concatenate(
                 [self._tables, np.zeros((1,) + self._tables.shape[1:])], axis=0)
         length = max(len(t) for t in model.tables)
@@ -466,7 +472,14 @@ class PressureStream:
         self._tables[row] = 0.0
         for j, table in enumerate(model.tables):
             self._tables[row, j, :len(table)] = table
-        self._lengths[row] = (len(model.tables[0]), len(model.tables[2]))
+        kinks = S.area_kinks(model.constants, *model.tables)
+        if len(kinks) > self._kinks.shape[1]:
+            grown = np.zeros((self._kinks.shape[0], len(kinks)))
+            grown[:, :self._kinks.shape[1]] = self._kinks
+            self._kinks = grown
+        self._kinks[row] = 0.0
+        self._kinks[row, :len(kinks)] = kinks
+        self._lengths[row] = (len(model.tables[0]), len(model.tables[2]), len(kinks))
         if len(model.tables[1]) != len(model.tables[0]) or \
                 len(model.tables[3]) != len(model.tables[2]):
             raise ValueError('the outlet and inlet groove tables of a cell must share a grid')
@@ -511,8 +524,8 @@ class PressureStream:
             count = _advance_chunk(n - done, self.samples_produced, self.start_time,
                                    1.0 / self.sample_rate, omega, p_in, p_out, self._period,
                                    self._angle, self._ints, self._state, self._counters,
-                                   self._consts, self._tables, self._lengths, RTOL,
-                                   _p_ref(p_in, p_out), MAX_STEP_ANGLE, part)
+                                   self._consts, self._tables, self._lengths, self._kinks,
+                                   RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, part)
             if done:
                 out[:, done:] = part
             self.samples_produced += count
@@ -534,7 +547,8 @@ class PressureStream:
         self._inputs = (omega, p_in, p_out)
         while not _warm_start(self.angle, omega, p_in, p_out, self._period, self._ints,
                               self._state, self._counters, self._consts, self._tables,
-                              self._lengths, RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE):
+                              self._lengths, self._kinks, RTOL, _p_ref(p_in, p_out),
+                              MAX_STEP_ANGLE):
             self._ints[:] = 0
             self._counters[N_FULL] = 0
             self._fit_slots(extra=self._ints.shape[0])
