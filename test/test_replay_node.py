@@ -107,15 +107,17 @@ def test_pump_recorder_replay_round_trip(tmp_path, rclpy_context, launch_node, f
     array, _ = float64_types
     output = tmp_path / 'pump.mcap'
     pump = launch_node('igp_sim.nodes.pump_node', ready=None)
-    pump.wait_for('ready:', timeout=120)  # a cold numba cache compiles first
-    recorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={output}', '-p',
-                           "topics:=['pressure', 'volume', '/diagnostics']")
-    recorder.wait_for('recording /pressure')
-    recorder.wait_for('recording /volume')
-    recorder.wait_for('stored ', timeout=30)  # the pump's parameters (a loaded machine is slow)
-    time.sleep(1.5)
-    assert recorder.stop(signal.SIGINT) == 0, recorder.output()
-    pump.stop(signal.SIGINT)
+    try:  # a pump left publishing would cross-talk into the later tests of this module
+        pump.wait_for('ready:', timeout=120)  # a cold numba cache compiles first
+        recorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={output}', '-p',
+                               "topics:=['pressure', 'volume', '/diagnostics']")
+        recorder.wait_for('recording /pressure')
+        recorder.wait_for('recording /volume')
+        recorder.wait_for('stored ', timeout=30)  # the pump's parameters (slow when loaded)
+        time.sleep(1.5)
+        assert recorder.stop(signal.SIGINT) == 0, recorder.output()
+    finally:
+        pump.stop(signal.SIGINT)
     file = recorded([output])
     assert len(file['/pressure']) > 100 and len(file['/volume']) > 100
     # the recorder stored the pump's parameters, and the analysis finds them

@@ -194,7 +194,7 @@ class RecorderNode(Node):
         self.get_logger().info(f'recording {topic} [{type_name}] ({request.reliability}, '
                                f'{request.durability}, {len(infos)} publisher(s))')
         if topic.rsplit('/', 1)[-1] == 'pressure' and not self._pump_params_pending:
-            self._fetch_pump_parameters(infos[0])
+            self._fetch_pump_parameters(topic)
 
     def _callback(self, handle: int, holder: list[Any]):
         store = self._store
@@ -245,14 +245,33 @@ class RecorderNode(Node):
 
     # -- pump parameters ----------------------------------------------------------------------
 
-    def _fetch_pump_parameters(self, info: Any) -> None:
-        """Store the parameters of the node publishing ``pressure`` (async, best effort)."""
+    def _fetch_pump_parameters(self, topic: str) -> None:
+        """Store the parameters of the node publishing ``topic`` (async, best effort).
+
+        Discovery can report a publisher before its node's name (``_NODE_NAME_UNKNOWN_``): the
+        name is looked up again until it is known.
+        """
+        self._pump_params_pending = True
+        deadline = time.monotonic() + 10.0
+
+        def find_node() -> None:
+            for info in self.get_publishers_info_by_topic(topic):
+                if 'UNKNOWN' not in info.node_name:
+                    lookup.cancel()
+                    self._ask_parameters(f'{info.node_namespace.rstrip("/")}/{info.node_name}',
+                                         deadline)
+                    return
+            if time.monotonic() > deadline:
+                lookup.cancel()
+                self.get_logger().info(f'the node publishing {topic} stayed unnamed; its '
+                                       'parameters are not stored')
+
+        lookup = self.create_timer(0.2, find_node, clock=self._steady)
+
+    def _ask_parameters(self, remote: str, deadline: float) -> None:
         from rclpy.parameter import parameter_value_to_python
         from rclpy.parameter_client import AsyncParameterClient
 
-        namespace = info.node_namespace.rstrip('/')
-        remote = f'{namespace}/{info.node_name}'
-        self._pump_params_pending = True
         client = AsyncParameterClient(self, remote)
 
         def got_values(names: list[str], future: Any) -> None:
@@ -286,7 +305,6 @@ class RecorderNode(Node):
                 self.get_logger().info(f'{remote} offers no parameter services; its parameters '
                                        'are not stored')
 
-        deadline = time.monotonic() + 10.0
         timer = self.create_timer(0.2, ask, clock=self._steady)
 
     # -- durability ---------------------------------------------------------------------------
