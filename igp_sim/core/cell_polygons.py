@@ -15,7 +15,7 @@ import numpy as np
 
 from igp_sim.core.cells import CELL_NAMES, CellEnd, CellSet, LineEnd, build_cells
 from igp_sim.core.geometry import GearPair
-from igp_sim.core.profiles import MeshProfiles
+from igp_sim.core.profiles import GearProfile, MeshProfiles
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,8 +139,19 @@ class GrooveTable:
 
 def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 401
                  ) -> GrooveTable:
-    """Tabulate the groove overlap areas of V1 and V2 over their lives."""
+    """Tabulate the groove overlap areas of V1 and V2 over their lives.
+
+    Each cell polygon is cut from the outlines the way ``CellGeometry.polygon`` cuts it, but
+    only the part of each gear outline near the mesh (``_MESH_PITCHES`` pitches either side
+    of the pitch point, where the cells and their cut points lie) is placed at each angle,
+    by rotating the outline instead of regenerating it: the same polygons to rounding
+    (areas equal to ~1e-14 relative) at a fraction of the cost. A cut at the edge of the
+    window falls back to the whole outline.
+    """
     p = g.params
+    profiles = geo.profiles
+    pinion = _Window(profiles.pinion)
+    ring = _Window(profiles.ring, np.array(g.ring_center))
     phis, outs, ins = {}, {}, {}
     for name in ('V1', 'V2'):
         cell = cells[name]
@@ -149,7 +160,17 @@ def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 4
         inl = np.zeros(points)
         if p.groove_outlet_edge >= 0 or p.groove_inlet_edge >= 0:
             for i, phi in enumerate(grid):
-                poly = geo.polygon(cell.inlet_end, cell.outlet_end, float(phi))
+                phi = float(phi)
+                pin = pinion.place(profiles.pinion.flank_theta_at_working_radius + phi)
+                rng = ring.place(-profiles.ring.flank_theta_at_working_radius
+                                 + phi * g.speed_ratio)
+                try:
+                    pin_chain = pin.chain(geo, cell.outlet_end.pinion, cell.inlet_end.pinion,
+                                          phi)
+                    ring_chain = rng.chain(geo, cell.outlet_end.ring, cell.inlet_end.ring, phi)
+                    poly = np.vstack([pin_chain, ring_chain[::-1]])
+                except _OutsideWindow:
+                    poly = geo.polygon(cell.inlet_end, cell.outlet_end, phi)
                 if shoelace(poly) < 0:
                     poly = poly[::-1]
                 if p.groove_outlet_edge >= 0:
@@ -160,3 +181,79 @@ def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 4
         outs[name] = out * p.groove_sides
         ins[name] = inl * p.groove_sides
     return GrooveTable(phis, outs, ins)
+
+
+#: Half-width of the outline window of ``groove_table``, in pitches of the gear.
+_MESH_PITCHES = 2.0
+
+
+class _Window:
+    """A gear outline in ``GearProfile.polygon`` order, placed cheaply: only the vertices
+    within ``_MESH_PITCHES`` pitches of the mesh (the +y direction from the gear centre), by
+    rotating the outline at rotation 0 (the same points as ``polygon`` to rounding).
+    """
+
+    def __init__(self, profile: GearProfile, centre: np.ndarray | None = None) -> None:
+        one = profile.pitch_polar()
+        pitch = 2 * math.pi / profile.teeth
+        th = (one[None, :, 1] + pitch * np.arange(profile.teeth)[:, None]).ravel()
+        r = np.tile(one[:, 0], profile.teeth)
+        ang = math.pi / 2 - th
+        # polygon order (counter-clockwise): outline index n - 1 - j
+        self.base = np.column_stack([r * np.cos(ang), r * np.sin(ang)])[::-1].copy()
+        self.per_pitch = len(one)
+        self.n = len(r)
+        self.pitch = pitch
+        self.centre = np.zeros(2) if centre is None else centre
+        self.half = int(math.ceil(_MESH_PITCHES * self.per_pitch))
+
+    def place(self, rotation_ccw: float) -> _Placed:
+        """The window's vertices at ``rotation_ccw`` (counter-clockwise polygon order)."""
+        # the vertex at the mesh has th = rotation (mod 2 pi): outline index about
+        # rotation / pitch * per_pitch, polygon index n - 1 - that
+        mesh = self.n - 1 - int(round(np.mod(rotation_ccw, 2 * math.pi) / self.pitch
+                                      * self.per_pitch))
+        index = (mesh + np.arange(-self.half, self.half + 1)) % self.n
+        c, s = math.cos(rotation_ccw), math.sin(rotation_ccw)
+        x, y = self.base[index, 0], self.base[index, 1]
+        pts = np.column_stack([c * x - s * y, s * x + c * y]) + self.centre
+        return _Placed(pts, self.n)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Placed:
+    """Window vertices ``pts``: consecutive vertices of a closed outline of n vertices."""
+
+    pts: np.ndarray
+    n: int
+
+    def _cut(self, origin: np.ndarray, direction: np.ndarray, position: float) -> _Cut:
+        """``_cut`` on the window (segments between consecutive window vertices; index =
+        window position of the segment start).
+        """
+        normal = np.array([-direction[1], direction[0]])
+        d = (self.pts - origin) @ normal
+        d0, d1 = d[:-1], d[1:]
+        idx = np.flatnonzero((d0 * d1 <= 0) & (d0 != d1))
+        if not len(idx):
+            raise _OutsideWindow
+        f = d0[idx] / (d0[idx] - d1[idx])
+        pts = self.pts[idx] + f[:, None] * (self.pts[idx + 1] - self.pts[idx])
+        t = (pts - origin) @ direction
+        k = int(np.argmin(np.abs(t - position)))
+        if idx[k] == 0 or idx[k] == len(d) - 2:
+            raise _OutsideWindow  # the nearest crossing might lie beyond the window
+        return _Cut(int(idx[k]), pts[k])
+
+    def chain(self, geo: CellGeometry, a_end: LineEnd, b_end: LineEnd, phi: float
+              ) -> np.ndarray:
+        """``_chain`` between the cuts of the two line ends at drive angle phi."""
+        a = self._cut(geo._origin, geo._dirs[a_end.line], a_end.offset - geo._rb * phi)
+        b = self._cut(geo._origin, geo._dirs[b_end.line], b_end.offset - geo._rb * phi)
+        if b.index < a.index:
+            raise _OutsideWindow
+        return np.vstack([a.point, self.pts[a.index + 1:b.index + 1], b.point])
+
+
+class _OutsideWindow(Exception):
+    """A cut of ``groove_table`` may lie outside the outline window: use the whole outline."""
