@@ -10,13 +10,20 @@ the stage points come from the stage equations themselves (no extra evaluation),
 embedded third-order error estimate of Hosea and Shampine (1996), filtered through
 (I - d h J)^-1 for the stiff components.
 
+A birth or a switch of flow paths leaves the state far from the slow solution (a newborn cell
+at the port pressure, a cell suddenly opened to a port): one backward Euler step (L-stable,
+no ringing) crosses that layer, then TR-BDF2 resumes with short steps. Newton is damped
+(a correction that raises the residual is halved: the orifice law q ~ sqrt(dp) overshoots the
+port pressure) and stops early when its quadratic error bound is below tolerance.
+
 ``advance_pair`` steps one pair until its state reaches (or passes) the next sample time:
-steps are chosen by the error estimate alone, not by the sample grid, and end exactly on the
+steps are chosen by the error estimate alone, not by the sample grid. They end exactly on the
 cells' births and deaths (the topology switches there; stage angles are kept strictly inside
-the current topology interval). A sample inside the last step is read from its cubic Hermite
-interpolant (``sample_pair``); the step may reach past the sample, and is cut back to it
-(``truncate_pair``) only if the inputs change there. The step suggestion is part of the pair's
-state, so at constant inputs the result does not depend on how the caller groups samples.
+the current topology interval) and on the kinks of the groove areas (``area_kinks``). A
+sample inside the last step is read from its cubic Hermite interpolant (``sample_pair``); the
+step may reach past the sample, and is cut back to it (``truncate_pair``) only if the inputs
+change there. The step suggestion is part of the pair's state, so at constant inputs the
+result does not depend on how the caller groups samples.
 """
 
 from __future__ import annotations
@@ -356,10 +363,11 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
     omega (rad/s), port pressures p_in, p_out (Pa).
 
     A cell that comes into existence is born at the outlet pressure turning forward (at the
-    inlet pressure turning backward); a cell outside its life is NaN. Local error per step
-    <= rtol (|p| + p_ref) (Pa); steps <= max_step_angle (rad); at omega = 0 steps end on the
-    sample. Returns (births, failures): bit 0/1 of births set if V1/V2 was born, and the
-    number of steps accepted without Newton convergence.
+    inlet pressure turning backward); a cell outside its life is NaN. Steps end on the angles
+    ``kinks`` (rad, see ``area_kinks``). Local error per step <= rtol (|p| + p_ref) (Pa);
+    steps <= max_step_angle (rad); at omega = 0 steps end on the sample. Returns (births,
+    failures): bit 0/1 of births set if V1/V2 was born, and the number of steps accepted
+    without Newton convergence.
     """
     b1 = c[K.C_BIRTH1]
     d1 = c[K.C_DEATH1]

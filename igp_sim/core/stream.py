@@ -16,10 +16,21 @@ death) and cells are born at the inlet pressure. A model set with ``set_model`` 
 pairs that enter after the call (from the next cell birth on). Cells already alive at the start
 are put on the solution they would have at the first speed (warm start).
 
+"Most recently born" is the order in which cells came into existence (birth stamps): turning
+forward the highest pair, backward the lowest, and across a reversal the older cells again once
+the newer ones are gone. V is V1 + V2 of the most recently admitted pair in which both exist.
+
 The whole chunk (all samples x active pairs x steps, births, deaths and the output) runs in one
 compiled function, ``_advance_chunk``, over small arrays: the active pairs sit in a ring of
 slots, the models they were admitted with in a table of model rows. The stepping scheme itself
-is ``stepping.advance_pair``.
+is ``stepping.advance_pair``; its steps are free of the sample grid and a pair's last step may
+reach past the last sample (cut back if the inputs change), so at constant inputs the samples
+do not depend on how they are grouped into ``advance`` calls.
+
+A pair none of whose cells can be reported (each has a newer cell of its kind) is frozen: it is
+not integrated until one of its cells is the newest again (after a reversal), when it is
+brought up to date at the mean speed since it was frozen (exact at constant speed). Turning
+forward this never happens, so it only saves the work on cells nobody sees.
 """
 
 from __future__ import annotations
@@ -40,7 +51,7 @@ VOLUME_CHANNELS = ('t', 'angle', 'V1', 'V2', 'V')
 
 #: Local error tolerance of a step, relative to |p| + the port pressure scale (see ``_p_ref``).
 RTOL = 3.5e-3
-#: Largest drive-angle step of the integrator, rad (steps also end on every sample).
+#: Largest drive-angle step of the integrator, rad.
 MAX_STEP_ANGLE = 0.05
 TWO_PI = 2.0 * math.pi
 #: Smallest pressure scale of the error tolerance, Pa.
