@@ -23,7 +23,6 @@ setup(
     description='Trapped-oil pressure of an involute internal gear pump as a ROS 2 sensor stream.',
     license='Apache-2.0',
     python_requires='>=3.10',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'igp-sim = igp_sim.cli.main:main',
