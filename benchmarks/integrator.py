@@ -1,7 +1,7 @@
 """Real-time factor and accuracy of the stream integrator against a scipy Radau reference.
 
     python benchmarks/integrator.py          # a readable table
-    python benchmarks/integrator.py --json   # one JSON object, keys = rpm (and "ramp")
+    python benchmarks/integrator.py --json   # one JSON object: "3000", "6000" (rpm), "ramp"
 
 For each speed (paper case iii, the default parameters: backlash 0.06 mm, grooves at 0.5 pi m;
 20 kHz, every sample produced, chunks of 200 samples as pump_node asks for them):
@@ -18,7 +18,8 @@ scipy's ``solve_ivp`` Radau, rtol 1e-10, analytic Jacobian, for every tooth pair
 life, restarted at every speed change and every birth or death, and read at the sample times
 (dense output); it follows the stream's conventions (cells born at the outlet pressure, each
 channel from the most recently born cell, warm start at the first speed). ``ramp`` is the
-same comparison over a speed ramp 500 -> 6000 rpm (speed stepped every 20 samples).
+same comparison over a speed ramp 500 -> 6000 rpm (speed stepped every 20 samples). The
+table also gives the start-up time of a fresh process (compiled code already cached).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -34,7 +37,8 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
 
 from igp_sim.core import kernel as K  # noqa: E402
 from igp_sim.core.pressure import PressureModel  # noqa: E402
@@ -248,6 +252,30 @@ def measure(model: PressureModel, rtf_segments: Sequence[Segment],
             'peak_error': peak_error(model, fast, ref)}
 
 
+STARTUP = '''
+import time
+t0 = time.perf_counter()
+from igp_sim.core.stream import PressureStream
+from igp_sim.parameters import ModelParameters
+stream = PressureStream(ModelParameters(), 20000.0)
+stream.advance(1, 314.159, 0.0, 1e7)
+print(time.perf_counter() - t0)
+'''
+
+
+def startup_seconds(repeats: int = 3) -> float:
+    """Wall time of a fresh process from import to the first sample (model build, loading the
+    compiled code from its cache, warm start), best of ``repeats``, s."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        p for p in (str(REPO), os.environ.get('PYTHONPATH', '')) if p))
+    times = []
+    for _ in range(repeats):
+        done = subprocess.run([sys.executable, '-c', STARTUP], env=env, capture_output=True,
+                              text=True, check=True)
+        times.append(float(done.stdout.strip().splitlines()[-1]))
+    return min(times)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--json', action='store_true', help='print one JSON object')
@@ -277,6 +305,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         label = f'{key} rpm' if key != 'ramp' else '500->6000 rpm'
         print(f'{label:>16} {r["rtf"]:10.1f} {r["baseline_rtf"]:13.2e} {r["ratio"]:10.3g} '
               f'{r["peak_error"] * 100:10.3f}%')
+    print(f'start-up (new process: import, model build, cached compiled code, first sample): '
+          f'{startup_seconds():.2f} s wall')
     return 0
 
 
