@@ -443,7 +443,7 @@ class PressureStream:
 
     def set_parameters(self, params: ModelParameters) -> None:
         """Build a model for ``params``; new tooth pairs (next cell birth on) use it."""
-        self.set_model(PressureModel.build(params, self._model.variant))
+        self.set_model(self._model.with_parameters(params))
 
     def set_model(self, model: PressureModel) -> None:
         """Use a pre-built model from the next cell birth on (teeth_pinion must not change)."""
