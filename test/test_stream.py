@@ -223,3 +223,24 @@ def test_reversing_keeps_every_existing_cell_reported(model: PressureModel) -> N
     # backward, the angle retraces the forward samples
     np.testing.assert_allclose(np.diff(np.unwrap(back['angle'])), -W / RATE, rtol=1e-9)
     np.testing.assert_allclose(back['angle'][398], fwd['angle'][200], atol=1e-9)
+
+
+def test_running_out_of_pair_slots_grows_them_without_changing_the_samples(
+        model: PressureModel) -> None:
+    """White box: the slots are sized from the models' spans; if they were too few, the warm
+    start is redone, or the chunk resumed at the sample where a new pair found none free,
+    with more slots."""
+    # at angle 0 two pairs are alive (the warm start is short of a slot); at 0.25 rad one is,
+    # and the next one enters 0.1 rad later (the chunk is short of one)
+    for start, first in ((0.0, 0), (0.25, 1)):
+        a = concat([PressureStream(model, RATE, start_angle=start).advance(400, W, 0.0, 1e7)])
+        s = PressureStream(model, RATE, start_angle=start)
+        chunks = [s.advance(first, W, 0.0, 1e7)]
+        s._ints, s._state = s._ints[:1].copy(), s._state[:1].copy()
+        if first == 0:
+            s._warm = False  # redo the warm start with the single slot
+        chunks.append(s.advance(400 - first, W, 0.0, 1e7))
+        b = concat(chunks)
+        assert s._ints.shape[0] > 1
+        for name in a:
+            np.testing.assert_array_equal(a[name], b[name])

@@ -292,23 +292,27 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
         k = first + j
         if k > 0:
             phi_end = phi + omega * dt
-            for s in range(ints.shape[0]):
-                if ints[s, I_ACTIVE] == 1:
-                    S.shift_pair(state[s], dt)
+            # admit the pairs that enter during this interval (their entry time relative to
+            # the last sample: all relative times move on together below); if a slot is
+            # missing, return before any state has moved, so the caller can redo this sample
             c = consts[counters[N_MODEL]]
             lo, hi = _span(c)
             if omega > 0.0:
                 while counters[N_UP] * period + lo <= phi_end:
                     entry = (lo - (phi_end - counters[N_UP] * period)) / omega
-                    if _admit(counters[N_UP], min(entry, 0.0), ints, state, counters) < 0:
+                    if _admit(counters[N_UP], min(entry, 0.0) + dt, ints, state, counters) < 0:
                         return j
                     counters[N_UP] += 1
             elif omega < 0.0:
                 while counters[N_DOWN] * period + hi >= phi_end:
                     entry = (hi - (phi_end - counters[N_DOWN] * period)) / omega
-                    if _admit(counters[N_DOWN], min(entry, 0.0), ints, state, counters) < 0:
+                    if _admit(counters[N_DOWN], min(entry, 0.0) + dt, ints, state,
+                              counters) < 0:
                         return j
                     counters[N_DOWN] -= 1
+            for s in range(ints.shape[0]):
+                if ints[s, I_ACTIVE] == 1:
+                    S.shift_pair(state[s], dt)
             for s in range(ints.shape[0]):
                 if ints[s, I_ACTIVE] == 0:
                     continue
