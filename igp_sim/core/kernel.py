@@ -7,6 +7,10 @@ Everything a step needs is packed in one float64 vector ``c`` (layout ``C_*`` be
 groove tables on uniform angle grids, so the same code runs under numba (``igp_sim.core.jit``)
 or as plain Python. State: gauge pressures p1 (V1) and p2 (V2), Pa; phi is the drive angle of
 the tooth pair (rad), omega the drive speed (rad/s).
+
+``pressure_rates`` is ``geometry_rates`` after ``cell_geometry``: the part that depends on phi
+only (flow areas, volumes) and the part that depends on the pressures (orifice flows,
+compressibility), so that a solver iterating at a fixed angle evaluates the first once.
 """
 
 from __future__ import annotations
