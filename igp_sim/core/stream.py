@@ -288,6 +288,7 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
     Returns the number of samples produced (less than n only if a pair found no free slot).
     """
     phi = angle[0]
+    lo, hi = _span(consts[counters[N_MODEL]])  # of the pairs admitted in this chunk
     for j in range(n):
         k = first + j
         if k > 0:
@@ -295,8 +296,6 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
             # admit the pairs that enter during this interval (their entry time relative to
             # the last sample: all relative times move on together below); if a slot is
             # missing, return before any state has moved, so the caller can redo this sample
-            c = consts[counters[N_MODEL]]
-            lo, hi = _span(c)
             if omega > 0.0:
                 while counters[N_UP] * period + lo <= phi_end:
                     entry = (lo - (phi_end - counters[N_UP] * period)) / omega
@@ -310,7 +309,7 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
                               counters) < 0:
                         return j
                     counters[N_DOWN] -= 1
-            for s in range(ints.shape[0]):
+            for s in range(ints.shape[0]):  # move the relative times of all pairs first
                 if ints[s, I_ACTIVE] == 1:
                     S.shift_pair(state[s], dt)
             for s in range(ints.shape[0]):
