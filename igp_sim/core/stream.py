@@ -50,7 +50,7 @@ PRESSURE_CHANNELS = ('t', 'angle', 'p1', 'p2')
 VOLUME_CHANNELS = ('t', 'angle', 'V1', 'V2', 'V')
 
 #: Local error tolerance of a step, relative to |p| + the port pressure scale (see ``_p_ref``).
-RTOL = 3.5e-3
+RTOL = 4e-3
 #: Largest drive-angle step of the integrator, rad.
 MAX_STEP_ANGLE = 0.05
 TWO_PI = 2.0 * math.pi
