@@ -18,6 +18,7 @@ from igp_sim.parameters import ParameterError, ParameterSpec, validate_value
 __all__ = [
     'declare_parameters',
     'descriptor',
+    'fixed_descriptor',
     'markdown_table',
     'params_file_text',
     'ros_type',
@@ -69,6 +70,21 @@ def descriptor(row: ParameterSpec, read_only: bool = False) -> ParameterDescript
         elif values is None and row.low is not None and row.high is not None:
             desc.integer_range = [IntegerRange(from_value=int(row.low), to_value=int(row.high),
                                                step=1)]
+    return desc
+
+
+def fixed_descriptor(description: str, low: float | None = None, high: float | None = None,
+                     integer: bool = False, constraints: str = '') -> ParameterDescriptor:
+    """Read-only descriptor for a node's own start-up parameter (recorder, replay): the
+    description, an inclusive range if both bounds are given, extra constraints text.
+    """
+    desc = ParameterDescriptor(description=description, additional_constraints=constraints,
+                               read_only=True)
+    if integer and low is not None and high is not None:
+        desc.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+    elif low is not None and high is not None:
+        desc.floating_point_range = [FloatingPointRange(from_value=float(low),
+                                                        to_value=float(high), step=0.0)]
     return desc
 
 

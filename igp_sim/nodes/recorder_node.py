@@ -24,7 +24,7 @@ from importlib import import_module
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -36,6 +36,7 @@ from igp_sim.recording.metadata import TopicMetadata
 from igp_sim.recording.qos import from_rclpy, request_for_offers, to_rclpy
 from igp_sim.recording.schemas import normalize_type_name, type_hash
 from igp_sim.recording.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriteError
+from igp_sim.ros_params import fixed_descriptor as _describe
 
 #: The pump's topics (relative names resolve in the recorder's namespace).
 DEFAULT_TOPICS = ['pressure', 'volume', 'speed', 'inlet_pressure', 'outlet_pressure',
@@ -48,17 +49,6 @@ class ConfigError(ValueError):
     """A parameter value the recorder cannot use; the message says what is allowed."""
 
 
-def _describe(description: str, *, low: float | None = None, high: float | None = None,
-              integer: bool = False, constraints: str = '') -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, additional_constraints=constraints,
-                                     read_only=True)
-    if integer and low is not None and high is not None:
-        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
-                                                 step=1)]
-    elif low is not None and high is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
-                                                              to_value=float(high), step=0.0)]
-    return descriptor
 
 
 PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {

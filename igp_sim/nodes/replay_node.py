@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -39,6 +39,7 @@ from igp_sim.recording.reader import (
     recording_files,
 )
 from igp_sim.recording.schemas import normalize_type_name
+from igp_sim.ros_params import fixed_descriptor as _describe
 
 #: Longest single sleep while waiting for a message's time, s (keeps stop requests and /clock
 #: responsive).
@@ -51,16 +52,6 @@ class ConfigError(ValueError):
     """A parameter value the player cannot use."""
 
 
-def _describe(description: str, low: float | None = None, high: float | None = None,
-              integer: bool = False) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=True)
-    if integer and low is not None and high is not None:
-        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
-                                                 step=1)]
-    elif low is not None and high is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=float(low),
-                                                              to_value=float(high), step=0.0)]
-    return descriptor
 
 
 PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
