@@ -69,10 +69,18 @@ def simulate_cycle(model: PressureModel, speed: float | None = None,
             if is_alive and born == lo:
                 state[i] = p_out
 
-        def rhs(phi: float, y: np.ndarray, _alive: tuple[bool, bool] = alive) -> np.ndarray:
+        # the topology of this interval holds on its ends too (the kernel switches flow paths
+        # exactly at the event angles)
+        inner = (lo + 1e-12 * (hi - lo), hi - 1e-12 * (hi - lo))
+
+        def rhs(phi: float, y: np.ndarray, _alive: tuple[bool, bool] = alive,
+                _in: tuple[float, float] = inner) -> np.ndarray:
+            phi = min(max(phi, _in[0]), _in[1])
             return _rates(model, phi, y, omega, p_in, p_out, _alive) / omega
 
-        def jac(phi: float, y: np.ndarray, _alive: tuple[bool, bool] = alive) -> np.ndarray:
+        def jac(phi: float, y: np.ndarray, _alive: tuple[bool, bool] = alive,
+                _in: tuple[float, float] = inner) -> np.ndarray:
+            phi = min(max(phi, _in[0]), _in[1])
             return _jacobian(model, phi, y, omega, p_in, p_out, _alive) / omega
 
         y0 = np.where(np.isnan(state), 0.0, state)
