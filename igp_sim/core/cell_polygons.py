@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from igp_sim.core.cells import CELL_NAMES, CellEnd, CellSet, LineEnd, build_cells
+from igp_sim.core.cells import CellEnd, CellSet, LineEnd, build_cells
 from igp_sim.core.geometry import GearPair
 from igp_sim.core.profiles import GearProfile, MeshProfiles
 
@@ -104,17 +104,7 @@ class CellGeometry:
 def anchored_cells(profiles: MeshProfiles) -> tuple[CellSet, CellGeometry]:
     """Kinematic cells anchored to the polygon area at each parabola's vertex."""
     geo = CellGeometry(profiles)
-    ends: dict[str, tuple[CellEnd, CellEnd]] = {}
-
-    def anchor(name: str, phi: float) -> float:
-        inlet, outlet = ends[name]
-        return geo.area(inlet, outlet, phi)
-
-    # build once without anchors to learn the ends, then anchor on the polygons
-    probe = build_cells(profiles.geometry, lambda name, phi: 0.0)
-    for name in CELL_NAMES:
-        ends[name] = (probe[name].inlet_end, probe[name].outlet_end)
-    return build_cells(profiles.geometry, anchor), geo
+    return build_cells(profiles.geometry, geo.area), geo
 
 
 @dataclasses.dataclass(frozen=True)

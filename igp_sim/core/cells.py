@@ -69,8 +69,7 @@ class Cell:
     @property
     def min_angle(self) -> float:
         """Drive angle of the parabola's vertex, rad (may lie outside the life)."""
-        c0, c1 = (list(self.area_rate.coef) + [0.0, 0.0])[:2]
-        return -c0 / c1 if c1 else 0.5 * (self.birth + self.death)
+        return _vertex(self.area_rate, self.birth, self.death)
 
     def min_in_life(self) -> tuple[float, float]:
         """(angle, area) of the smallest area over the life, rad and m^2."""
@@ -80,6 +79,12 @@ class Cell:
     def alive(self, phi: np.ndarray | float) -> np.ndarray | bool:
         """True where the cell exists."""
         return (phi >= self.birth) & (phi <= self.death)
+
+
+def _vertex(rate: Polynomial, birth: float, death: float) -> float:
+    """Root of the linear dA/dphi (the parabola's vertex), or mid-life if the area is linear."""
+    c0, c1 = (list(rate.coef) + [0.0, 0.0])[:2]
+    return -c0 / c1 if c1 else 0.5 * (birth + death)
 
 
 def _radius_squared(g: GearPair, end: LineEnd, body: str) -> Polynomial:
@@ -135,9 +140,10 @@ def backlash_gap_life(g: GearPair) -> tuple[float, float]:
     return ((u0 - hj - b_start) / rb, (u0 - b_end) / rb)
 
 
-def build_cells(g: GearPair, anchor_area: Callable[[str, float], float]) -> CellSet:
-    """Kinematic cells of ``g``; ``anchor_area(name, phi)`` gives one exact area (m^2) per
-    cell, at the parabola vertex clamped to the life (normally the polygon area).
+def build_cells(g: GearPair, anchor_area: Callable[[CellEnd, CellEnd, float], float]
+                ) -> CellSet:
+    """Kinematic cells of ``g``; ``anchor_area(inlet_end, outlet_end, phi)`` gives one exact
+    area (m^2) per cell, at the parabola vertex clamped to the life (normally the polygon area).
     """
     u0, hj, pb = g.back_flank_offset, g.params.backlash, g.base_pitch
     c0 = CellEnd(LineEnd('drive', 0.0), LineEnd('drive', 0.0))
@@ -156,9 +162,7 @@ def build_cells(g: GearPair, anchor_area: Callable[[str, float], float]) -> Cell
             raise ValueError(f'cell {name} never forms (birth {birth:.4f} >= death {death:.4f})')
         rate = area_rate(g, inlet, outlet)
         integral = rate.integ()
-        c1_ = (list(rate.coef) + [0.0, 0.0])[1]
-        vertex = -rate.coef[0] / c1_ if c1_ else 0.5 * (birth + death)
-        ref = min(max(vertex, birth), death)
-        area = integral - integral(ref) + anchor_area(name, ref)
+        ref = min(max(_vertex(rate, birth, death), birth), death)
+        area = integral - integral(ref) + anchor_area(inlet, outlet, ref)
         cells[name] = Cell(name, inlet, outlet, birth, death, rate, area)
     return CellSet(g, cells)
