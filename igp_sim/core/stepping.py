@@ -114,6 +114,22 @@ def _inside(phi: float, lo: float, hi: float) -> float:
 
 
 @jit(inline=True)
+def _topology_interval(mid: float, b1: float, d1: float, b2: float, d2: float
+                       ) -> tuple[float, float]:
+    """The event angles (births and deaths, rad) around ``mid``: the last one at or below it
+    and the first one above it (+-inf where there is none); the topology is constant between.
+    """
+    lo = -math.inf
+    hi = math.inf
+    for e in (b1, d1, b2, d2):
+        if e <= mid and e > lo:
+            lo = e
+        if e > mid and e < hi:
+            hi = e
+    return lo, hi
+
+
+@jit(inline=True)
 def _solve_stage(c: np.ndarray, geo: tuple[float, float, float, float, float, float, float,
                                            float, float],
                  a: float, r1: float, r2: float, y1: float, y2: float, alive1: bool,
@@ -394,13 +410,7 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
         mid = phi + 0.5 * omega * min(to_event, 1.0)
         alive1 = b1 <= mid <= d1
         alive2 = b2 <= mid <= d2
-        lo = -math.inf
-        hi = math.inf
-        for e in (b1, d1, b2, d2):
-            if e <= mid and e > lo:
-                lo = e
-            if e > mid and e < hi:
-                hi = e
+        lo, hi = _topology_interval(mid, b1, d1, b2, d2)
         topology = (1.0 if alive1 else 0.0) + (2.0 if alive2 else 0.0)
         if not alive1:
             st[S_P1] = math.nan
@@ -561,13 +571,7 @@ def truncate_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: 
     alive1 = not math.isnan(st[S_Q1])
     alive2 = not math.isnan(st[S_Q2])
     mid = phi + 0.5 * omega * h
-    lo = -math.inf
-    hi = math.inf
-    for e in (b1, d1, b2, d2):
-        if e <= mid and e > lo:
-            lo = e
-        if e > mid and e < hi:
-            hi = e
+    lo, hi = _topology_interval(mid, b1, d1, b2, d2)
     y1 = st[S_Q1] if alive1 else 0.0
     y2 = st[S_Q2] if alive2 else 0.0
     tol1 = rtol * (abs(y1) + p_ref)
