@@ -2,7 +2,9 @@
 
 A test module that talks DDS sets ``ROS_DOMAIN_ID = <id>`` at module level (ids 60-79 belong to
 the pump_node tests; each module its own) and uses ``ros_env`` / ``rclpy_context`` /
-``launch_node``.
+``launch_node``. ``IGP_SIM_TEST_DOMAIN_OFFSET`` (default 0) is added to every module's id, so
+that two checkouts can run the suite at once on one machine without cross-talk (ids 50-79 plus
+the offset must stay within 0-232).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ def ros_env(request: pytest.FixtureRequest) -> Iterator[dict[str, str]]:
         pytest.fail(f'{request.module.__name__} must set ROS_DOMAIN_ID = <id> at module level')
     saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE',
                                             'PYTHONPATH')}
+    domain += int(os.environ.get('IGP_SIM_TEST_DOMAIN_OFFSET', '0'))
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     path = os.environ.get('PYTHONPATH', '')
