@@ -62,6 +62,13 @@ class ParameterSpec:
         return f'{lo}{low}, {high}{hi}'
 
     @property
+    def valid_text(self) -> str:
+        """``range_text`` with the unit where there is one: ``(0, 1] m``, ``[6, 200]``."""
+        if self.unit in ('', '-') or self.choices is not None or self.kind is bool:
+            return self.range_text
+        return f'{self.range_text} {self.unit}'
+
+    @property
     def cli_flag(self) -> str:
         """The command-line flag of this parameter, e.g. ``--face-width``."""
         return '--' + self.name.replace('_', '-')
@@ -149,40 +156,47 @@ def validate_value(name: str, value: Any) -> Any:
     Raises ``ParameterError`` with the parameter name, the value and the valid range.
     """
     row = spec(name)
-    bad = f'parameter {name!r}: invalid value {value!r}'
+    bad = f'parameter {name!r}: invalid value {_shown(row, value)}'
     if row.kind is bool:
         if isinstance(value, bool):
             return value
         if isinstance(value, str) and value.lower() in ('true', 'false'):
             return value.lower() == 'true'
-        raise ParameterError(f'{bad}; valid: {row.range_text}')
+        raise ParameterError(f'{bad}; valid: {row.valid_text}')
     if row.kind is str:
         if not isinstance(value, str) or (row.choices and value not in row.choices):
-            raise ParameterError(f'{bad}; valid: {row.range_text}')
+            raise ParameterError(f'{bad}; valid: {row.valid_text}')
         return value
     if isinstance(value, bool):
-        raise ParameterError(f'{bad} (a boolean); valid: {row.range_text} ({row.unit})')
+        raise ParameterError(f'{bad} (a boolean); valid: {row.valid_text}')
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ParameterError(
-            f'{bad} (not a number); valid: {row.range_text} ({row.unit})') from None
+        raise ParameterError(f'{bad} (not a number); valid: {row.valid_text}') from None
     if not math.isfinite(number):
-        raise ParameterError(f'{bad} (not finite); valid: {row.range_text} ({row.unit})')
+        raise ParameterError(f'{bad} (not finite); valid: {row.valid_text}')
     if row.kind is int:
         if number != int(number):
-            raise ParameterError(f'{bad} (not an integer); valid: {row.range_text}')
+            raise ParameterError(f'{bad} (not an integer); valid: {row.valid_text}')
         number = int(number)
     if row.choices is not None:
         if number not in row.choices:
-            raise ParameterError(f'{bad}; valid: {row.range_text}')
+            raise ParameterError(f'{bad}; valid: {row.valid_text}')
         return number
     too_low = row.low is not None and (number < row.low or (row.low_open and number == row.low))
     too_high = row.high is not None and (number > row.high or
                                          (row.high_open and number == row.high))
     if too_low or too_high:
-        raise ParameterError(f'{bad}; valid range {row.range_text} {row.unit}'.rstrip())
+        raise ParameterError(f'{bad}; valid range {row.valid_text}')
     return number
+
+
+def _shown(row: ParameterSpec, value: Any) -> str:
+    """``value`` as the user meant it: an integral float of an integer parameter as ``3``."""
+    if (row.kind is int and isinstance(value, float) and math.isfinite(value)
+            and value == int(value)):
+        return repr(int(value))
+    return repr(value)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -256,13 +270,26 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     import yaml
 
     text = Path(path).read_text()
-    data = yaml.safe_load(text) or {}
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:  # syntax errors and tags such as !!python/object
+        where = getattr(exc, 'problem_mark', None)
+        at = f' at line {where.line + 1}, column {where.column + 1}' if where else ''
+        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+        raise ParameterError(f'{path}: not a valid parameter file{at}: {problem}; expected plain '
+                             'YAML: name: value, or a ROS 2 params file') from None
+    data = {} if data is None else data
     if not isinstance(data, dict):
-        raise ParameterError(f'{path}: expected a mapping of parameter names to values')
-    for value in data.values():
-        if isinstance(value, dict) and 'ros__parameters' in value:
-            merged: dict[str, Any] = {}
-            for section in data.values():
-                merged.update((section or {}).get('ros__parameters', {}) or {})
-            return merged
-    return data
+        raise ParameterError(f'{path}: expected a mapping of parameter names to values, '
+                             f'got {type(data).__name__}')
+    sections = [v for v in data.values() if isinstance(v, dict) and 'ros__parameters' in v]
+    if not sections:
+        return data
+    merged: dict[str, Any] = {}
+    for node_name, section in data.items():
+        params = section.get('ros__parameters') if isinstance(section, dict) else None
+        if not isinstance(params, dict):
+            raise ParameterError(f'{path}: section {node_name!r} of a ROS 2 params file needs '
+                                 'ros__parameters: a mapping of parameter names to values')
+        merged.update(params)
+    return merged

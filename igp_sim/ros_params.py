@@ -108,7 +108,7 @@ def declare_parameters(node: Any, rows: Iterable[ParameterSpec],
             errors.append(f'parameter {row.name!r} must be {_TYPE_NAMES[row.kind]}: {exc}')
             continue
         except InvalidParameterValueException as exc:
-            errors.append(f'parameter {row.name!r}: {exc}; valid: {row.range_text} {row.unit}')
+            errors.append(f'parameter {row.name!r}: {exc}; valid: {row.valid_text}')
             continue
         try:
             values[row.name] = validate_value(row.name, param.value)

@@ -76,3 +76,50 @@ def test_params_file(tmp_path, capsys):
     f.write_text('/**:\n  ros__parameters:\n    backlash: 0.0\n    sample_rate: 20000.0\n')
     assert main(['simulate', '--json', '--params', str(f)]) == 0
     assert json.loads(capsys.readouterr().out)['parameters']['backlash'] == 0.0
+
+
+@pytest.mark.parametrize('text, words', [
+    ('backlash: [0.0\n', ['p.yaml', 'line 2', 'expected plain YAML']),
+    ('backlash: !!python/object:os.system 0\n', ['p.yaml', 'not a valid parameter file']),
+    ('- backlash\n- 0.0\n', ['p.yaml', 'expected a mapping', 'got list']),
+    ('/**:\n  ros__parameters: 3\n', ['p.yaml', "'/**'", 'ros__parameters']),
+    ('backlash: abc\n', ["'backlash'", "'abc'", 'not a number', '[0, 0.001] m']),
+])
+def test_bad_params_file_is_refused_without_traceback(tmp_path, capsys, text, words):
+    f = tmp_path / 'p.yaml'
+    f.write_text(text)
+    assert main(['simulate', '--params', str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('igp-sim simulate: error: ') and 'Traceback' not in err
+    for word in words:
+        assert word in err
+
+
+@pytest.mark.parametrize('rtol', ['-1', '0', 'nan', '1', 'abc'])
+def test_rtol_outside_its_range_is_a_usage_error(capsys, rtol):
+    with pytest.raises(SystemExit) as exit_:
+        main(['simulate', '--rtol', rtol])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert 'argument --rtol' in err and '[1e-13, 0.1]' in err
+
+
+@pytest.mark.parametrize('flag, name, words', [
+    ('--csv', 'missing/out.csv', ['--csv', 'does not exist']),
+    ('--csv', '.', ['--csv', 'is a folder']),
+    ('--plot', 'out.xyz', ['--plot', "unknown image type 'xyz'", 'png']),
+])
+def test_unwritable_outputs_are_refused_before_the_run(tmp_path, capsys, monkeypatch, flag, name,
+                                                       words):
+    import igp_sim.cli.simulate_command as command
+
+    def no_run(*args, **kwargs):
+        raise AssertionError('simulated although the output cannot be written')
+
+    monkeypatch.setattr(command, 'simulate_cycle', no_run)
+    monkeypatch.chdir(tmp_path)
+    assert main(['simulate', flag, name]) == 2
+    err = capsys.readouterr().err
+    for word in words:
+        assert word in err
+    assert list(tmp_path.iterdir()) == []  # the write probe leaves nothing behind

@@ -63,3 +63,17 @@ def test_yaml_flat_and_ros_layout(tmp_path):
     ros = tmp_path / 'ros.yaml'
     ros.write_text('pump_node:\n  ros__parameters:\n    backlash: 1.0e-5\n')
     assert load_yaml(ros) == {'backlash': 1e-5}
+
+
+@pytest.mark.parametrize('name, value, expected', [
+    ('discharge_coeff', 0.0, "parameter 'discharge_coeff': invalid value 0.0; valid range (0, 1]"),
+    ('teeth_pinion', 3.0, "parameter 'teeth_pinion': invalid value 3; valid range [6, 200]"),
+    ('face_width', 2.0, "parameter 'face_width': invalid value 2.0; valid range (0, 1] m"),
+    ('speed', float('inf'),
+     "parameter 'speed': invalid value inf (not finite); valid: [-1100, 1100] rad/s"),
+])
+def test_refusals_read_cleanly(name, value, expected):
+    """No stray unit dash for unitless parameters; an integral float shown as the integer."""
+    with pytest.raises(ParameterError) as err:
+        validate_value(name, value)
+    assert str(err.value) == expected

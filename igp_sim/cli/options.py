@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from igp_sim.parameters import MODEL_PARAMETERS, NODE_PARAMETERS, ModelParameters, load_yaml
@@ -34,3 +39,42 @@ def model_parameters(args: argparse.Namespace) -> ModelParameters:
         if value is not None:
             values[row.name] = value
     return ModelParameters.from_mapping(values)
+
+
+def float_in(low: float, high: float) -> Callable[[str], float]:
+    """An argparse ``type`` accepting a finite float in [low, high], refusing the rest clearly."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f'{text!r} is not a number; valid: [{low:g}, {high:g}]') from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(f'{text} is outside [{low:g}, {high:g}]')
+        return value
+    return parse
+
+
+def check_writable(path: str, flag: str) -> None:
+    """Refuse, before any work is done, an output ``path`` that cannot be written.
+
+    Raises ``ValueError`` naming ``flag`` and the reason (missing folder, a folder, not
+    writable); creates nothing that stays behind.
+    """
+    target = Path(path)
+    if target.is_dir():
+        raise ValueError(f'{flag} {path}: is a folder; give a file name')
+    parent = target.parent if str(target.parent) else Path('.')
+    if not parent.is_dir():
+        raise ValueError(f'{flag} {path}: folder {str(parent)!r} does not exist')
+    if target.exists():
+        if not os.access(target, os.W_OK):
+            raise ValueError(f'{flag} {path}: file is not writable')
+        return
+    try:
+        fd, probe = tempfile.mkstemp(dir=parent, prefix='.igp-sim-probe-')
+    except OSError as exc:
+        raise ValueError(f'{flag} {path}: cannot write in {str(parent)!r}: '
+                         f'{exc.strerror or exc}') from None
+    os.close(fd)
+    os.unlink(probe)

@@ -6,13 +6,18 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
-from igp_sim.cli.options import add_model_options, model_parameters
+from igp_sim.cli.options import add_model_options, check_writable, float_in, model_parameters
 from igp_sim.core.cycle import CycleResult, simulate_cycle
 from igp_sim.core.pressure import VARIANTS, PressureModel
 from igp_sim.core.summary import cell_summary, geometry_summary, pressure_summary
+
+#: Radau's relative tolerance: below ~1e-13 it is under scipy's floor (100 x machine epsilon),
+#: above 0.1 the pressures are meaningless.
+RTOL_RANGE = (1e-13, 0.1)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,13 +34,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--json', action='store_true', help='print one JSON object (SI units)')
     p.add_argument('--csv', metavar='FILE', help='write phi,p1,p2,V1,V2,V samples as CSV')
     p.add_argument('--plot', metavar='FILE.png', help='write a pressure and volume plot')
-    p.add_argument('--rtol', type=float, default=1e-8, help='Radau relative tolerance [1e-8]')
+    p.add_argument('--rtol', type=float_in(*RTOL_RANGE), default=1e-8,
+                   help=f'Radau relative tolerance [1e-8], valid: [{RTOL_RANGE[0]:g}, '
+                        f'{RTOL_RANGE[1]:g}]')
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the cycle and print its summary."""
     params = model_parameters(args)
+    for flag, path in (('--csv', args.csv), ('--plot', args.plot)):
+        if path:
+            check_writable(path, flag)
+    if args.plot:
+        _check_plot_format(args.plot)
     model = PressureModel.build(params, args.variant)
     result = simulate_cycle(model, rtol=args.rtol)
     report = {
@@ -64,6 +76,17 @@ def write_csv(result: CycleResult, path: str) -> None:
         f.write('phi,p1,p2,V1,V2,V\n')
         for row in rows:
             f.write(','.join('' if math.isnan(v) else repr(float(v)) for v in row) + '\n')
+
+
+def _check_plot_format(path: str) -> None:
+    """Refuse a ``--plot`` file type matplotlib cannot write, before the run."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    suffix = Path(path).suffix.lstrip('.').lower()
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if suffix and suffix not in formats:
+        raise ValueError(f'--plot {path}: unknown image type {suffix!r}; valid: '
+                         f'{", ".join(sorted(formats))}')
 
 
 def _plot(result: CycleResult, path: str) -> None:
