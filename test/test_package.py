@@ -66,9 +66,13 @@ def test_colcon_build(tmp_path, symlink):
     assert (prefix / 'share/ament_index/resource_index/packages/igp_sim').exists()
     assert (prefix / 'share/igp_sim/package.xml').exists()
     assert (prefix / 'share/igp_sim/config/pump.yaml').exists()
+    for name in LAUNCH_ARGUMENTS:
+        assert (prefix / 'share/igp_sim/launch' / name).read_text() == \
+            (ROOT / 'launch' / name).read_text()
 
 
 def test_pip_path_install(tmp_path):
+    """What `igp-sim ros-install` writes: index marker, node wrappers and share/igp_sim."""
     from igp_sim.ament_install import install
 
     install(tmp_path)
@@ -82,3 +86,86 @@ def test_pip_path_install(tmp_path):
     found = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
                            text=True, check=True)
     assert found.stdout.strip() == str(tmp_path)
+    share = tmp_path / 'share' / 'igp_sim'
+    for name in ('package.xml', 'config/pump.yaml', 'launch/pump.launch.py',
+                 'launch/bench.launch.py'):
+        assert (share / name).read_bytes() == (ROOT / name).read_bytes(), name
+
+
+def test_ros_install_prints_what_it_wrote(tmp_path, capsys):
+    from igp_sim.cli.main import main
+
+    assert main(['ros-install', '--prefix', str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert str(tmp_path / 'share/igp_sim/launch/pump.launch.py') in out
+    assert str(tmp_path / 'share/igp_sim/config/pump.yaml') in out
+    assert out[-1].startswith(f'export AMENT_PREFIX_PATH={tmp_path}')
+
+
+def test_wheel_carries_share_files_and_ros_install_finds_them(tmp_path, monkeypatch):
+    """A (non-editable) wheel installs share/igp_sim as data files; ros-install copies them."""
+    import zipfile
+
+    import igp_sim.ament_install as ament_install
+
+    subprocess.run([sys.executable, '-m', 'pip', 'wheel', '-q', '--no-deps', '-w',
+                    str(tmp_path / 'dist'), str(ROOT)],
+                   check=True, capture_output=True, timeout=300)
+    wheel, = (tmp_path / 'dist').glob('igp_sim-*.whl')
+    data = 'igp_sim-0.1.0.data/data/'
+    with zipfile.ZipFile(wheel) as archive:
+        names = set(archive.namelist())
+        for name in ('package.xml', 'config/pump.yaml', 'launch/pump.launch.py',
+                     'launch/bench.launch.py'):
+            assert f'{data}share/igp_sim/{name}' in names, name
+        # where pip puts them: <sys.prefix>/share/igp_sim; no source tree beside the package
+        venv = tmp_path / 'venv'
+        for name in names:
+            if name.startswith(data):
+                target = venv / name[len(data):]
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(archive.read(name))
+    monkeypatch.setattr(sys, 'prefix', str(venv))
+    monkeypatch.setattr(ament_install, '__file__', str(tmp_path / 'site/igp_sim/ament_install.py'))
+    assert ament_install.share_source() == venv / 'share' / 'igp_sim'
+    ament_install.install(tmp_path / 'prefix')
+    assert (tmp_path / 'prefix/share/igp_sim/launch/bench.launch.py').read_bytes() == \
+        (ROOT / 'launch/bench.launch.py').read_bytes()
+    ament_install.install(venv)  # into the wheel's own prefix: the files stay as they are
+    assert (venv / 'share/igp_sim/config/pump.yaml').read_bytes() == \
+        (ROOT / 'config/pump.yaml').read_bytes()
+
+
+#: launch file -> the arguments it must declare (README and the files' docstrings list them)
+LAUNCH_ARGUMENTS = {
+    'pump.launch.py': {'namespace', 'params_file', 'use_sim_time'},
+    'bench.launch.py': {'namespace', 'params_file', 'use_sim_time', 'output', 'replay'},
+}
+
+
+def _calls(tree: ast.AST, name: str) -> list[ast.Call]:
+    return [n for n in ast.walk(tree) if isinstance(n, ast.Call) and
+            getattr(n.func, 'id', getattr(n.func, 'attr', None)) == name]
+
+
+@pytest.mark.parametrize('name', sorted(LAUNCH_ARGUMENTS))
+def test_launch_file_declares_its_arguments_and_starts_our_nodes(name):
+    """Without the launch package: parse the file and read what it declares and starts."""
+    tree = ast.parse((ROOT / 'launch' / name).read_text(), name)
+    functions = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+    assert 'generate_launch_description' in functions
+    declared = {call.args[0].value for call in _calls(tree, 'DeclareLaunchArgument')}
+    assert declared == LAUNCH_ARGUMENTS[name]
+    docstring = ast.get_docstring(tree)
+    for argument in declared:
+        assert f'  {argument} ' in docstring, f'{argument} undocumented in {name}'
+    setup_py = (ROOT / 'setup.py').read_text()
+    for node in _calls(tree, 'Node'):
+        keywords = {k.arg: k.value for k in node.keywords}
+        assert keywords['package'].value == 'igp_sim'
+        assert f"'{keywords['executable'].value} = igp_sim.nodes." in setup_py
+    used = {call.args[0].value for call in _calls(tree, 'LaunchConfiguration')}
+    assert used == declared  # every argument is used, none is used undeclared
+    default = [c for c in _calls(tree, 'PathJoinSubstitution')]
+    assert [e.value for e in default[0].args[0].elts[1:]] == ['config', 'pump.yaml']
+    assert (ROOT / 'config' / 'pump.yaml').exists()

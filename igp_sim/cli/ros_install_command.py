@@ -13,8 +13,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         'ros-install', help='make a pip install visible to ros2 run and ament_index',
         description='Write <prefix>/share/ament_index/.../igp_sim, <prefix>/share/igp_sim/'
-                    'package.xml and the node executables in <prefix>/lib/igp_sim/. Then '
-                    'export AMENT_PREFIX_PATH=<prefix>.')
+                    '{package.xml,launch/*.launch.py,config/*.yaml} and the node executables '
+                    'in <prefix>/lib/igp_sim/, as colcon does. Then export '
+                    'AMENT_PREFIX_PATH=<prefix> for ros2 run and ros2 launch.')
     p.add_argument('--prefix', default=sys.prefix, help='install prefix (default: %(default)s)')
     p.set_defaults(func=_run)
 
