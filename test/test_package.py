@@ -169,3 +169,17 @@ def test_launch_file_declares_its_arguments_and_starts_our_nodes(name):
     default = [c for c in _calls(tree, 'PathJoinSubstitution')]
     assert [e.value for e in default[0].args[0].elts[1:]] == ['config', 'pump.yaml']
     assert (ROOT / 'config' / 'pump.yaml').exists()
+
+
+def test_readme_and_docs_stand_alone():
+    """No link leaves the repository (a clone has no ../shared), no mention of the spec there."""
+    import re
+
+    for page in [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md'))]:
+        text = page.read_text()
+        assert '../shared' not in text, page.name
+        for target in re.findall(r'\]\(([^)#\s]+)', text):
+            if '://' in target:
+                continue
+            resolved = (page.parent / target).resolve()
+            assert resolved.is_relative_to(ROOT), f'{page.name} links outside: {target}'

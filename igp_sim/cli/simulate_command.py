@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     'drive contact is at the pitch point; SI units throughout.')
     add_model_options(p)
     p.add_argument('--variant', choices=VARIANTS, default='consistent',
-                   help="'consistent' (MODEL.md) or 'paper' (the paper's literal eqs. 15-17 "
+                   help="'consistent' (docs/model.md) or 'paper' (the paper's literal eqs. 15-17 "
                         "and fixed topology) [%(default)s]")
     p.add_argument('--json', action='store_true', help='print one JSON object (SI units)')
     p.add_argument('--csv', metavar='FILE', help='write phi,p1,p2,V1,V2,V samples as CSV')
