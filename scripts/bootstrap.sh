@@ -14,7 +14,10 @@ quiet .venv/bin/python -m pip install -q --upgrade pip
 req=requirements.txt
 [ "${1:-}" = "--dev" ] && req=requirements-dev.txt
 quiet .venv/bin/python -m pip install -q -r "$req"
-quiet .venv/bin/python -m pip install -q --no-deps -e .
+# setuptools' editable install warns (a banner, re-raised by pip as a BuildBackendWarning) that a
+# folder named like the package in the working directory may shadow it on import; here that folder
+# is the package itself, which is what an editable install points at. Drop that one warning only.
+quiet .venv/bin/python -W 'ignore:Editable installation.:UserWarning' -m pip install -q --no-deps -e .
 # The pip path: register the package in the ament index of .venv and put the node
 # executables where `ros2 run igp_sim <node>` looks (<prefix>/lib/igp_sim/).
 .venv/bin/igp-sim ros-install --prefix "$PWD/.venv" >/dev/null
