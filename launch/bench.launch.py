@@ -10,7 +10,8 @@ Arguments:
   output        the recorder's output: NAME.mcap, a bag folder, or empty for
                 ./igp_<date-time>.mcap (default: empty)
   replay        a recording (.mcap file or bag folder) to play instead of running pump_node
-                (default: empty = run pump_node)
+                (default: empty = run pump_node); replay_node publishes the recorded topic
+                names as they are, so give the namespace the recording was made in
 """
 
 from launch import LaunchDescription
