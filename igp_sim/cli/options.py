@@ -64,7 +64,7 @@ def check_writable(path: str, flag: str) -> None:
     target = Path(path)
     if target.is_dir():
         raise ValueError(f'{flag} {path}: is a folder; give a file name')
-    parent = target.parent if str(target.parent) else Path('.')
+    parent = target.parent  # Path('.') for a bare file name
     if not parent.is_dir():
         raise ValueError(f'{flag} {path}: folder {str(parent)!r} does not exist')
     if target.exists():
