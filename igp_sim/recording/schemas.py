@@ -1,9 +1,11 @@
 """Message definitions and type hashes of installed ROS 2 interfaces, as rosbag2 stores them.
 
-``message_definition`` builds the self-contained ``ros2msg`` text that rosbag2's MCAP storage
-writes into a Schema record: the type's own ``.msg`` file first, then every (transitive)
-dependency, each after a line of 80 ``=`` and a ``MSG: pkg/msg/Type`` line (rosbag2's
-``docs/message_definition_encoding.md``). Types without a ``.msg`` file fall back to ``ros2idl``.
+``message_definition`` builds the self-contained ``ros2msg`` text that rosbag2 (jazzy,
+``rosbag2_cpp``'s ``LocalMessageDefinitionSource``) writes into an MCAP Schema record,
+byte for byte: the type's own ``.msg`` file first, then every (transitive) dependency, each
+after a line of 80 ``=`` and a line ``MSG: <name as the field writes it>`` (``std_msgs/Header``;
+``pkg/Type`` for a relative ``Type``), which is what Foxglove's parser looks up. Types whose
+``.msg`` files cannot be resolved fall back to ``ros2idl``.
 ``type_hash`` reads the RIHS01 hash from the installed ``share/<pkg>/msg/<Type>.json``.
 
 No ROS import is needed: the ``share/`` directories are found through ``AMENT_PREFIX_PATH``, the
@@ -29,17 +31,25 @@ SEPARATOR = '=' * 80
 
 _NAME = r'[a-zA-Z][a-zA-Z0-9_]*'
 _TYPE_RE = re.compile(rf'^({_NAME})/(?:({_NAME})/)?({_NAME})$')
-# rosbag2's MSG_FIELD_TYPE_REGEX and IDL_FIELD_TYPE_REGEX (local_message_definition_source.cpp).
+# rosbag2's regexes and primitive types (rosbag2_cpp, jazzy, local_message_definition_source.cpp).
+# ``wstring`` is not among rosbag2's primitives: a .msg with a wstring field falls back to IDL.
+_PACKAGE_TYPENAME_RE = re.compile(r'^([a-zA-Z0-9_]+)/(?:msg/|srv/)?([a-zA-Z0-9_]+)$')
 _MSG_FIELD_TYPE_RE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 _IDL_INCLUDE_RE = re.compile(r'(?:^|\n)#include\s+(?:"|<)([a-zA-Z0-9_/]+)\.idl(?:"|>)')
 _PRIMITIVES = frozenset({
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16', 'int32',
-    'uint32', 'int64', 'uint64', 'string', 'wstring'})
+    'uint32', 'int64', 'uint64', 'string'})
 _MAX_DEPTH = 50
+#: rosbag2's three definition formats: delimiter tag and file suffix.
+_TAGS = {'msg': 'MSG', 'idl': 'IDL', 'srv': 'SRV'}
 
 
 class DefinitionNotFoundError(LookupError):
     """No installed ``.msg`` or ``.idl`` file for a type."""
+
+
+class _NameNotUnderstoodError(ValueError):
+    """A type name rosbag2's ``PACKAGE_TYPENAME_REGEX`` does not match."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,9 +105,15 @@ def _interface_file(type_name: str, suffix: str) -> Path:
     return share_directory(package) / namespace / f'{type_}{suffix}'
 
 
-def _dependencies(text: str, package: str, encoding: str) -> list[str]:
-    """Referenced types, sorted as rosbag2 does (a ``std::set`` of the names as written)."""
-    if encoding == 'ros2idl':
+def _dependencies(text: str, package: str, fmt: str) -> list[str]:
+    """Referenced types as rosbag2 collects them.
+
+    A ``std::set`` of the names as the fields write them (``std_msgs/Header``), relative ones
+    prefixed with ``package/``.
+    """
+    if fmt == 'srv':
+        return _dependencies(text, package, 'msg') or _dependencies(text, package, 'idl')
+    if fmt == 'idl':
         return sorted(set(_IDL_INCLUDE_RE.findall(text)))
     names = set()
     for name in _MSG_FIELD_TYPE_RE.findall(text):
@@ -116,43 +132,92 @@ def _read(type_name: str, suffix: str) -> str:
         raise DefinitionNotFoundError(f'{type_name}: no {path}') from None
 
 
-def _full_text(root: str, encoding: str) -> str:
-    suffix, tag = ('.msg', 'MSG') if encoding == 'ros2msg' else ('.idl', 'IDL')
-    seen = {normalize_type_name(root)}
+@functools.cache
+def _spec(name: str, fmt: str) -> tuple[str, tuple[str, ...]]:
+    """rosbag2's ``load_message_spec``: the file's text and its dependencies.
 
-    def append(type_name: str, depth: int) -> str:
+    ``name`` is as written (``pkg/Type``, ``pkg/msg/Type`` or ``pkg/srv/Type``); ``.msg`` and
+    ``.idl`` files are looked for in ``share/pkg/msg/``, ``.srv`` files in ``share/pkg/srv/``.
+    """
+    match = _PACKAGE_TYPENAME_RE.match(name)
+    if not match:
+        raise _NameNotUnderstoodError(name)
+    package, type_ = match.groups()
+    directory = 'srv' if fmt == 'srv' else 'msg'
+    path = share_directory(package) / directory / f'{type_}.{fmt}'
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (FileNotFoundError, NotADirectoryError):
+        raise DefinitionNotFoundError(f'{name}: no {path}') from None
+    return text, tuple(_dependencies(text, package, fmt))
+
+
+def _delimiter(name: str, fmt: str) -> str:
+    return f'{SEPARATOR}\n{_TAGS[fmt]}: {name}\n'
+
+
+def _full_text(root: str) -> tuple[str, str]:
+    """(encoding, text) exactly as rosbag2's ``LocalMessageDefinitionSource::get_full_text``.
+
+    Each dependency is delimited by the name as its field writes it (``MSG: std_msgs/Header``,
+    ``MSG: diagnostic_msgs/KeyValue`` for a relative ``KeyValue``), once per distinct written
+    name, depth first in sorted order. A ``.msg`` that cannot be resolved completely makes the
+    whole definition ``ros2idl``; a name rosbag2 does not understand leaves it empty.
+    """
+    seen: set[tuple[str, str]] = set()
+
+    def append(name: str, fmt: str, depth: int) -> str:
         if depth <= 0:
             raise DefinitionNotFoundError(f'{root}: dependencies nested deeper than {_MAX_DEPTH}')
-        text = _read(type_name, suffix)
-        package = normalize_type_name(type_name).split('/')[0]
-        for dep in _dependencies(text, package, encoding):
-            full = normalize_type_name(dep)
-            if full in seen:
-                continue
-            seen.add(full)
-            text += f'\n{SEPARATOR}\n{tag}: {full}\n' + append(full, depth - 1)
+        text, dependencies = _spec(name, fmt)
+        for dep in dependencies:
+            if (dep, fmt) not in seen:
+                seen.add((dep, fmt))
+                text += '\n' + _delimiter(dep, fmt) + append(dep, fmt, depth - 1)
         return text
 
-    body = append(root, _MAX_DEPTH)
-    if encoding == 'ros2idl':
-        body = f'{SEPARATOR}\n{tag}: {normalize_type_name(root)}\n' + body
-    return body
+    try:
+        if '/srv/' not in root:
+            try:
+                return 'ros2msg', append(root, 'msg', _MAX_DEPTH)
+            except DefinitionNotFoundError:
+                return 'ros2idl', _delimiter(root, 'idl') + append(root, 'idl', _MAX_DEPTH)
+        # A service type: its .srv, then each dependency from .msg files, else from .idl files.
+        seen.add((root, 'srv'))
+        text, dependencies = _spec(root, 'srv')
+        result, encoding = _delimiter(root, 'srv') + text, 'unknown'
+        for dep in dependencies:
+            if (dep, 'msg') in seen:
+                continue
+            seen.add((dep, 'msg'))
+            # rosbag2 appends the MSG delimiter before resolving it, and keeps it on failure.
+            result += '\n' + _delimiter(dep, 'msg')
+            try:
+                result += append(dep, 'msg', _MAX_DEPTH)
+                encoding = 'ros2msg'
+            except DefinitionNotFoundError:
+                if (dep, 'idl') not in seen:
+                    seen.add((dep, 'idl'))
+                    result += '\n' + _delimiter(dep, 'idl') + append(dep, 'idl', _MAX_DEPTH)
+                    encoding = 'ros2idl'
+        return encoding, result
+    except _NameNotUnderstoodError:
+        return 'unknown', ''
 
 
 @functools.cache
 def message_definition(type_name: str) -> MessageDefinition:
-    """The complete definition of ``type_name`` as rosbag2 writes it into an MCAP Schema.
+    """The complete definition of ``type_name`` as rosbag2 (jazzy) writes it into an MCAP Schema.
 
     Falls back from ``.msg`` to ``.idl`` files; if neither is installed the encoding is
     ``unknown`` and the text empty (rosbag2 does the same, so the file still opens).
     """
     name = normalize_type_name(type_name)
-    for encoding in ('ros2msg', 'ros2idl'):
-        try:
-            return MessageDefinition(name, encoding, _full_text(name, encoding))
-        except DefinitionNotFoundError:
-            continue
-    return MessageDefinition(name, 'unknown', '')
+    try:
+        encoding, text = _full_text(name)
+    except DefinitionNotFoundError:
+        return MessageDefinition(name, 'unknown', '')
+    return MessageDefinition(name, encoding, text)
 
 
 @functools.cache
