@@ -25,6 +25,8 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
+  <!-- test/test_recording_foxglove.py runs Foxglove's decoders under Node.js (node >= 20 and
+       npm; skipped without them): npm ci installs test/js/package-lock.json's pinned packages. -->
 
   <export>
     <build_type>ament_python</build_type>
