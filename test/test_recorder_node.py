@@ -155,11 +155,81 @@ def test_sigterm_with_a_backlog_and_splits_loses_nothing(tmp_path, source, launc
         assert [bytes(raw) for _, _, raw in reader.messages()] == source.sent['/pressure']
 
 
+#: A publisher that lives like ``ros2 topic pub --once`` (jazzy): wait for matching
+#: subscriptions (here as many as given per topic, at most 5 s), publish one message, stay 0.1 s.
+ONCE = """
+import sys, time
+import rclpy
+from std_msgs.msg import Float64
+rclpy.init()
+node = rclpy.create_node('once')
+pubs = {}
+for arg in sys.argv[1:]:
+    topic, wanted = arg.split('=')
+    pubs[topic] = (node.create_publisher(Float64, topic, 10), int(wanted))
+start = time.monotonic()
+while any(p.get_subscription_count() < n for p, n in pubs.values()) and \\
+        time.monotonic() < start + 5.0:
+    time.sleep(0.01)
+for i, (pub, _) in enumerate(pubs.values()):
+    pub.publish(Float64(data=41.5 + i))
+time.sleep(0.1)
+print(f'lived {time.monotonic() - start:.3f} s', flush=True)
+node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+@pytest.mark.parametrize('how', ['given', 'learned'])
+def test_short_lived_publishers_are_recorded(tmp_path, rclpy_context, launch_node, ros_env,
+                                             how):
+    """A topic whose type is given (``NAME:pkg/msg/Type``) or announced by a subscriber (the
+    pump subscribes its inputs) is subscribed before any publisher exists, so a publisher that
+    comes and goes between discovery polls is recorded. Given: the recorder polls only at its
+    start and then every 60 s, and the publisher waits for one match (ros2 topic pub --once).
+    Learned: a stand-in pump subscribes first; the publisher waits for it and the recorder."""
+    import subprocess
+    import sys
+
+    import rclpy
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64
+
+    pump = rclpy.create_node('pump_stand_in', context=rclpy_context)
+    pump.create_subscription(Float64, '/inlet_pressure', lambda _: None, QoSProfile(depth=10))
+    output = tmp_path / 'once.mcap'
+    topic, entry, interval, wanted = {
+        'given': ('/speed', 'speed:std_msgs/msg/Float64', '60.0', 1),
+        'learned': ('/inlet_pressure', 'inlet_pressure', '0.2', 2)}[how]
+    try:
+        recorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={output}', '-p',
+                               f"topics:=['{entry}']", '-p', f'discovery_interval:={interval}')
+        recorder.wait_for(f'recording {topic} [std_msgs/msg/Float64] (reliable, volatile, '
+                          'subscribed before any publisher exists)')
+        done = subprocess.run([sys.executable, '-c', ONCE, f'{topic}={wanted}'],
+                              env=ros_env, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert recorder.stop(signal.SIGINT) == 0, recorder.output()
+    finally:
+        pump.destroy_node()
+    with open(output, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        got = [(c.topic, d.data) for _, c, _, d in reader.iter_decoded_messages()]
+        channels = {c.topic: c for c in reader.get_summary().channels.values()}
+    assert got == [(topic, 41.5)], (done.stdout, recorder.output())
+    # the channel carries the short-lived publisher's QoS, looked up at its first message
+    offered = from_yaml(channels[topic].metadata['offered_qos_profiles'])
+    assert [(q.reliability, q.durability) for q in offered] == [('reliable', 'volatile')]
+    assert 'publisher(s))' not in recorder.output()  # never discovered by a poll
+
+
 @pytest.mark.parametrize(('args', 'message'), [
     (['-p', 'compression:=gzip'], "compression: 'gzip'; allowed: zstd, lz4, none"),
     (['-p', 'split_size:=10'], 'split_size: 10 B; 0 (off) or >= 1024 B'),
     (['-p', 'flush_interval:=0.0'], 'flush_interval'),
     (['-p', 'output:=/proc/no/such/run.mcap'], '/proc/no/such'),
+    (['-p', 'topics:=[]'], 'topics: [] (an empty list); name at least one topic'),
+    (['-p', "topics:=['speed:Float64']"], "'Float64' is not a message type"),
 ])
 def test_bad_parameters_exit_2_with_a_clear_error(args, message, launch_node):
     node = launch_node(RECORDER, '--ros-args', *args, ready=None)

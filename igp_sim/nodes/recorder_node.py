@@ -32,8 +32,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from igp_sim.recording.bag import MIN_SPLIT_SIZE, BagWriter, OutputLayout
 from igp_sim.recording.dataset import PUMP_METADATA
+from igp_sim.recording.discovery import Action, Decision, TopicEntry, TopicPlan, parse_topic_entry
 from igp_sim.recording.metadata import TopicMetadata
-from igp_sim.recording.qos import from_rclpy, request_for_offers, to_rclpy
+from igp_sim.recording.qos import from_rclpy, to_rclpy
 from igp_sim.recording.schemas import normalize_type_name, type_hash
 from igp_sim.recording.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriteError
 from igp_sim.ros_params import fixed_descriptor as _describe
@@ -53,8 +54,9 @@ class ConfigError(ValueError):
 
 PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     'topics': (DEFAULT_TOPICS, _describe(
-        'topics to record (relative names resolve in the node namespace); each is subscribed '
-        'once a publisher exists')),
+        'topics to record: NAME or NAME:pkg/msg/Type (relative names resolve in the node '
+        'namespace); subscribed once the type is known (given, or from any publisher or '
+        'subscriber), even before a publisher exists')),
     'output': ('', _describe(
         'NAME.mcap (a file; NAME_<i>.mcap when splitting), a folder (a rosbag2 bag: '
         'NAME_<i>.mcap and metadata.yaml) or empty (./igp_<date-time>.mcap)')),
@@ -72,9 +74,24 @@ PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
         low=0.0, high=1e9)),
     'queue_depth': (1000, _describe(
         'history depth of each subscription [messages]', low=1, high=1_000_000, integer=True)),
-    'discovery_interval': (0.5, _describe(
+    'discovery_interval': (0.1, _describe(
         'how often the graph is checked for new publishers [s]', low=0.05, high=60.0)),
 }
+
+
+class _Recorded:
+    """A recorded topic: its type, subscription and bag channel (None until one is added)."""
+
+    def __init__(self, topic: str, type_name: str, msg_type: Any) -> None:
+        self.topic = topic
+        self.type_name = type_name
+        self.msg_type = msg_type
+        self.subscription: Any = None
+        self.handle: int | None = None
+
+
+def _qos_text(decision: Decision) -> str:
+    return f'{decision.request.reliability}, {decision.request.durability}'
 
 
 class RecorderNode(Node):
@@ -83,16 +100,15 @@ class RecorderNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recorder_node', **kwargs)
         values = self._declare()
-        self._topics = self._resolve_topics(values['topics'])
+        self._plan = TopicPlan(self._resolve_topics(values['topics']), values['queue_depth'])
+        self._topics = self._plan.topics
         layout = OutputLayout.resolve(values['output'])
         self._bag = BagWriter(
             layout, compression=values['compression'], chunk_size=values['chunk_size'],
             split_size=values['split_size'],
             split_duration=round(values['split_duration'] * 1e9))
         self.failed: Exception | None = None
-        self._subs: dict[str, tuple[Any, int]] = {}  # topic -> (subscription, bag handle)
-        self._unusable: dict[str, str] = {}  # topic -> why it cannot be recorded (warned once)
-        self._queue_depth: int = values['queue_depth']
+        self._recorded: dict[str, _Recorded] = {}  # topic -> its subscription and channel
         self._pump_params_pending = False
         # Steady time: the flush bound holds with use_sim_time too, whatever /clock does.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -119,96 +135,155 @@ class RecorderNode(Node):
         _check(values)
         return values
 
-    def _resolve_topics(self, names: list[str]) -> list[str]:
-        topics = []
-        for name in names:
+    def _resolve_topics(self, entries: list[str]) -> list[TopicEntry]:
+        topics: dict[str, TopicEntry] = {}
+        for text in entries:
             try:
-                resolved = self.resolve_topic_name(name)
+                entry = parse_topic_entry(text)
+            except ValueError as exc:
+                raise ConfigError(f'parameter topics: {exc}') from None
+            try:
+                resolved = self.resolve_topic_name(entry.name)
             except Exception as exc:
-                raise ConfigError(f'parameter topics: {name!r} is not a valid topic name '
+                raise ConfigError(f'parameter topics: {entry.name!r} is not a valid topic name '
                                   f'({exc})') from None
-            if resolved not in topics:
-                topics.append(resolved)
-        return topics
+            if resolved not in topics or entry.type_name:
+                topics[resolved] = TopicEntry(resolved, entry.type_name)
+        return list(topics.values())
 
     # -- discovery ----------------------------------------------------------------------------
 
     def _discover(self) -> None:
+        """One poll of the graph for the topics not settled yet (see ``TopicPlan``)."""
         if self.failed is not None:
             return
-        for topic in self._topics:
-            if topic in self._subs or topic in self._unusable:
-                continue
-            infos = self.get_publishers_info_by_topic(topic)
-            if not infos:
+        pending = self._plan.pending()
+        if not pending:
+            return
+        graph = dict(self.get_topic_names_and_types())
+        for topic in pending:
+            infos = self.get_publishers_info_by_topic(topic) if topic in graph else []
+            recorded = self._recorded.get(topic)
+            decision = self._plan.decide(
+                topic, graph.get(topic, []),
+                [(info.topic_type, from_rclpy(info.qos_profile)) for info in infos],
+                received=recorded is not None and recorded.handle is not None)
+            if decision is None:
                 continue
             try:
-                self._subscribe(topic, infos)
+                self._apply(topic, decision, infos)
             except (McapWriteError, OSError) as exc:
                 self._fail(exc)
                 return
 
-    def _subscribe(self, topic: str, infos: list[Any]) -> None:
-        types = sorted({info.topic_type for info in infos})
-        try:
-            type_name = normalize_type_name(types[0])
-        except ValueError as exc:
-            self._unusable[topic] = str(exc)
-            self.get_logger().error(f'cannot record {topic}: {exc}')
+    def _apply(self, topic: str, decision: Decision, infos: list[Any]) -> None:
+        log = self.get_logger()
+        if decision.ignored_types:
+            log.warning(f'{topic}: publishers of several types ({", ".join(decision.ignored_types)}'
+                        f' besides {decision.type_name}); recording {decision.type_name} only')
+        if decision.action is Action.SUBSCRIBE:
+            self._subscribe(topic, decision, infos)
             return
-        if len(types) > 1:
-            self.get_logger().warning(
-                f'{topic}: publishers of several types ({", ".join(types)}); recording '
-                f'{type_name} only')
-        infos = [i for i in infos if i.topic_type == types[0]]
+        recorded = self._recorded[topic]
+        if decision.action is Action.RESUBSCRIBE:
+            old = recorded.subscription
+            recorded.subscription = self._create_subscription(topic, recorded, decision.request)
+            self._take_all(recorded, old)  # whatever arrived meanwhile
+            self.destroy_subscription(old)
+            log.info(f'recording {topic} [{decision.type_name}] now {_qos_text(decision)}, as '
+                     f'its {len(infos)} publisher(s) offer')
+        elif decision.incompatible:
+            log.warning(f'{topic}: a best-effort publisher does not connect to the reliable '
+                        'subscription made before it appeared; its messages are not recorded')
+        self._after_publishers(topic)
+
+    def _subscribe(self, topic: str, decision: Decision, infos: list[Any]) -> None:
+        log = self.get_logger()
         try:
+            type_name = normalize_type_name(decision.type_name)
             package, namespace, name = type_name.split('/')
             msg_type = getattr(import_module(f'{package}.{namespace}'), name)
-        except (ImportError, AttributeError) as exc:
-            self._unusable[topic] = f'type {type_name} is not installed ({exc})'
-            self.get_logger().error(f'cannot record {topic}: {self._unusable[topic]}')
+        except ValueError as exc:
+            self._plan.drop(topic)
+            log.error(f'cannot record {topic}: {exc}')
             return
-        offers = [from_rclpy(info.qos_profile) for info in infos]
-        request = request_for_offers(offers, depth=self._queue_depth)
-        hashes = {str(info.topic_type_hash) for info in infos}
-        hashes = {h for h in hashes if h.startswith('RIHS01_')}
-        digest = sorted(hashes)[0] if hashes else type_hash(type_name)
-        handle = self._bag.add_topic(TopicMetadata(
-            name=topic, type=type_name, serialization_format='cdr',
-            offered_qos_profiles=tuple(offers), type_description_hash=digest))
-        holder: list[Any] = []
-        subscription = self.create_subscription(
-            msg_type, topic, self._callback(handle, holder), to_rclpy(request), raw=True)
-        holder.append(subscription)
-        self._subs[topic] = (subscription, handle)
-        self.get_logger().info(f'recording {topic} [{type_name}] ({request.reliability}, '
-                               f'{request.durability}, {len(infos)} publisher(s))')
+        except (ImportError, AttributeError) as exc:
+            self._plan.drop(topic)
+            log.error(f'cannot record {topic}: type {decision.type_name} is not installed ({exc})')
+            return
+        recorded = _Recorded(topic, type_name, msg_type)
+        if not decision.provisional:  # the publishers are known: the channel exists at once
+            self._open_channel(recorded, infos)
+        recorded.subscription = self._create_subscription(topic, recorded, decision.request)
+        self._recorded[topic] = recorded
+        if decision.provisional:
+            log.info(f'recording {topic} [{type_name}] ({_qos_text(decision)}, subscribed before '
+                     'any publisher exists)')
+        else:
+            log.info(f'recording {topic} [{type_name}] ({_qos_text(decision)}, {len(infos)} '
+                     'publisher(s))')
+            self._after_publishers(topic)
+
+    def _after_publishers(self, topic: str) -> None:
+        """A topic's publishers are known: ask a pump publishing ``.../pressure`` its parameters."""
         if topic.rsplit('/', 1)[-1] == 'pressure' and not self._pump_params_pending:
             self._fetch_pump_parameters(topic)
 
-    def _callback(self, handle: int, holder: list[Any]):
+    def _create_subscription(self, topic: str, recorded: _Recorded, request: Any) -> Any:
+        return self.create_subscription(recorded.msg_type, topic, self._callback(recorded),
+                                        to_rclpy(request), raw=True)
+
+    def _open_channel(self, recorded: _Recorded, infos: list[Any] | None = None) -> int:
+        """Add the topic's channel, with its publishers' QoS and type hash (looked up now if
+        ``infos`` is None: a topic subscribed before its publishers, at its first message).
+        """
+        if infos is None:
+            infos = self.get_publishers_info_by_topic(recorded.topic)
+        infos = [i for i in infos if i.topic_type == recorded.type_name]
+        hashes = sorted(h for h in {str(i.topic_type_hash) for i in infos}
+                        if h.startswith('RIHS01_'))
+        recorded.handle = self._bag.add_topic(TopicMetadata(
+            name=recorded.topic, type=recorded.type_name, serialization_format='cdr',
+            offered_qos_profiles=tuple(from_rclpy(i.qos_profile) for i in infos),
+            type_description_hash=hashes[0] if hashes else type_hash(recorded.type_name)))
+        return recorded.handle
+
+    def _callback(self, recorded: _Recorded):
         store = self._store
 
         def on_message(data: bytes, info: dict[str, Any]) -> None:
-            store(handle, data, info)
-            subscription = holder[0]
+            store(recorded, data, info)
             # One executor wake-up per message is too slow at 20 000 messages/s: take what
             # else is queued right away.
-            with subscription.handle:
-                for _ in range(DRAIN_LIMIT):
-                    taken = subscription.handle.take_message(subscription.msg_type, True)
-                    if taken is None:
-                        break
-                    store(handle, taken[0], taken[1])
+            self._take_all(recorded, recorded.subscription, DRAIN_LIMIT)
         return on_message
 
-    def _store(self, handle: int, data: bytes, info: dict[str, Any]) -> None:
+    def _take_all(self, recorded: _Recorded, subscription: Any, limit: int | None = None,
+                  until_ns: int | None = None) -> int:
+        """Take and store queued messages of ``subscription`` (at most ``limit``; stop after
+        the first one received after ``until_ns``); return how many.
+        """
+        count = 0
+        with subscription.handle:
+            while limit is None or count < limit:
+                taken = subscription.handle.take_message(subscription.msg_type, True)
+                if taken is None:
+                    break
+                self._store(recorded, taken[0], taken[1])
+                count += 1
+                if until_ns is not None and (taken[1].get('received_timestamp') or 0) > until_ns:
+                    break
+        return count
+
+    def _store(self, recorded: _Recorded, data: bytes, info: dict[str, Any]) -> None:
         if self.failed is not None:
             return
         log_time = info.get('received_timestamp') or time.time_ns()
         publish_time = info.get('source_timestamp') or log_time
         sequence = info.get('publication_sequence_number') or 0
         try:
+            handle = recorded.handle if recorded.handle is not None else \
+                self._open_channel(recorded)
             self._bag.write(handle, data, log_time, publish_time, sequence)
         except (McapWriteError, OSError) as exc:
             self._fail(exc)
@@ -220,18 +295,8 @@ class RecorderNode(Node):
         first one received after ``until_ns`` (which is still written).
         """
         until_ns = time.time_ns() if until_ns is None else until_ns
-        count = 0
-        for subscription, handle in self._subs.values():
-            with subscription.handle:
-                while True:
-                    taken = subscription.handle.take_message(subscription.msg_type, True)
-                    if taken is None:
-                        break
-                    self._store(handle, taken[0], taken[1])
-                    count += 1
-                    if (taken[1].get('received_timestamp') or 0) > until_ns:
-                        break
-        return count
+        return sum(self._take_all(recorded, recorded.subscription, until_ns=until_ns)
+                   for recorded in self._recorded.values())
 
     # -- pump parameters ----------------------------------------------------------------------
 
@@ -336,10 +401,12 @@ class RecorderNode(Node):
 def _check(values: dict[str, Any]) -> None:
     """Range and consistency checks the descriptors cannot express."""
     topics = values['topics']
-    if not isinstance(topics, list) or not topics or not all(isinstance(t, str) and t.strip()
-                                                             for t in topics):
+    if topics is None or topics == []:  # rclpy gives None for `topics:=[]`
+        raise ConfigError('parameter topics: [] (an empty list); name at least one topic, e.g. '
+                          "\"topics:=['pressure']\" (entries NAME or NAME:pkg/msg/Type)")
+    if not isinstance(topics, list) or not all(isinstance(t, str) and t.strip() for t in topics):
         raise ConfigError(f'parameter topics: {topics!r}; expected a non-empty list of topic '
-                          'names')
+                          'names (NAME or NAME:pkg/msg/Type)')
     if values['compression'] not in COMPRESSIONS:
         raise ConfigError(f'parameter compression: {values["compression"]!r}; allowed: '
                           f'{", ".join(COMPRESSIONS)}')
