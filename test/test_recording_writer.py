@@ -173,7 +173,7 @@ def test_unfinished_file_is_readable_up_to_the_last_flush_and_recovers(tmp_path)
     flushed_size = bag._writer.size  # what a SIGKILL now would leave on disk
     flushed = bag._writer.message_count
     live = bag.path
-    torn = bag._writer._chunks[-1].index.chunk_start_offset + 40  # inside the last chunk
+    torn = bag._writer._chunks.starts_at[-1] + 40  # inside the last chunk
     for cut, name in ((flushed_size, 'killed.mcap'), (torn, 'torn.mcap')):
         crash = tmp_path / name
         with open(live, 'rb') as src, open(crash, 'wb') as dst:
@@ -401,3 +401,35 @@ def test_indexes_point_at_the_messages_and_crcs_hold(recording):
     for index in summary.metadata_indexes:
         assert data[index.offset] == 0x0C
         assert struct.unpack_from('<Q', data, index.offset + 1)[0] + 9 == index.length
+
+
+def test_chunk_table_is_compact_and_the_summary_lists_every_chunk(tmp_path):
+    """The per-chunk table is what grows with a recording (the summary needs every chunk):
+    a few hundred bytes per chunk, not an object graph of about 1 KB (the recorder's RSS grew
+    13 MB/h at 2-4 chunks/s)."""
+    import tracemalloc
+
+    from igp_sim.recording.writer import McapWriter
+
+    writer = McapWriter(tmp_path / 'many.mcap', compression='')
+    schema = writer.add_schema('std_msgs/msg/Float64', 'ros2msg', b'float64 data')
+    channels = [writer.add_channel(f'/t{i}', 'cdr', schema) for i in range(4)]
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    n = 2000
+    for k in range(n):
+        for c in channels:
+            writer.add_message(c, T0 + k * 1000 + c, T0, b'\0\1\0\0' + bytes(8), sequence=k)
+        writer.flush()
+    writer.sync(wait=True)
+    per_chunk = (tracemalloc.get_traced_memory()[0] - before) / n
+    tracemalloc.stop()
+    writer.close()
+    assert per_chunk < 300, per_chunk
+    with open(tmp_path / 'many.mcap', 'rb') as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert len(summary.chunk_indexes) == n and summary.statistics.chunk_count == n
+        assert summary.statistics.channel_message_counts == dict.fromkeys(channels, n)
+        assert summary.statistics.message_end_time == T0 + (n - 1) * 1000 + channels[-1]
+        assert sum(1 for _ in reader.iter_messages()) == 4 * n

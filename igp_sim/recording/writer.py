@@ -17,7 +17,8 @@ fits, and otherwise leaves the valid prefix.
 
 from __future__ import annotations
 
-import dataclasses
+import array
+import bisect
 import os
 import queue
 import struct
@@ -54,6 +55,7 @@ _CHUNK_HEADER = struct.Struct('<BQQQQI')  # opcode, length, start, end, uncompre
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 _MESSAGE_INDEX_HEADER = struct.Struct('<BQHI')  # opcode, length, channel id, array bytes
+_COUNT = struct.Struct('<HI')  # channel id, message count (per chunk)
 
 
 class McapWriteError(OSError):
@@ -133,11 +135,59 @@ def _write_all(fd: int, parts: list[bytes]) -> None:
             rest = rest[os.write(fd, rest):]
 
 
-@dataclasses.dataclass
-class _ChunkInfo:
-    index: ChunkIndex
-    counts: dict[int, int]
-    end: int  # file offset after the chunk and its message indexes
+class _ChunkTable:
+    """What the summary needs of every chunk written, packed into a few flat buffers.
+
+    A long recording writes several chunks a second (each flush closes one), and the summary
+    at the end lists them all, so this table is the one part of the writer that grows with
+    the recording: about 110 + 16 x channels bytes per chunk (~3 MB per hour at 4 chunks/s),
+    where an object per chunk (ChunkIndex, dicts) cost about 1 KB.
+    """
+
+    def __init__(self) -> None:
+        self.records = bytearray()  # serialized ChunkIndex records, in file order
+        self.record_ends = array.array('Q')  # end of chunk i's record in ``records``
+        self.ends = array.array('Q')  # file offset after chunk i and its message indexes
+        self.starts_at = array.array('Q')  # file offset of chunk i
+        self.first_times = array.array('Q')  # earliest log time in chunk i, ns
+        self.last_times = array.array('Q')  # latest log time in chunk i, ns
+        self.counts = bytearray()  # (channel id u16, message count u32) pairs
+        self.count_ends = array.array('Q')  # end of chunk i's pairs in ``counts``
+
+    def __len__(self) -> int:
+        return len(self.ends)
+
+    def append(self, index: ChunkIndex, counts: Mapping[int, int], end: int) -> None:
+        self.records += _record(index)
+        self.record_ends.append(len(self.records))
+        self.ends.append(end)
+        self.starts_at.append(index.chunk_start_offset)
+        self.first_times.append(index.message_start_time)
+        self.last_times.append(index.message_end_time)
+        for channel_id, n in counts.items():
+            self.counts += _COUNT.pack(channel_id, n)
+        self.count_ends.append(len(self.counts))
+
+    def within(self, offset: int) -> int:
+        """How many chunks (from the first) end at or before file ``offset``."""
+        return bisect.bisect_right(self.ends, offset)
+
+    def truncate(self, n: int) -> None:
+        """Keep the first ``n`` chunks only."""
+        for column in (self.record_ends, self.ends, self.starts_at, self.first_times,
+                       self.last_times, self.count_ends):
+            del column[n:]
+        del self.records[self.record_ends[-1] if n else 0:]
+        del self.counts[self.count_ends[-1] if n else 0:]
+
+    def channel_counts(self, n: int | None = None) -> dict[int, int]:
+        """Messages per channel id in the first ``n`` chunks (default: all)."""
+        n = len(self) if n is None else n
+        totals: dict[int, int] = {}
+        end = self.count_ends[n - 1] if n else 0
+        for channel_id, count in _COUNT.iter_unpack(memoryview(self.counts)[:end]):
+            totals[channel_id] = totals.get(channel_id, 0) + count
+        return totals
 
 
 class McapWriter:
@@ -167,7 +217,7 @@ class McapWriter:
         self._closed = False
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
-        self._chunks: list[_ChunkInfo] = []
+        self._chunks = _ChunkTable()
         self._metadata: list[tuple[MetadataIndex, int]] = []
         self._sink = _Sink(self._fd, 0)
         self._sink.start()
@@ -241,7 +291,7 @@ class McapWriter:
     def message_count(self) -> int:
         """Messages in closed chunks (after a write error: in chunks that reached the file)."""
         end = self._pos if self._sink.error is None else self._sink.good
-        return sum(sum(c.counts.values()) for c in self._chunks if c.end <= end)
+        return sum(self._chunks.channel_counts(self._chunks.within(end)).values())
 
     def flush(self, wait: bool = False) -> None:
         """Close the open chunk, write it and ``fdatasync``; ``wait`` until that is done."""
@@ -272,7 +322,7 @@ class McapWriter:
             if self._broken is None and self._sink.error is None:
                 try:
                     self._write_chunk()
-                    self._emit(self._summary(self._pos, self._chunks, self._metadata))
+                    self._emit(self._summary(self._pos, self._metadata))
                     self._sink.jobs.put(_SYNC)
                 except McapWriteError:
                     pass
@@ -321,12 +371,11 @@ class McapWriter:
         except McapWriteError:
             pass
         good = self._sink.good
-        chunks = [c for c in self._chunks if c.end <= good]
+        self._chunks.truncate(self._chunks.within(good))
         metadata = [m for m in self._metadata if m[1] <= good]
-        self._chunks = chunks
         try:
             os.lseek(self._fd, good, os.SEEK_SET)
-            _write_all(self._fd, self._summary(good, chunks, metadata))
+            _write_all(self._fd, self._summary(good, metadata))
             os.fdatasync(self._fd)
             self.finished = True
         except OSError:
@@ -369,51 +418,48 @@ class McapWriter:
             parts.append(struct.pack(f'<{2 * n}Q', *entries))
             index_pos += 9 + 6 + 16 * n
         self._emit(parts)
-        self._chunks.append(_ChunkInfo(ChunkIndex(
+        self._chunks.append(ChunkIndex(
             message_start_time=start, message_end_time=self._chunk_end,
             chunk_start_offset=chunk_start, chunk_length=chunk_length,
             message_index_offsets=offsets, message_index_length=index_pos - index_start,
             compression=self._compression, compressed_size=len(compressed),
-            uncompressed_size=len(records)), counts, index_pos))
+            uncompressed_size=len(records)), counts, index_pos)
         self._new_chunk()
 
-    def _summary(self, data_end: int, chunks: list[_ChunkInfo],
-                 metadata: list[tuple[MetadataIndex, int]]) -> list[bytes]:
+    def _summary(self, data_end: int, metadata: list[tuple[MetadataIndex, int]]) -> list[bytes]:
         """DataEnd, summary section, Footer and closing magic, starting at ``data_end``."""
         end_record = _record(DataEnd(data_section_crc=0))
         summary_start = data_end + len(end_record)
-        builder = RecordBuilder()
+        pieces: list[bytes] = []
         offsets: list[SummaryOffset] = []
+        position = summary_start
 
-        def group(opcode: Opcode, records: list) -> None:
-            if not records:
+        def group(opcode: Opcode, data: bytes) -> None:
+            nonlocal position
+            if not data:
                 return
-            start = builder.count
-            for record in records:
-                record.write(builder)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
-                                         group_length=builder.count - start))
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=position,
+                                         group_length=len(data)))
+            pieces.append(data)
+            position += len(data)
 
+        chunks = self._chunks
         counts = dict.fromkeys(self._channels, 0)
-        for chunk in chunks:
-            for channel_id, n in chunk.counts.items():
-                counts[channel_id] += n
-        total = sum(counts.values())
-        group(Opcode.SCHEMA, list(self._schemas.values()))
-        group(Opcode.CHANNEL, list(self._channels.values()))
-        group(Opcode.STATISTICS, [Statistics(
-            message_count=total, schema_count=len(self._schemas),
+        counts.update(chunks.channel_counts())
+        group(Opcode.SCHEMA, b''.join(_record(r) for r in self._schemas.values()))
+        group(Opcode.CHANNEL, b''.join(_record(r) for r in self._channels.values()))
+        group(Opcode.STATISTICS, _record(Statistics(
+            message_count=sum(counts.values()), schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=0,
             metadata_count=len(metadata), chunk_count=len(chunks),
-            message_start_time=min((c.index.message_start_time for c in chunks), default=0),
-            message_end_time=max((c.index.message_end_time for c in chunks), default=0),
-            channel_message_counts=counts)])
-        group(Opcode.CHUNK_INDEX, [c.index for c in chunks])
-        group(Opcode.METADATA_INDEX, [m for m, _ in metadata])
-        summary_offset_start = summary_start + builder.count
-        for offset in offsets:
-            offset.write(builder)
-        summary = builder.end()
+            message_start_time=min(chunks.first_times, default=0),
+            message_end_time=max(chunks.last_times, default=0),
+            channel_message_counts=counts)))
+        group(Opcode.CHUNK_INDEX, bytes(chunks.records))
+        group(Opcode.METADATA_INDEX, b''.join(_record(m) for m, _ in metadata))
+        summary_offset_start = position
+        pieces.extend(_record(offset) for offset in offsets)
+        summary = b''.join(pieces)
         footer_fields = struct.pack('<BQQQ', Opcode.FOOTER, 20, summary_start, summary_offset_start)
         crc = zlib.crc32(footer_fields, zlib.crc32(summary))
         footer = _record(Footer(summary_start=summary_start,
