@@ -33,6 +33,7 @@ from rclpy.signals import SignalHandlerOptions
 from igp_sim.recording.bag import MIN_SPLIT_SIZE, BagWriter, OutputLayout
 from igp_sim.recording.dataset import PUMP_METADATA
 from igp_sim.recording.discovery import Action, Decision, TopicEntry, TopicPlan, parse_topic_entry
+from igp_sim.recording.gaps import SequenceGaps
 from igp_sim.recording.metadata import TopicMetadata
 from igp_sim.recording.qos import from_rclpy, to_rclpy
 from igp_sim.recording.schemas import normalize_type_name, type_hash
@@ -109,6 +110,7 @@ class RecorderNode(Node):
             split_duration=round(values['split_duration'] * 1e9))
         self.failed: Exception | None = None
         self._recorded: dict[str, _Recorded] = {}  # topic -> its subscription and channel
+        self._gaps = SequenceGaps()  # messages publishers sent that never arrived
         self._pump_params_pending = False
         # Steady time: the flush bound holds with use_sim_time too, whatever /clock does.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -281,12 +283,30 @@ class RecorderNode(Node):
         log_time = info.get('received_timestamp') or time.time_ns()
         publish_time = info.get('source_timestamp') or log_time
         sequence = info.get('publication_sequence_number') or 0
+        skipped = self._gaps.skipped(recorded.topic, sequence)
+        if skipped:
+            self._count_lost(recorded, skipped, log_time)
         try:
             handle = recorded.handle if recorded.handle is not None else \
                 self._open_channel(recorded)
             self._bag.write(handle, data, log_time, publish_time, sequence)
         except (McapWriteError, OSError) as exc:
             self._fail(exc)
+
+    def _count_lost(self, recorded: _Recorded, skipped: int, now_ns: int) -> None:
+        """A sequence-number jump: lost messages if the topic has one publisher (else the
+        numbers of several publishers interleave); logged at once, then every 5 s at most.
+        """
+        if recorded.subscription.get_publisher_count() != 1:
+            return
+        self._gaps.count(recorded.topic, skipped)
+        new = self._gaps.due(recorded.topic, now_ns)
+        if new:
+            self.get_logger().warning(
+                f'{recorded.topic}: {new} message(s) never reached the recorder (the publisher\'s '
+                f'sequence numbers skipped them; {self._gaps.lost[recorded.topic]} so far): DDS '
+                'dropped them, e.g. a reliable publisher\'s history depth was full; see '
+                'docs/recording.md')
 
     def drain(self, until_ns: int | None = None) -> int:
         """Take and write every message received before ``until_ns`` (default: now).
@@ -389,6 +409,8 @@ class RecorderNode(Node):
         paths = list(self._bag.paths)
         written, received = self._bag.messages_written, self._bag.message_count
         lost = f', {received - written} received but not written' if received > written else ''
+        if self._gaps.summary():
+            lost += f'; never reached the recorder: {self._gaps.summary()}'
         self.get_logger().info(
             f'stopped: {written} messages in {", ".join(map(str, paths))} ({drained} taken at '
             f'shutdown{lost})')
