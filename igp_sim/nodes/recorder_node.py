@@ -1,10 +1,13 @@
 """recorder_node: record topics of any type into rosbag2-compatible MCAP files.
 
 A thin ROS 2 adapter over ``igp_sim.recording.bag.BagWriter``. Every topic in ``topics`` is
-subscribed with ``raw=True`` (the CDR bytes go to the file untouched) as soon as a publisher
-for it appears (the graph is polled every ``discovery_interval``), with the reliability and
-durability its publishers offer. Each message is stored with the time DDS received it (log
-time) and the publisher's source time (publish time); its sequence number is the publisher's.
+subscribed with ``raw=True`` (the CDR bytes go to the file untouched) as soon as its type is
+known: from a publisher, with the reliability and durability its publishers offer, or -- given
+as ``NAME:pkg/msg/Type`` or announced by a subscriber -- before any publisher exists, so a
+publisher that comes and goes between two graph polls is recorded too (the decisions are
+``igp_sim.recording.discovery.TopicPlan``'s). Each message is stored with the time DDS received
+it (log time) and the publisher's source time (publish time); its sequence number is the
+publisher's, and a jump in it is reported as messages that never reached the recorder.
 
 Every ``flush_interval / 2`` the open chunk is closed and the file ``fdatasync``ed, so after a
 SIGKILL or power loss everything older than ``flush_interval`` is on disk (``igp-sim recover``
