@@ -13,7 +13,9 @@
    default shared memory (512 KiB segments, 512-deep port queues) and a profile with 32 MiB
    segments and 8192-deep port queues in both processes (``LARGE_SHM_PROFILE``).
 2. Pump: pump_node and recorder_node at their defaults for ``--pump-duration`` s: recorder
-   CPU, messages and bytes per second.
+   CPU, messages and bytes per second, chunks per second, and the memory the recording adds
+   per hour: the writer's per-chunk summary table (bytes per chunk measured with tracemalloc,
+   times chunks per hour) -- the one part of the recorder that grows with a recording.
 
     python benchmarks/recorder_throughput.py [--rates 10000 20000 30000] [--json]
 
@@ -40,6 +42,8 @@ os.environ.setdefault('ROS_DOMAIN_ID', '58')
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['PYTHONPATH'] = os.pathsep.join(
     p for p in (str(REPO), os.environ.get('PYTHONPATH', '')) if p)
+
+from mcap.reader import make_reader  # noqa: E402
 
 from igp_sim.recording.cdr import Dimension, encode_float64_multi_array  # noqa: E402
 from igp_sim.recording.reader import McapFormatError, McapScanner  # noqa: E402
@@ -107,6 +111,36 @@ def cpu_seconds(pid: int) -> float:
     """User + system CPU time of process ``pid``, s."""
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / TICKS
+
+
+def chunk_table_bytes(channels: int = 4, chunks: int = 2000) -> float:
+    """Heap bytes the MCAP writer keeps per chunk written (``channels`` channels per chunk)."""
+    import tracemalloc
+
+    from igp_sim.recording.writer import McapWriter
+    with tempfile.TemporaryDirectory(prefix='chunk-table-') as tmp:
+        writer = McapWriter(Path(tmp) / 'table.mcap', compression='')
+        schema = writer.add_schema('std_msgs/msg/Float64', 'ros2msg', b'float64 data')
+        ids = [writer.add_channel(f'/t{i}', 'cdr', schema) for i in range(channels)]
+        tracemalloc.start()
+        before = tracemalloc.get_traced_memory()[0]
+        for k in range(chunks):
+            for channel in ids:
+                writer.add_message(channel, k * 1000 + channel, 0, bytes(12), sequence=k)
+            writer.flush()
+        writer.sync(wait=True)
+        per_chunk = (tracemalloc.get_traced_memory()[0] - before) / chunks
+        tracemalloc.stop()
+        writer.close()
+    return per_chunk
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of ``pid`` (VmRSS), MB."""
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024
+    return float('nan')
 
 
 def peak_rss_mb(pid: int) -> float:
@@ -238,7 +272,10 @@ def pump(duration: float, folder: Path, env: dict[str, str]) -> dict:
         time.sleep(1.0)
         cpu0, wall0 = cpu_seconds(recorder.proc.pid), time.monotonic()
         pump_cpu0 = cpu_seconds(pump_node.proc.pid)
-        time.sleep(duration)
+        rss = [rss_mb(recorder.proc.pid)]
+        for _ in range(10):  # RSS at every tenth of the run
+            time.sleep(duration / 10)
+            rss.append(rss_mb(recorder.proc.pid))
         cpu = cpu_seconds(recorder.proc.pid) - cpu0
         pump_cpu = cpu_seconds(pump_node.proc.pid) - pump_cpu0
         elapsed = time.monotonic() - wall0
@@ -257,6 +294,9 @@ def pump(duration: float, folder: Path, env: dict[str, str]) -> dict:
         first = m.log_time if first is None else min(first, m.log_time)
         last = m.log_time if last is None else max(last, m.log_time)
     span = max(1e-9, ((last or 0) - (first or 0)) / 1e9)
+    with open(output, 'rb') as f:
+        chunks = make_reader(f).get_summary().statistics.chunk_count
+    per_chunk = chunk_table_bytes(channels=len(messages))
     result = {
         'duration_s': duration, 'exit_code': code, 'messages': messages,
         'messages_per_s': round(sum(messages.values()) / span),
@@ -264,6 +304,13 @@ def pump(duration: float, folder: Path, env: dict[str, str]) -> dict:
         'file_mb_per_s': round(output.stat().st_size / span / 1e6, 2),
         'recorder_cpu_percent': round(100 * cpu / elapsed, 1),
         'pump_cpu_percent': round(100 * pump_cpu / elapsed, 1),
+        'chunks_per_s': round(chunks / span, 2),
+        'chunk_table_bytes_per_chunk': round(per_chunk),
+        'chunk_table_mb_per_hour': round(chunks / span * 3600 * per_chunk / 1e6, 2),
+        'recorder_rss_mb': [round(r, 1) for r in rss],
+        # slope over the second half (after start-up allocations), MB per hour
+        'recorder_rss_mb_per_hour_2nd_half': round((rss[-1] - rss[5]) / (duration / 2) * 3600,
+                                                   1),
     }
     output.unlink()
     return result
@@ -347,6 +394,12 @@ def main() -> int:
                   f'MB/s of messages ({p["file_mb_per_s"]} MB/s on disk); recorder CPU '
                   f'{p["recorder_cpu_percent"]} % of a core (pump_node '
                   f'{p["pump_cpu_percent"]} %); {p["messages"]}')
+            print(f'  {p["chunks_per_s"]} chunks/s; writer summary table '
+                  f'{p["chunk_table_bytes_per_chunk"]} B/chunk = '
+                  f'{p["chunk_table_mb_per_hour"]} MB/h; recorder RSS '
+                  f'{p["recorder_rss_mb"][0]} -> {p["recorder_rss_mb"][-1]} MB over '
+                  f'{p["duration_s"]:g} s ({p["recorder_rss_mb_per_hour_2nd_half"]} MB/h over '
+                  'the second half)')
         for transport, value in best.items():
             goal = 'met' if results['goal_20000_met'][transport] else 'NOT met'
             print(f'{transport}: highest offered rate recorded without a drop: {value} msg/s '
