@@ -15,7 +15,9 @@
 2. Pump: pump_node and recorder_node at their defaults for ``--pump-duration`` s: recorder
    CPU, messages and bytes per second, chunks per second, and the memory the recording adds
    per hour: the writer's per-chunk summary table (bytes per chunk measured with tracemalloc,
-   times chunks per hour) -- the one part of the recorder that grows with a recording.
+   times chunks per hour) -- the one part of the recorder that grows with a recording -- and
+   its RSS every tenth of the run (the RSS slope means something only over a long run, e.g.
+   ``--pump-duration 600``: the allocator and the DDS sample pools grow in steps at first).
 
     python benchmarks/recorder_throughput.py [--rates 10000 20000 30000] [--json]
 
