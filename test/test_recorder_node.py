@@ -223,6 +223,42 @@ def test_short_lived_publishers_are_recorded(tmp_path, rclpy_context, launch_nod
     assert 'publisher(s))' not in recorder.output()  # never discovered by a poll
 
 
+def test_early_subscription_records_a_latched_message_once(tmp_path, rclpy_context,
+                                                           launch_node):
+    """Subscribed before any publisher (type from a subscriber), reliable and volatile; a
+    transient-local publisher publishes before it has matched. FastDDS hands the latched
+    sample to the early subscription (then it is kept), or else the subscription is replaced
+    by a transient-local one that gets it: either way the message is in the file once, with
+    the publisher's QoS."""
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import Float64
+
+    other = rclpy.create_node('latched_listener', context=rclpy_context)
+    other.create_subscription(Float64, '/config', lambda _: None, QoSProfile(depth=10))
+    output = tmp_path / 'latched.mcap'
+    try:
+        recorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={output}', '-p',
+                               "topics:=['config']")
+        recorder.wait_for('recording /config [std_msgs/msg/Float64] (reliable, volatile, '
+                          'subscribed before any publisher exists)')
+        pub = other.create_publisher(Float64, '/config', QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        pub.publish(Float64(data=7.25))  # before any match
+        recorder.wait_for('publisher(s)', timeout=20)
+        time.sleep(0.5)
+        assert recorder.stop(signal.SIGINT) == 0, recorder.output()
+    finally:
+        other.destroy_node()
+    with open(output, 'rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        got = [(c.topic, d.data) for _, c, _, d in reader.iter_decoded_messages()]
+        channels = {c.topic: c for c in reader.get_summary().channels.values()}
+    assert got == [('/config', 7.25)], recorder.output()
+    offered = from_yaml(channels['/config'].metadata['offered_qos_profiles'])
+    assert [q.durability for q in offered] == ['transient_local']
+
+
 @pytest.mark.parametrize(('args', 'message'), [
     (['-p', 'compression:=gzip'], "compression: 'gzip'; allowed: zstd, lz4, none"),
     (['-p', 'split_size:=10'], 'split_size: 10 B; 0 (off) or >= 1024 B'),

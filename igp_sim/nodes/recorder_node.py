@@ -192,14 +192,25 @@ class RecorderNode(Node):
         recorded = self._recorded[topic]
         if decision.action is Action.RESUBSCRIBE:
             old = recorded.subscription
-            recorded.subscription = self._create_subscription(topic, recorded, decision.request)
-            self._take_all(recorded, old)  # whatever arrived meanwhile
-            self.destroy_subscription(old)
-            log.info(f'recording {topic} [{decision.type_name}] now {_qos_text(decision)}, as '
-                     f'its {len(infos)} publisher(s) offer')
-        elif decision.incompatible:
-            log.warning(f'{topic}: a best-effort publisher does not connect to the reliable '
-                        'subscription made before it appeared; its messages are not recorded')
+            # A message that arrived since the poll keeps the subscription (replacing it now
+            # could record a latched message twice); else old goes before new, so no message
+            # reaches both (a transient-local publisher resends its history to the new one).
+            if self._take_all(recorded, old):
+                log.info(f'recording {topic} [{decision.type_name}] ({_qos_text(decision)} '
+                         'offered; keeping the subscription made before, it has a message)')
+            else:
+                self.destroy_subscription(old)
+                recorded.subscription = self._create_subscription(topic, recorded,
+                                                                  decision.request)
+                log.info(f'recording {topic} [{decision.type_name}] now {_qos_text(decision)}, '
+                         f'as its {len(infos)} publisher(s) offer')
+        else:
+            log.info(f'recording {topic} [{decision.type_name}] ({_qos_text(decision)}, '
+                     f'{len(infos)} publisher(s) now)')
+            if decision.incompatible:
+                log.warning(f'{topic}: a best-effort publisher does not connect to the reliable '
+                            'subscription made before it appeared; its messages are not '
+                            'recorded')
         self._after_publishers(topic)
 
     def _subscribe(self, topic: str, decision: Decision, infos: list[Any]) -> None:
