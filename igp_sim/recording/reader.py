@@ -32,6 +32,7 @@ _MESSAGE = struct.Struct('<HIQQ')
 _CHUNK_FIXED = struct.Struct('<QQQI')
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
+_FOOTER = struct.Struct('<QQI')  # summary_start, summary_offset_start, summary_crc
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
 _OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
 _MAX_RECORD = 1 << 36  # 64 GiB: anything longer is a corrupt length field
@@ -75,6 +76,15 @@ class RawMessage:
     def topic(self) -> str:
         """The channel's topic."""
         return self.channel.topic
+
+
+def _why(exc: BaseException) -> str:
+    """An exception in words, never empty (some parsers raise without a message)."""
+    text = str(exc).strip()
+    name = type(exc).__name__
+    if not text:
+        return f'its fields do not parse ({name})'
+    return text if name in ('ValueError', 'McapError') else f'{text} ({name})'
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
@@ -126,6 +136,8 @@ class McapScanner:
             offset = 8
             self.good_offset = 8
             in_summary = False
+            summary_start = 0  # where the summary section begins (after DataEnd)
+            summary_crc = 0  # running CRC-32 of the summary section
             while True:
                 head = f.read(9)
                 if not head:
@@ -147,10 +159,14 @@ class McapScanner:
                     if tail != MAGIC:
                         raise McapFormatError(self.path, offset + 9 + length,
                                               'missing closing magic after the footer')
+                    self._check_footer(head + body, offset, summary_start, summary_crc)
                     self.complete = True
                     return
+                if in_summary:
+                    summary_crc = zlib.crc32(body, zlib.crc32(head, summary_crc))
                 if opcode == _OP_DATA_END:
                     self.data_end_offset = offset
+                    summary_start = offset + 9 + length
                     in_summary = True
                 elif not in_summary:
                     yield from self._record(opcode, body, offset, wanted)
@@ -160,6 +176,33 @@ class McapScanner:
         raise McapFormatError(self.path, offset,
                               'ends without a footer (the recording was not finished; '
                               '`igp-sim recover` completes it)')
+
+    def _check_footer(self, record: bytes, offset: int, summary_start: int,
+                      summary_crc: int) -> None:
+        """Raise ``McapFormatError`` unless the Footer at ``offset`` describes the file: its
+        summary offsets where the summary is, its CRC that of the summary section read.
+        """
+        if len(record) != 9 + _FOOTER.size:
+            raise McapFormatError(self.path, offset,
+                                  f'corrupt footer ({len(record) - 9} bytes, expected 20)')
+        start, offsets_start, crc = _FOOTER.unpack_from(record, 9)
+        if start:
+            if summary_start == 0:
+                raise McapFormatError(self.path, offset, 'corrupt footer (it points to a summary '
+                                                         'but the file has no DataEnd record)')
+            if start != summary_start:
+                raise McapFormatError(self.path, offset,
+                                      f'corrupt footer (summary starts at byte {summary_start}, '
+                                      f'the footer says {start})')
+            if offsets_start and not start <= offsets_start <= offset:
+                raise McapFormatError(self.path, offset,
+                                      f'corrupt footer (summary offsets at byte '
+                                      f'{offsets_start}, outside the summary section)')
+            if crc and zlib.crc32(record[:9 + 16], summary_crc) != crc:
+                raise McapFormatError(self.path, offset, 'corrupt footer (summary CRC mismatch)')
+        elif offsets_start:
+            raise McapFormatError(self.path, offset, 'corrupt footer (summary offsets without a '
+                                                     'summary)')
 
     # -- records ------------------------------------------------------------------------------
 
@@ -185,7 +228,7 @@ class McapScanner:
             raise
         except Exception as exc:  # a record whose fields do not parse
             raise McapFormatError(self.path, offset,
-                                  f'corrupt record (opcode 0x{opcode:02x}): {exc}') from None
+                                  f'corrupt record (opcode 0x{opcode:02x}): {_why(exc)}') from None
 
     def _schema(self, body: bytes) -> None:
         schema = Schema.read(ReadDataStream(io.BytesIO(body)))
@@ -223,7 +266,7 @@ class McapScanner:
         except Exception as exc:
             raise McapFormatError(self.path, offset,
                                   f'corrupt chunk ({compression} data does not decompress: '
-                                  f'{exc})') from None
+                                  f'{_why(exc)})') from None
         if len(records) != size:
             raise McapFormatError(self.path, offset, f'corrupt chunk ({len(records)} bytes '
                                                      f'decompressed, header says {size})')
@@ -250,7 +293,7 @@ class McapScanner:
                     self._channel(records[pos + 9:end])
             except Exception as exc:
                 raise McapFormatError(self.path, offset,
-                                      f'corrupt chunk (record at +{pos}: {exc})') from None
+                                      f'corrupt chunk (record at +{pos}: {_why(exc)})') from None
             pos = end
         yield from out
 

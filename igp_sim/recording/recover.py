@@ -6,12 +6,18 @@ to the first broken one (``reader.McapScanner``) and rewrites them with ``McapWr
 profile, schemas, channels, messages (times, sequence numbers, bytes) and metadata, plus a
 fresh Statistics record, indexes and, for ``ros2`` files, a ``rosbag2`` record whose counts
 match. The new file replaces the old one atomically unless ``output`` is given.
+
+Only regular files are read or replaced: an existing ``output`` is refused unless ``force``,
+and a symlink, FIFO, device or folder is refused even then (``RecoverError`` says why).
+A file that ends in a Footer is called complete only if the footer is sound (its summary
+offsets point inside the file and its CRC matches); else it is rewritten like a cut file.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import stat
 from pathlib import Path
 
 from igp_sim.recording.metadata import BagMetadata, FileInformation, TopicInformation, TopicMetadata
@@ -19,7 +25,48 @@ from igp_sim.recording.qos import from_yaml
 from igp_sim.recording.reader import McapFormatError, McapScanner
 from igp_sim.recording.writer import MAGIC, McapWriter
 
-__all__ = ['RecoveryReport', 'recover']
+__all__ = ['RecoveryReport', 'RecoverError', 'recover']
+
+
+class RecoverError(ValueError):
+    """``recover`` refuses its input or output; the message names the path and why."""
+
+
+def _kind(mode: int) -> str:
+    """What a non-regular file is, in words."""
+    for test, name in ((stat.S_ISLNK, 'a symlink'), (stat.S_ISDIR, 'a folder'),
+                       (stat.S_ISFIFO, 'a FIFO'), (stat.S_ISCHR, 'a character device'),
+                       (stat.S_ISBLK, 'a block device'), (stat.S_ISSOCK, 'a socket')):
+        if test(mode):
+            return name
+    return 'not a regular file'
+
+
+def _check_paths(source: Path, target: Path, in_place: bool, force: bool) -> None:
+    """Refuse anything but a regular input, and any output that is not safe to replace."""
+    try:
+        mode = os.lstat(source).st_mode
+    except FileNotFoundError:
+        raise RecoverError(f'{source}: no such file') from None
+    if not stat.S_ISREG(mode):
+        if in_place or not stat.S_ISLNK(mode) or not source.is_file():
+            raise RecoverError(f'{source} is {_kind(mode)}; only a regular .mcap file can be '
+                               'recovered' + (' in place (give its target, or -o OUT)'
+                                              if stat.S_ISLNK(mode) else ''))
+    if in_place:
+        return
+    try:
+        out_mode = os.lstat(target).st_mode
+    except FileNotFoundError:
+        return
+    if not stat.S_ISREG(out_mode):
+        raise RecoverError(f'output {target} is {_kind(out_mode)}; refusing to replace it even '
+                           'with --force (only a regular file is ever replaced)')
+    if os.path.samefile(source, target):
+        return
+    if not force:
+        raise RecoverError(f'output {target} exists; refusing to overwrite it (give --force to '
+                           'replace it, or another -o)')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,10 +89,13 @@ def recover(path: str | Path, output: str | Path | None = None, *,
     """Rewrite ``path`` as a complete MCAP file (in place, or to ``output``).
 
     A file that is already complete is left alone (``was_complete``) unless ``force`` or an
-    ``output`` is given. Raises ``McapFormatError`` if not even the MCAP header is readable.
+    ``output`` is given. An existing ``output`` is replaced only with ``force`` and only if it
+    is a regular file (``RecoverError`` otherwise). Raises ``McapFormatError`` if not even the
+    MCAP header is readable.
     """
     source = Path(path)
     target = Path(output) if output is not None else source
+    _check_paths(source, target, output is None, force)
     if output is None and not force and _has_footer(source):
         check = McapScanner(source)
         try:
