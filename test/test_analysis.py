@@ -102,7 +102,7 @@ def test_a_lost_message_is_a_gap_not_a_cycle():
 def test_analyze_json_reads_teeth_from_the_recording(tmp_path, capsys):
     pump = SyntheticPump(teeth_pinion=11)
     (path,) = write_recording(str(tmp_path / 'z11.mcap'), pump=pump, teeth_metadata=11)
-    code, out, err = run('analyze', str(path), '--json', capsys=capsys)
+    code, out, err = run('analyze', str(path), '--json', '--cycles', capsys=capsys)
     assert code == 0, err
     doc = json.loads(out)
     assert doc['teeth_pinion_source'] == 'recording' and doc['summary']['teeth_pinion'] == 11
@@ -128,9 +128,10 @@ def test_analyze_text_and_split_files_agree_with_one_file(tmp_path, capsys):
     assert 'pressure topic: /pressure (120 messages, 24000 samples); teeth_pinion 13 (default)' \
         in out
     assert 'summary over' in out and 'p1 peak' in out
-    one = json.loads(run('analyze', str(single), '--json', capsys=capsys)[1])
-    folder = json.loads(run('analyze', str(tmp_path / 'split'), '--json', capsys=capsys)[1])
-    shuffled = json.loads(run('analyze', *map(str, reversed(parts)), '--json',
+    one = json.loads(run('analyze', str(single), '--json', '--cycles', capsys=capsys)[1])
+    folder = json.loads(run('analyze', str(tmp_path / 'split'), '--json', '--cycles',
+                            capsys=capsys)[1])
+    shuffled = json.loads(run('analyze', *map(str, reversed(parts)), '--json', '--cycles',
                               capsys=capsys)[1])
     assert one['cycles'] == folder['cycles'] == shuffled['cycles']
     assert folder['files'] == [str(p) for p in parts]

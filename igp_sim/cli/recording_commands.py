@@ -33,13 +33,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "recording's pump parameters, else 13)")
 
     p = sub.add_parser('analyze', help='per-mesh-cycle pressure peaks and minima of a recording',
-                       description='For every mesh cycle: peak and minimum of p1 and p2, the '
-                                   'drive angle of each peak and the speed; then a summary '
-                                   'over the complete cycles.')
+                       description='A summary over the complete mesh cycles: peak and minimum '
+                                   'of p1 and p2, the drive angle of each peak and the speed; '
+                                   'with --cycles also every cycle.')
     recording_args(p)
     teeth_arg(p)
     p.add_argument('--json', action='store_true', help='print JSON (SI units) instead of text')
-    p.add_argument('--summary-only', action='store_true', help='leave out the per-cycle table')
+    p.add_argument('--cycles', action='store_true',
+                   help='also print the per-mesh-cycle table (default: the summary only)')
+    p.add_argument('--summary-only', action='store_true', help=argparse.SUPPRESS)  # the default
     p.set_defaults(func=_analyze)
 
     p = sub.add_parser('plot', help='report figure of a recording (PNG, PDF or SVG)',
@@ -81,32 +83,53 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _load(args: argparse.Namespace):
+def _load(args: argparse.Namespace, channels: tuple[str, ...], what: str,
+          volume: bool = False):
     from igp_sim.recording.dataset import load_recording
 
-    recording = load_recording(args.files, pressure_topic=args.topic)
+    recording = load_recording(args.files, pressure_topic=args.topic, volume=volume)
+    for note in recording.notes:
+        print(f'igp-sim: note: {note}', file=sys.stderr)
     if recording.pressure is None or len(recording.pressure) == 0:
-        topics = ', '.join(sorted(recording.topic_counts)) or 'none'
         _report_problems(recording)
-        raise ValueError(f'no pressure samples in {", ".join(map(str, recording.files))} '
-                         f'(topics: {topics}); name the topic with --topic')
+        files = ', '.join(map(str, recording.files))
+        if not recording.topic_counts and recording.problems:
+            raise ValueError(f'no readable MCAP data in {files}')
+        topics = ', '.join(sorted(recording.topic_counts)) or 'none'
+        named = f'topic {args.topic} has' if args.topic else 'there are'
+        raise ValueError(f'no pressure samples in {files}: {named} no Float64MultiArray '
+                         f'samples (topics: {topics}); name the topic with --topic')
+    recording.pressure.require(channels, what)
     return recording
 
 
 def _report_problems(recording: Any) -> int:
     for problem in recording.problems:
-        print(f'igp-sim: warning: {problem}; used the messages before it', file=sys.stderr)
+        used = ('skipped it' if problem.offset <= 8 else 'used the messages before it')
+        print(f'igp-sim: warning: {problem}; {used}', file=sys.stderr)
     return 1 if recording.problems else 0
 
 
-def _table(recording: Any, teeth: int | None):
+def _tables(recording: Any, teeth: int | None) -> list[tuple[Any, Any]]:
+    """``(TeethPart, CycleTable)`` for each part of the recording with its own teeth_pinion;
+    ``first`` indexes the whole pressure block.
+    """
     from igp_sim.recording.analysis import mesh_cycles
-    from igp_sim.recording.dataset import teeth_pinion_of
+    from igp_sim.recording.dataset import PRESSURE_CHANNELS, teeth_parts
 
-    z = teeth_pinion_of(recording, teeth)
     block = recording.pressure
-    return mesh_cycles(block.column('t'), block.column('angle'), block.column('p1'),
-                       block.column('p2'), teeth_pinion=z)
+    t, angle, p1, p2 = (block.column(name) for name in PRESSURE_CHANNELS)
+    out = []
+    for part in teeth_parts(recording, teeth):
+        if part.note:
+            print(f'igp-sim: warning: {part.note}', file=sys.stderr)
+        cut = slice(part.start, part.stop)
+        table = mesh_cycles(t[cut], angle[cut], p1[cut], p2[cut],
+                            teeth_pinion=part.teeth_pinion)
+        if table.first is not None:
+            table.first += part.start
+        out.append((part, table))
+    return out
 
 
 def _clean(value: Any) -> Any:
@@ -121,31 +144,41 @@ def _clean(value: Any) -> Any:
 
 def _analyze(args: argparse.Namespace) -> int:
     from igp_sim.recording.analysis import summarize
+    from igp_sim.recording.dataset import PRESSURE_CHANNELS
 
-    recording = _load(args)
-    table = _table(recording, args.teeth_pinion)
-    summary = summarize(table)
-    source = ('--teeth-pinion' if args.teeth_pinion is not None else
-              'recording' if recording.parameter('teeth_pinion') is not None else 'default')
+    recording = _load(args, PRESSURE_CHANNELS, 'analyze')
+    tables = _tables(recording, args.teeth_pinion)
+    cycles = args.cycles and not args.summary_only
     block = recording.pressure
+    parts = []
+    for part, table in tables:
+        doc = {'samples': [part.start, part.stop], 'teeth_pinion': part.teeth_pinion,
+               'teeth_pinion_source': part.source, 'note': part.note,
+               'summary': summarize(table)}
+        if cycles:
+            doc['cycles'] = table.rows()
+        parts.append(doc)
     if args.json:
         doc = {
             'files': [str(p) for p in recording.files],
             'pressure_topic': block.topic,
-            'teeth_pinion_source': source,
             'samples': len(block),
             'messages': recording.topic_counts,
             'lost_messages': recording.lost_messages,
             'problems': [str(p) for p in recording.problems],
+            'notes': recording.notes,
             'units': {'t': 's', 'angle': 'rad', 'pressure': 'Pa (gauge)', 'speed': 'rad/s'},
-            'summary': summary,
+            'parts': parts,
         }
-        if not args.summary_only:
-            doc['cycles'] = table.rows()
+        if len(parts) == 1:  # one teeth_pinion for the whole recording
+            doc['teeth_pinion_source'] = parts[0]['teeth_pinion_source']
+            doc['summary'] = parts[0]['summary']
+            if cycles:
+                doc['cycles'] = parts[0]['cycles']
         json.dump(_clean(doc), sys.stdout, indent=1, allow_nan=False)
         sys.stdout.write('\n')
     else:
-        _print_text(recording, table, summary, source, args.summary_only)
+        _print_text(recording, tables, [p['summary'] for p in parts], cycles)
     return _report_problems(recording)
 
 
@@ -158,27 +191,51 @@ def _mpa(value: float | None) -> str:
     return '       -' if value is None or not math.isfinite(value) else f'{value * _MPA:8.4f}'
 
 
-def _print_text(recording: Any, table: Any, summary: dict, source: str, summary_only: bool
-                ) -> None:
+def _print_text(recording: Any, tables: list[tuple[Any, Any]], summaries: list[dict],
+                cycles: bool) -> None:
     block = recording.pressure
     out = sys.stdout
     out.write(f'recording: {", ".join(str(p) for p in recording.files)}\n')
-    out.write(f'pressure topic: {block.topic} ({len(block.message_samples)} messages, '
-              f'{len(block)} samples); teeth_pinion {table.teeth_pinion} ({source}), mesh cycle '
-              f'{math.degrees(table.cycle_angle):.3f} deg\n')
-    if not summary_only:
-        out.write('\n  cycle   t_start[s] speed[rad/s] p1_max[MPa] at[deg] p1_min[MPa] '
-                  'p2_max[MPa] at[deg] p2_min[MPa]\n')
-        for i in range(len(table)):
-            mark = ' ' if table.complete[i] else '*'
-            speed = table.speed[i]
-            speed_text = f'{speed:12.3f}' if math.isfinite(speed) else '           -'
-            out.write(f'{table.cycle[i]:7d}{mark} {table.t_start[i]:11.6f} {speed_text} '
-                      f'   {_mpa(table.p1_max[i])} {_deg(table.p1_max_angle[i])}    '
-                      f'{_mpa(table.p1_min[i])}    {_mpa(table.p2_max[i])} '
-                      f'{_deg(table.p2_max_angle[i])}    {_mpa(table.p2_min[i])}\n')
-        out.write('  (* partial cycle at the start or end of a gap-free stretch, not in the '
-                  'summary; angles are drive angles)\n')
+    first = tables[0][1]
+    if len(tables) == 1:
+        part = tables[0][0]
+        out.write(f'pressure topic: {block.topic} ({len(block.message_samples)} messages, '
+                  f'{len(block)} samples); teeth_pinion {first.teeth_pinion} ({part.source}), '
+                  f'mesh cycle {math.degrees(first.cycle_angle):.3f} deg\n')
+    else:
+        out.write(f'pressure topic: {block.topic} ({len(block.message_samples)} messages, '
+                  f'{len(block)} samples) in {len(tables)} parts of different teeth_pinion '
+                  '(the pump restarted with other parameters)\n')
+    for (part, table), summary in zip(tables, summaries):
+        if len(tables) > 1:
+            out.write(f'\npart: samples {part.start} .. {part.stop - 1}, teeth_pinion '
+                      f'{table.teeth_pinion} ({part.source}), mesh cycle '
+                      f'{math.degrees(table.cycle_angle):.3f} deg\n')
+        if cycles:
+            _print_cycles(table)
+        _print_summary(recording, summary)
+    if not cycles:
+        out.write('  (the per-cycle table: --cycles)\n')
+
+
+def _print_cycles(table: Any) -> None:
+    out = sys.stdout
+    out.write('\n  cycle   t_start[s] speed[rad/s] p1_max[MPa] at[deg] p1_min[MPa] '
+              'p2_max[MPa] at[deg] p2_min[MPa]\n')
+    for i in range(len(table)):
+        mark = ' ' if table.complete[i] else '*'
+        speed = table.speed[i]
+        speed_text = f'{speed:12.3f}' if math.isfinite(speed) else '           -'
+        out.write(f'{table.cycle[i]:7d}{mark} {table.t_start[i]:11.6f} {speed_text} '
+                  f'   {_mpa(table.p1_max[i])} {_deg(table.p1_max_angle[i])}    '
+                  f'{_mpa(table.p1_min[i])}    {_mpa(table.p2_max[i])} '
+                  f'{_deg(table.p2_max_angle[i])}    {_mpa(table.p2_min[i])}\n')
+    out.write('  (* partial cycle at the start or end of a gap-free stretch, not in the '
+              'summary; angles are drive angles)\n')
+
+
+def _print_summary(recording: Any, summary: dict) -> None:
+    out = sys.stdout
 
     def stats(name: str, scale: float = _MPA, unit: str = 'MPa') -> str:
         s = summary[name]
@@ -187,9 +244,11 @@ def _print_text(recording: Any, table: Any, summary: dict, source: str, summary_
         return (f'mean {s["mean"] * scale:.4f} {unit}, min {s["min"] * scale:.4f}, '
                 f'max {s["max"] * scale:.4f}, std {s["std"] * scale:.4f}')
 
+    span = ('' if summary['t_start'] is None else
+            f', t {summary["t_start"]:.6f} .. {summary["t_end"]:.6f} s')
     out.write(f'\nsummary over {summary["complete_cycles"]} complete of {summary["cycles"]} '
-              f'cycles, t {summary["t_start"]:.6f} .. {summary["t_end"]:.6f} s, '
-              f'{summary["gaps"]} gaps, {recording.lost_messages} lost messages\n')
+              f'cycles{span}, {summary["gaps"]} gaps, {recording.lost_messages} lost '
+              'messages\n')
     out.write(f'  speed         {stats("speed", 1.0, "rad/s")}\n')
     for name in ('p1', 'p2'):
         phase = summary[f'{name}_max_phase_mean']
@@ -200,11 +259,18 @@ def _print_text(recording: Any, table: Any, summary: dict, source: str, summary_
 
 
 def _plot(args: argparse.Namespace) -> int:
+    from igp_sim.recording.dataset import PRESSURE_CHANNELS
     from igp_sim.recording.plotting import plot_recording
 
-    recording = _load(args)
-    table = _table(recording, args.teeth_pinion)
-    path = plot_recording(recording, table, args.output, title=args.title)
+    recording = _load(args, PRESSURE_CHANNELS, 'plot')
+    tables = _tables(recording, args.teeth_pinion)
+    part, table = max(tables, key=lambda pt: pt[0].stop - pt[0].start)
+    if len(tables) > 1:
+        print(f'igp-sim: note: {len(tables)} parts of different teeth_pinion; the figure shows '
+              f'the longest (samples {part.start} .. {part.stop - 1}, teeth_pinion '
+              f'{part.teeth_pinion})', file=sys.stderr)
+    path = plot_recording(recording, table, args.output, title=args.title,
+                          samples=slice(part.start, part.stop))
     print(path)
     return _report_problems(recording)
 
@@ -212,7 +278,7 @@ def _plot(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     from igp_sim.recording.export import export_csv
 
-    recording = _load(args)
+    recording = _load(args, ('t',), 'export', volume=True)
     rows = export_csv(recording, args.csv)
     print(f'{args.csv}: {rows} rows')
     return _report_problems(recording)

@@ -4,28 +4,45 @@
 channels (row-major; ``layout.dim[1].label`` names the channels, comma-separated); ``speed``,
 ``inlet_pressure`` and ``outlet_pressure`` are ``std_msgs/msg/Float64``. Topics are found by
 their last name component (so ``/pressure`` and ``/pump/pressure`` both work) unless named.
+
+The recorder stores the pump's parameters as a ``pump_parameters`` Metadata record, again after
+every restart or parameter change; ``snapshots`` keeps each with its place in the pressure
+stream, and ``teeth_parts`` gives the ``teeth_pinion`` in force for each part of the recording,
+checked against the parameter table.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from igp_sim.parameters import ParameterError, spec, validate_value
 from igp_sim.recording.cdr import CdrError, decode_float64, decode_float64_multi_array
-from igp_sim.recording.reader import McapScanner, ScanProblem, iter_messages, recording_files
+from igp_sim.recording.reader import (
+    McapScanner,
+    ScanProblem,
+    continues,
+    iter_messages,
+    recording_files,
+)
 
 __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pinion_of',
-           'PUMP_METADATA']
+           'PUMP_METADATA', 'MissingChannel', 'TeethPart', 'teeth_parts', 'PRESSURE_CHANNELS']
 
 ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
 SCALAR_TYPE = 'std_msgs/msg/Float64'
 #: Name of the Metadata record in which the recorder stores the pump node's parameters.
 PUMP_METADATA = 'pump_parameters'
 _SCALARS = ('speed', 'inlet_pressure', 'outlet_pressure')
+#: The channels analysis and plots need, in pump_node's order.
+PRESSURE_CHANNELS = ('t', 'angle', 'p1', 'p2')
+
+
+class MissingChannel(ValueError):
+    """A sample topic lacks a channel the command needs; the message names what it has."""
 
 
 @dataclasses.dataclass
@@ -53,12 +70,36 @@ class SampleBlock:
         return int(self.message_samples.sum())
 
     def column(self, label: str) -> np.ndarray:
-        """One channel; ``KeyError`` names the labels present."""
+        """One channel; ``MissingChannel`` names the labels present."""
         try:
             return self.columns[label]
         except KeyError:
-            raise KeyError(f'{self.topic} has no channel {label!r}; channels: '
-                           f'{", ".join(self.labels)}') from None
+            raise MissingChannel(f'{self.topic} has no channel {label!r}; channels: '
+                                 f'{", ".join(self.labels)}') from None
+
+    def require(self, labels: Sequence[str], what: str) -> None:
+        """``MissingChannel`` unless every one of ``labels`` is present (``what`` needs them)."""
+        missing = [label for label in labels if label not in self.columns]
+        if missing:
+            raise MissingChannel(
+                f'{self.topic} has channels {",".join(self.labels)}, not '
+                f'{",".join(missing)}: {what} needs {",".join(labels)} (pump_node\'s pressure '
+                'topic); name that topic with --topic')
+
+    def message_starts(self) -> np.ndarray:
+        """Index of each message's first sample."""
+        return np.concatenate(([0], np.cumsum(self.message_samples)[:-1])).astype(np.int64)
+
+    def stream_segments(self) -> list[slice]:
+        """Sample ranges of one stream each: a new one starts where ``t`` does not increase
+        (the publisher restarted, or another recording follows).
+        """
+        t = self.column('t')
+        if not len(t):
+            return []
+        breaks = np.flatnonzero(~(np.diff(t) > 0)) + 1
+        edges = np.concatenate(([0], breaks, [len(t)]))
+        return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
 
 
 @dataclasses.dataclass
@@ -73,9 +114,13 @@ class PumpRecording:
     topic_counts: dict[str, int]
     lost_messages: int
     problems: list[ScanProblem]
+    #: Each stored ``pump_parameters`` record with the number of pressure samples before it.
+    snapshots: list[tuple[int, dict[str, str]]] = dataclasses.field(default_factory=list)
+    #: Things the reader decided that the user should hear of (files read once, ...).
+    notes: list[str] = dataclasses.field(default_factory=list)
 
     def parameter(self, name: str) -> str | None:
-        """A pump parameter stored by the recorder (as text), if any."""
+        """A pump parameter stored by the recorder (as text; the last snapshot), if any."""
         return self.metadata.get(PUMP_METADATA, {}).get(name)
 
 
@@ -109,10 +154,18 @@ class _BlockBuilder:
     def build(self) -> SampleBlock | None:
         if self.labels is None:
             return None
-        stacked = (np.concatenate(self.parts) if self.parts
-                   else np.zeros((0, len(self.labels))))
-        columns = {label: np.ascontiguousarray(stacked[:, i])
-                   for i, label in enumerate(self.labels)}
+        total = sum(self.counts)
+        # One column at a time, then the messages are dropped: about one copy of the data
+        # is held at once, not three.
+        columns = {label: np.empty(total) for label in self.labels}
+        at = 0
+        parts, self.parts = self.parts[::-1], []
+        while parts:
+            part = parts.pop()
+            n = len(part)
+            for i, label in enumerate(self.labels):
+                columns[label][at:at + n] = part[:, i]
+            at += n
         return SampleBlock(self.topic, self.labels, columns,
                            np.asarray(self.log_times, dtype=np.int64),
                            np.asarray(self.counts, dtype=np.int64))
@@ -130,11 +183,17 @@ def _role(topic: str, type_name: str, wanted: dict[str, str | None]) -> str | No
 
 
 def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = None,
-                   volume_topic: str | None = None) -> PumpRecording:
+                   volume_topic: str | None = None, volume: bool = True) -> PumpRecording:
     """Read ``paths`` (files, split files, bag folders). Broken files are listed in
-    ``problems`` with what they held before the break; ``ValueError`` if no pressure data.
+    ``problems`` with what they held before the break; ``volume=False`` skips the volume topic
+    (less memory when it is not needed).
+
+    Sequence numbers count lost messages within one publisher's stream: they carry over from
+    a file to the next part of its split set only, and a sequence that goes back (a new
+    publisher) starts counting afresh.
     """
-    files = recording_files(paths)
+    notes: list[str] = []
+    files = recording_files(paths, notes)
     wanted: dict[str, str | None] = {'pressure': pressure_topic, 'volume': volume_topic}
     wanted.update({name: None for name in _SCALARS})
     problems: list[ScanProblem] = []
@@ -145,8 +204,24 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
     topic_counts: dict[str, int] = {}
     topic_roles: dict[str, set[str]] = {}
     last_sequence: dict[tuple[str, int], int] = {}
+    snapshots: list[tuple[int, dict[str, str]]] = []
     lost = 0
-    for message in iter_messages(files, problems=problems, scanners=scanners):
+    current: Path | None = None
+
+    def pressure_samples() -> int:
+        builder = builders.get('pressure')
+        return sum(builder.counts) if builder is not None else 0
+
+    def on_metadata(name: str, record: dict[str, str]) -> None:
+        if name == PUMP_METADATA:
+            snapshots.append((pressure_samples(), record))
+
+    for message in iter_messages(files, problems=problems, scanners=scanners,
+                                 on_metadata=on_metadata):
+        if message.path != current:
+            if current is None or not continues(current, message.path):
+                last_sequence.clear()
+            current = message.path
         topic = message.topic
         topic_counts[topic] = topic_counts.get(topic, 0) + 1
         key = (message.path, message.channel.id)
@@ -156,7 +231,7 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
             if roles[key] is not None:
                 topic_roles.setdefault(roles[key], set()).add(topic)
         role = roles[key]
-        if role is None:
+        if role is None or (role == 'volume' and not volume):
             continue
         if message.sequence:
             seq_key = (topic, message.channel.id)
@@ -193,20 +268,78 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
         scalars={role: Series(topic, np.asarray(times, dtype=np.int64),
                               np.asarray(values, dtype=np.float64))
                  for role, (topic, times, values) in scalars.items()},
-        metadata=metadata, topic_counts=topic_counts, lost_messages=lost, problems=problems)
+        metadata=metadata, topic_counts=topic_counts, lost_messages=lost, problems=problems,
+        snapshots=snapshots, notes=notes)
+
+
+@dataclasses.dataclass(frozen=True)
+class TeethPart:
+    """Samples ``[start, stop)`` analysed with ``teeth_pinion``; ``source`` says where that
+    number came from (``--teeth-pinion``, ``recording``, ``default``); ``note`` why a stored
+    value was not used.
+    """
+
+    start: int
+    stop: int
+    teeth_pinion: int
+    source: str
+    note: str | None = None
+
+
+def _stored_teeth(snapshot: dict[str, str]) -> tuple[int | None, str | None]:
+    """The snapshot's ``teeth_pinion`` checked against the parameter table, or why not."""
+    text = snapshot.get('teeth_pinion')
+    if text is None:
+        return None, None
+    try:
+        return int(validate_value('teeth_pinion', text.strip())), None
+    except ParameterError as exc:
+        return None, str(exc)
+
+
+def teeth_parts(recording: PumpRecording, override: int | None = None) -> list[TeethPart]:
+    """The pressure samples cut into parts of one ``teeth_pinion`` each.
+
+    ``override`` applies to all. Else each stream segment (``SampleBlock.stream_segments``)
+    uses the last snapshot stored before its end (the recorder stores one after every restart
+    or parameter change, shortly after it), the first snapshot if none precedes it, and the
+    table's default if there is none or the stored value is invalid (``note`` says so).
+    """
+    block = recording.pressure
+    n = len(block) if block is not None else 0
+    default = int(spec('teeth_pinion').default)
+    if override is not None:
+        return [TeethPart(0, n, override, '--teeth-pinion')]
+    if not recording.snapshots or block is None or n == 0:
+        return [TeethPart(0, n, default, 'default')]
+    parts: list[TeethPart] = []
+    for segment in block.stream_segments():
+        before = [snap for at, snap in recording.snapshots if at < segment.stop]
+        snapshot = before[-1] if before else recording.snapshots[0][1]
+        teeth, problem = _stored_teeth(snapshot)
+        if teeth is not None:
+            part = TeethPart(segment.start, segment.stop, teeth, 'recording')
+        elif problem is not None:
+            part = TeethPart(segment.start, segment.stop, default, 'default',
+                             f"the recording's {problem}; used the default {default} (give "
+                             '--teeth-pinion to set it)')
+        else:
+            part = TeethPart(segment.start, segment.stop, default, 'default')
+        last = parts[-1] if parts else None
+        if last is not None and (last.teeth_pinion, last.source, last.note) == \
+                (part.teeth_pinion, part.source, part.note):
+            parts[-1] = dataclasses.replace(last, stop=part.stop)
+        else:
+            parts.append(part)
+    return parts
 
 
 def teeth_pinion_of(recording: PumpRecording, override: int | None = None,
                     default: int = 13) -> int:
-    """``override`` if given, else the pump's stored ``teeth_pinion``, else ``default``."""
+    """``override`` if given, else the stored ``teeth_pinion`` of the recording's first part
+    (if valid), else ``default``.
+    """
     if override is not None:
         return override
-    stored = recording.parameter('teeth_pinion')
-    if stored is not None:
-        try:
-            value = float(stored)
-            if math.isfinite(value) and value == int(value) and value >= 1:
-                return int(value)
-        except ValueError:
-            pass
-    return default
+    part = teeth_parts(recording)[0]
+    return part.teeth_pinion if part.source == 'recording' else default

@@ -49,8 +49,12 @@ def _speed_on_sim_time(recording: PumpRecording) -> tuple[np.ndarray, np.ndarray
 
 
 def plot_recording(recording: PumpRecording, table: CycleTable, output: str | Path,
-                   title: str | None = None) -> Path:
-    """Write the figure to ``output`` (format from the suffix: png, pdf, svg); return the path."""
+                   title: str | None = None, samples: slice | None = None) -> Path:
+    """Write the figure to ``output`` (format from the suffix: png, pdf, svg); return the path.
+
+    ``samples`` restricts the figure to that range of the pressure samples (the part ``table``
+    was computed for; its ``first`` indices count from the start of the whole block).
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -58,9 +62,11 @@ def plot_recording(recording: PumpRecording, table: CycleTable, output: str | Pa
     block = recording.pressure
     if block is None or len(block) == 0:
         raise ValueError('no pressure samples to plot')
-    t = block.column('t')
-    angle = block.column('angle')
-    p1, p2 = block.column('p1'), block.column('p2')
+    samples = samples or slice(0, len(block))
+    offset = samples.start or 0
+    t = block.column('t')[samples]
+    angle = block.column('angle')[samples]
+    p1, p2 = block.column('p1')[samples], block.column('p2')[samples]
     cycle_angle = table.cycle_angle
     summary = summarize(table)
 
@@ -80,7 +86,8 @@ def plot_recording(recording: PumpRecording, table: CycleTable, output: str | Pa
     alpha = max(0.05, min(0.6, 8.0 / max(1, len(chosen))))
     for name, p, color in (('p1', p1, 'C0'), ('p2', p2, 'C3')):
         for i in chosen:
-            part = slice(int(table.first[i]), int(table.first[i] + table.samples[i]))
+            begin = int(table.first[i]) - offset
+            part = slice(begin, begin + int(table.samples[i]))
             ax_cycle.plot(phase_deg[part], p[part] * _MPA, color=color, lw=0.6, alpha=alpha)
         ax_cycle.plot([], [], color=color, label=f'{name} ({len(chosen)} cycles overlaid)')
         peak_phase = summary[f'{name}_max_phase_mean']

@@ -15,7 +15,7 @@ import io
 import re
 import struct
 import zlib
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 
 import yaml
@@ -25,7 +25,7 @@ from mcap.records import Channel, Header, Metadata, Schema
 from igp_sim.recording.writer import MAGIC
 
 __all__ = ['McapFormatError', 'RawMessage', 'McapScanner', 'recording_files', 'iter_messages',
-           'ScanProblem']
+           'ScanProblem', 'continues']
 
 _RECORD_HEADER = struct.Struct('<BQ')
 _MESSAGE = struct.Struct('<HIQQ')
@@ -105,9 +105,11 @@ class McapScanner:
     (name -> list of dicts, in file order) and ``header`` describe what was read.
     """
 
-    def __init__(self, path: str | Path, *, check_crc: bool = True) -> None:
+    def __init__(self, path: str | Path, *, check_crc: bool = True,
+                 on_metadata: Callable[[str, dict[str, str]], None] | None = None) -> None:
         self.path = Path(path)
         self.check_crc = check_crc
+        self.on_metadata = on_metadata  # called with each Metadata record, in file order
         self.header: Header | None = None
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
@@ -222,6 +224,8 @@ class McapScanner:
             elif opcode == _OP_METADATA:
                 record = Metadata.read(ReadDataStream(io.BytesIO(body)))
                 self.metadata.setdefault(record.name, []).append(dict(record.metadata))
+                if self.on_metadata is not None:
+                    self.on_metadata(record.name, dict(record.metadata))
             elif opcode == _OP_HEADER:
                 self.header = Header.read(ReadDataStream(io.BytesIO(body)))
         except McapFormatError:
@@ -308,27 +312,90 @@ def _natural_key(path: Path) -> tuple:
     return (str(path.parent), path.stem, -1, path.name)
 
 
-def recording_files(paths: Sequence[str | Path]) -> list[Path]:
+def _bag_listing(folder: Path) -> list[Path]:
+    """The files a bag folder's ``metadata.yaml`` lists; ``ValueError`` names what is wrong
+    with it (not YAML, not a rosbag2 mapping, a path that leaves the folder).
+    """
+    meta = folder / 'metadata.yaml'
+    try:
+        doc = yaml.safe_load(meta.read_text(encoding='utf-8'))
+    except yaml.YAMLError as exc:
+        where = getattr(exc, 'problem_mark', None)
+        line = f' (line {where.line + 1})' if where is not None else ''
+        raise ValueError(f'{meta}: not valid YAML{line}: '
+                         f'{getattr(exc, "problem", None) or exc}') from None
+    except UnicodeDecodeError:
+        raise ValueError(f'{meta}: not UTF-8 text') from None
+    if doc is None:
+        doc = {}
+    info = doc.get('rosbag2_bagfile_information', {}) if isinstance(doc, dict) else doc
+    if not isinstance(info, dict):
+        raise ValueError(f'{meta}: expected a mapping with rosbag2_bagfile_information '
+                         f'(rosbag2 metadata), found a {type(info).__name__}')
+    storage = info.get('storage_identifier')
+    if storage not in (None, 'mcap'):
+        raise ValueError(f'{folder}: storage {storage!r} is not MCAP; record with '
+                         '`ros2 bag record -s mcap` or convert with `ros2 bag convert`')
+    names = info.get('relative_file_paths', [])
+    if names is None:
+        names = []
+    if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
+        raise ValueError(f'{meta}: relative_file_paths must be a list of file names, found '
+                         f'{names!r:.80}')
+    root = folder.resolve()
+    listed = []
+    for name in names:
+        candidate = folder / name
+        resolved = candidate.resolve()
+        if Path(name).is_absolute() or (resolved != root and root not in resolved.parents):
+            raise ValueError(f'{meta}: relative_file_paths entry {name!r} points outside the '
+                             'bag folder; refused (a bag lists only files inside its folder)')
+        listed.append(candidate)
+    return listed
+
+
+def _identity(path: Path) -> tuple:
+    """What makes two paths the same file: device and inode (the path if it cannot be read)."""
+    try:
+        info = path.stat()
+    except OSError:
+        return ('path', str(path))
+    return ('inode', info.st_dev, info.st_ino)
+
+
+def _fingerprint(path: Path, size: int = 1 << 16) -> tuple:
+    """Size and hash of the first and last ``size`` bytes: equal for copies of one file."""
+    import hashlib
+    try:
+        with open(path, 'rb') as f:
+            f.seek(0, 2)
+            length = f.tell()
+            f.seek(0)
+            head = f.read(size)
+            f.seek(max(0, length - size))
+            tail = f.read(size)
+    except OSError:
+        return ('path', str(path))
+    return (length, hashlib.sha256(head + tail).hexdigest())
+
+
+def recording_files(paths: Sequence[str | Path], notes: list[str] | None = None) -> list[Path]:
     """The ``.mcap`` files of a recording given as files and/or bag folders, in order.
 
-    A folder with ``metadata.yaml`` (a rosbag2 bag) gives its ``relative_file_paths``; any other
-    folder its ``*.mcap`` files. Split files (``NAME_0.mcap``, ``NAME_1.mcap``, ...) are put in
-    index order. Raises ``FileNotFoundError``/``ValueError`` naming the bad path.
+    A folder with ``metadata.yaml`` (a rosbag2 bag) gives its ``relative_file_paths`` (which
+    must stay inside the folder); any other folder its ``*.mcap`` files. Split files
+    (``NAME_0.mcap``, ``NAME_1.mcap``, ...) are put in index order. A file given twice (by
+    another path, or a byte-identical copy) is used once; ``notes`` (if given) says which
+    were left out. Only regular files are read. Raises ``FileNotFoundError``/``ValueError``
+    naming the bad path.
     """
     files: list[Path] = []
     for item in paths:
         path = Path(item)
         if path.is_dir():
-            meta = path / 'metadata.yaml'
-            if meta.exists():
-                info = (yaml.safe_load(meta.read_text()) or {}).get(
-                    'rosbag2_bagfile_information', {})
-                listed = [path / p for p in info.get('relative_file_paths', [])]
-                if info.get('storage_identifier') not in (None, 'mcap'):
-                    raise ValueError(f'{path}: storage {info.get("storage_identifier")!r} is '
-                                     'not MCAP; record with `ros2 bag record -s mcap` or '
-                                     'convert with `ros2 bag convert`')
-                present = [p for p in listed if p.exists()]
+            if (path / 'metadata.yaml').exists():
+                listed = _bag_listing(path)
+                present = [p for p in listed if p.is_file()]
                 extra = sorted((p for p in path.glob('*.mcap') if p not in listed),
                                key=_natural_key)
                 files.extend(present + extra)
@@ -337,24 +404,56 @@ def recording_files(paths: Sequence[str | Path]) -> list[Path]:
                 if not found:
                     raise FileNotFoundError(f'{path}: folder holds no .mcap files')
                 files.extend(found)
-        elif path.exists():
+        elif path.is_file():
             files.append(path)
+        elif path.exists():
+            raise ValueError(f'{path}: not a regular file (a FIFO, device or socket); give an '
+                             '.mcap file or a bag folder')
         else:
             raise FileNotFoundError(f'{path}: no such file or folder')
     if len(files) > 1:
-        files = sorted(dict.fromkeys(files), key=_natural_key)
+        unique: dict[tuple, Path] = {}
+        copies: dict[tuple, Path] = {}
+        for path in files:
+            first = unique.setdefault(_identity(path), path)
+            if first is not path:
+                if notes is not None and str(first) != str(path):
+                    notes.append(f'{path} is the same file as {first}; read once')
+                continue
+            key = _fingerprint(path)
+            original = copies.setdefault(key, path)
+            if original is not path:
+                del unique[_identity(path)]
+                if notes is not None:
+                    notes.append(f'{path} is a copy of {original} (same size and bytes); '
+                                 'read once')
+        files = sorted(unique.values(), key=_natural_key)
     return files
+
+
+def continues(previous: Path, path: Path) -> bool:
+    """Whether ``path`` is a later part of the split set ``previous`` belongs to
+    (``NAME_<i>.mcap``, then ``NAME_<j>.mcap``, j > i, in one folder): only then do sequence
+    numbers carry over from one file to the next (a missing part is lost messages; another
+    recording is not).
+    """
+    a, b = _INDEX_RE.match(previous.stem), _INDEX_RE.match(path.stem)
+    return (a is not None and b is not None and previous.parent == path.parent
+            and a.group(1) == b.group(1) and int(b.group(2)) > int(a.group(2)))
 
 
 def iter_messages(files: Sequence[Path], topics: Iterable[str] | None = None,
                   problems: list[ScanProblem] | None = None,
-                  scanners: list[McapScanner] | None = None) -> Iterator[RawMessage]:
+                  scanners: list[McapScanner] | None = None,
+                  on_metadata: Callable[[str, dict[str, str]], None] | None = None
+                  ) -> Iterator[RawMessage]:
     """Messages of ``files`` one file after the other; a broken file is reported in
     ``problems`` (if given, else raised at its end) and reading goes on with the next file.
+    ``on_metadata`` is called with every Metadata record where it stands among the messages.
     """
     wanted = None if topics is None else list(topics)
     for path in files:
-        scanner = McapScanner(path)
+        scanner = McapScanner(path, on_metadata=on_metadata)
         if scanners is not None:
             scanners.append(scanner)
         try:
