@@ -8,7 +8,11 @@ can match. ``publish_clock`` publishes the playback time on ``/clock`` (``clock_
 nodes with ``use_sim_time`` follow the recording.
 
 A truncated or corrupt file is played up to the break; then the error names the file and the
-byte where it breaks and the node exits with 1. SIGINT/SIGTERM stop playback (exit 0).
+byte where it breaks and the node exits with 1. SIGINT/SIGTERM stop playback (exit 0). A
+recording with no playable channel (types not installed, or none of ``topics``) is refused at
+start (exit 2); one whose channels hold no message exits 1. Types are resolved only as
+``pkg/msg/Type`` of installed interface packages (``igp_sim.recording.interfaces``): nothing a
+file names is imported otherwise.
 """
 
 from __future__ import annotations
@@ -18,7 +22,6 @@ import signal
 import sys
 import threading
 import time
-from importlib import import_module
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +33,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
+from igp_sim.recording.interfaces import InterfaceError, message_class
 from igp_sim.recording.qos import from_yaml, offer_for_recording, to_rclpy
 from igp_sim.recording.reader import (
     McapFormatError,
@@ -38,7 +42,6 @@ from igp_sim.recording.reader import (
     iter_messages,
     recording_files,
 )
-from igp_sim.recording.schemas import normalize_type_name
 from igp_sim.ros_params import fixed_descriptor as _describe
 
 #: Longest single sleep while waiting for a message's time, s (keeps stop requests and /clock
@@ -46,6 +49,8 @@ from igp_sim.ros_params import fixed_descriptor as _describe
 MAX_SLEEP = 0.05
 #: Sleeping ends this early and the rest is spun, for sub-millisecond timing, s.
 SPIN_MARGIN = 0.0015
+#: Below this ``queue_depth`` a subscriber that falls behind loses messages easily (warned).
+SMALL_QUEUE = 10
 
 
 class ConfigError(ValueError):
@@ -86,6 +91,8 @@ class ReplayNode(Node):
         wanted = values['topics']
         self._filter = None if not wanted else {'/' + t.strip().lstrip('/') for t in wanted}
         self._topic_pubs: dict[str, Any] = {}
+        self._depth: int = values['queue_depth']
+        self.unacknowledged: list[str] = []
         self._first_log_time = self._create_publishers(values['queue_depth'])
         self._clock_pub = None
         if values['publish_clock']:
@@ -154,15 +161,15 @@ class ReplayNode(Node):
             channels.update({topic: v for topic, v in found.items() if topic not in channels})
             if start is not None:
                 first = start if first is None else min(first, start)
+        unplayable: list[str] = []
         for topic, (type_name, qos_text) in sorted(channels.items()):
             if self._filter is not None and topic not in self._filter:
                 continue
             try:
-                package, namespace, name = normalize_type_name(type_name).split('/')
-                msg_type = getattr(import_module(f'{package}.{namespace}'), name)
-            except (ValueError, ImportError, AttributeError) as exc:
-                self.get_logger().error(f'cannot play {topic}: type {type_name!r} is not '
-                                        f'installed ({exc})')
+                msg_type = message_class(type_name)
+            except InterfaceError as exc:
+                unplayable.append(f'{topic} ({exc})')
+                self.get_logger().error(f'cannot play {topic}: type {type_name!r}: {exc}')
                 continue
             try:
                 offers = from_yaml(qos_text)
@@ -172,10 +179,20 @@ class ReplayNode(Node):
                 offers = []
             qos = to_rclpy(offer_for_recording(offers, depth=depth))
             self._topic_pubs[topic] = self.create_publisher(msg_type, topic, qos)
-        if self._filter is not None:
-            missing = self._filter - set(channels)
-            if missing:
-                self.get_logger().warning(f'not in the recording: {", ".join(sorted(missing))}')
+        missing = set() if self._filter is None else self._filter - set(channels)
+        if missing:
+            self.get_logger().warning(f'not in the recording: {", ".join(sorted(missing))}')
+        if not self._topic_pubs:
+            reasons = unplayable + [f'{t} (not in the recording)' for t in sorted(missing)]
+            raise ConfigError(
+                f'nothing to play in {", ".join(str(f) for f in self._files)}: '
+                + ('; '.join(reasons) if reasons else 'the recording has no channels'))
+        if depth < SMALL_QUEUE:
+            self.get_logger().warning(
+                f'queue_depth {depth}: a subscriber more than {depth} message(s) behind loses '
+                'messages without notice (KEEP_LAST history; a publisher cannot count them); '
+                'raise queue_depth, or count them in a recording with `igp-sim analyze` '
+                '(lost messages)')
         return first
 
     # -- playback -----------------------------------------------------------------------------
@@ -192,6 +209,12 @@ class ReplayNode(Node):
             self.problems.append(ScanProblem(Path(str(self._files[0])), 0, f'playback: {exc}'))
         finally:
             self._linger()
+            if self.published == 0 and not self.stop.is_set() and not self.problems:
+                self.problems.append(ScanProblem(
+                    Path(str(self._files[0])), 0,
+                    f'no message to play on {", ".join(sorted(self._topic_pubs))}'
+                    + (f' after start_offset {self._offset_ns / 1e9:g} s'
+                       if self._offset_ns else '')))
             self.done.set()
 
     def _play_once(self) -> None:
@@ -234,12 +257,22 @@ class ReplayNode(Node):
         self._clock_pub.publish(msg)
 
     def _linger(self) -> None:
-        """Give reliable subscribers the last messages before the process exits."""
-        for publisher in self._topic_pubs.values():
+        """Give reliable subscribers the last messages before the process exits; name the
+        topics whose subscribers did not acknowledge everything (messages were lost to them).
+        """
+        unacked = []
+        for topic, publisher in self._topic_pubs.items():
             try:
-                publisher.wait_for_all_acked(Duration(seconds=2))
-            except Exception:  # noqa: BLE001 - best effort
+                if not publisher.wait_for_all_acked(Duration(seconds=2)):
+                    unacked.append(topic)
+            except Exception:  # noqa: BLE001 - best effort (best-effort QoS has no acks)
                 pass
+        if unacked:
+            self.unacknowledged = unacked
+            self.get_logger().warning(
+                f'not every message was acknowledged by the subscribers of '
+                f'{", ".join(sorted(unacked))} within 2 s: they may have missed messages '
+                f'(queue_depth {self._depth})')
 
 
 def _channels(path: Path) -> tuple[dict[str, tuple[str, str]], int | None] | None:
