@@ -35,6 +35,7 @@ from igp_sim.recording.dataset import PUMP_METADATA
 from igp_sim.recording.metadata import TopicMetadata
 from igp_sim.recording.qos import from_rclpy, request_for_offers, to_rclpy
 from igp_sim.recording.schemas import normalize_type_name, type_hash
+from igp_sim.recording.snapshots import SnapshotTracker
 from igp_sim.recording.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriteError
 from igp_sim.ros_params import fixed_descriptor as _describe
 
@@ -94,6 +95,9 @@ class RecorderNode(Node):
         self._unusable: dict[str, str] = {}  # topic -> why it cannot be recorded (warned once)
         self._queue_depth: int = values['queue_depth']
         self._pump_params_pending = False
+        self._pump_topic: str | None = None
+        self._snapshots = SnapshotTracker()
+        self._parameter_events: Any = None
         # Steady time: the flush bound holds with use_sim_time too, whatever /clock does.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_timer = self.create_timer(values['flush_interval'] / 2, self._flush,
@@ -147,6 +151,7 @@ class RecorderNode(Node):
             except (McapWriteError, OSError) as exc:
                 self._fail(exc)
                 return
+        self._check_pump_restart()
 
     def _subscribe(self, topic: str, infos: list[Any]) -> None:
         types = sorted({info.topic_type for info in infos})
@@ -183,8 +188,9 @@ class RecorderNode(Node):
         self._subs[topic] = (subscription, handle)
         self.get_logger().info(f'recording {topic} [{type_name}] ({request.reliability}, '
                                f'{request.durability}, {len(infos)} publisher(s))')
-        if topic.rsplit('/', 1)[-1] == 'pressure' and not self._pump_params_pending:
-            self._fetch_pump_parameters(topic)
+        if topic.rsplit('/', 1)[-1] == 'pressure' and self._pump_topic is None:
+            self._pump_topic = topic
+            self._check_pump_restart()
 
     def _callback(self, handle: int, holder: list[Any]):
         store = self._store
@@ -235,6 +241,20 @@ class RecorderNode(Node):
 
     # -- pump parameters ----------------------------------------------------------------------
 
+    def _check_pump_restart(self) -> None:
+        """Fetch the pump's parameters when a new publisher appears on its pressure topic
+        (the first one, or the pump restarted, perhaps with other parameters).
+        """
+        topic = self._pump_topic
+        if topic is None or self._pump_params_pending:
+            return
+        infos = self.get_publishers_info_by_topic(topic)
+        if self._snapshots.new_publisher(bytes(info.endpoint_gid) for info in infos):
+            if self._snapshots.stored:
+                self.get_logger().info(f'a new publisher on {topic} (the pump restarted?): '
+                                       'storing its parameters again')
+            self._fetch_pump_parameters(topic)
+
     def _fetch_pump_parameters(self, topic: str) -> None:
         """Store the parameters of the node publishing ``topic`` (async, best effort).
 
@@ -253,10 +273,20 @@ class RecorderNode(Node):
                     return
             if time.monotonic() > deadline:
                 lookup.cancel()
+                self._pump_params_pending = False
                 self.get_logger().info(f'the node publishing {topic} stayed unnamed; its '
                                        'parameters are not stored')
 
         lookup = self.create_timer(0.2, find_node, clock=self._steady)
+
+    def _store_snapshot(self, data: dict[str, str]) -> bool:
+        try:
+            self._bag.set_metadata(PUMP_METADATA, data)
+        except (McapWriteError, OSError) as exc:
+            self._fail(exc)
+            return False
+        self._snapshots.store(data)
+        return True
 
     def _ask_parameters(self, remote: str, deadline: float) -> None:
         from rclpy.parameter import parameter_value_to_python
@@ -265,22 +295,21 @@ class RecorderNode(Node):
         client = AsyncParameterClient(self, remote)
 
         def got_values(names: list[str], future: Any) -> None:
+            self._pump_params_pending = False
             response = future.result()
             if response is None:
                 return
             data = {'node': remote}
             for name, value in zip(names, response.values):
                 data[name] = repr(parameter_value_to_python(value))
-            try:
-                self._bag.set_metadata(PUMP_METADATA, data)
-            except (McapWriteError, OSError) as exc:
-                self._fail(exc)
-                return
-            self.get_logger().info(f'stored {len(names)} parameters of {remote}')
+            if self._store_snapshot(data):
+                self.get_logger().info(f'stored {len(names)} parameters of {remote}')
+                self._follow_parameter_events()
 
         def got_names(future: Any) -> None:
             response = future.result()
             if response is None:
+                self._pump_params_pending = False
                 return
             names = sorted(response.result.names)
             client.get_parameters(names).add_done_callback(
@@ -292,10 +321,31 @@ class RecorderNode(Node):
                 client.list_parameters().add_done_callback(got_names)
             elif time.monotonic() > deadline:
                 timer.cancel()
+                self._pump_params_pending = False
                 self.get_logger().info(f'{remote} offers no parameter services; its parameters '
                                        'are not stored')
 
         timer = self.create_timer(0.2, ask, clock=self._steady)
+
+    def _follow_parameter_events(self) -> None:
+        """Store a new snapshot whenever the pump node's parameters change (/parameter_events)."""
+        if self._parameter_events is not None:
+            return
+        from rcl_interfaces.msg import ParameterEvent
+        from rclpy.parameter import parameter_value_to_python
+        from rclpy.qos import qos_profile_parameter_events
+
+        def on_event(event: Any) -> None:
+            changes = {p.name: repr(parameter_value_to_python(p.value))
+                       for p in list(event.new_parameters) + list(event.changed_parameters)}
+            data = self._snapshots.after_event(event.node, changes,
+                                               [p.name for p in event.deleted_parameters])
+            if data is not None and self._store_snapshot(data):
+                self.get_logger().info(f'stored the parameters of {event.node} again '
+                                       f'({", ".join(sorted(changes))} changed)')
+
+        self._parameter_events = self.create_subscription(
+            ParameterEvent, '/parameter_events', on_event, qos_profile_parameter_events)
 
     # -- durability ---------------------------------------------------------------------------
 
