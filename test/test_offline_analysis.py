@@ -220,3 +220,58 @@ def test_a_file_that_is_not_mcap_is_not_a_topic_problem(tmp_path, capsys):
     code, _, err = run('analyze', str(junk), capsys=capsys)
     assert code == 2 and 'not an MCAP file' in err and 'no readable MCAP data' in err
     assert '--topic' not in err and 'used the messages before it' not in err
+
+
+FIELDS_EXACT = ('cycle', 'samples', 'complete', 'first', 'p1_max', 'p1_min', 'p2_max',
+                'p2_min', 't_start', 't_end')
+
+
+def assert_same_table(got, ref):
+    from igp_sim.recording.analysis import _FIELDS
+    assert got.gaps == ref.gaps and got.teeth_pinion == ref.teeth_pinion
+    for name in _FIELDS + ('first',):
+        a, b = getattr(got, name), getattr(ref, name)
+        if name in FIELDS_EXACT:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+        else:  # angles: unwrapped piece by piece, equal to the last bits
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+@pytest.mark.parametrize('speed', [157.08, -80.0, 2.0])
+def test_cycle_accumulator_gives_the_table_of_all_samples_at_once(speed):
+    from igp_sim.recording.analysis import CycleAccumulator, mesh_cycles
+    s = SyntheticPump(speed=speed).samples(0, 40_000)
+    keep = np.ones(40_000, dtype=bool)
+    keep[9_000:9_200] = False  # a lost message
+    keep[30_000] = False  # a lost sample
+    columns = [np.concatenate((s[k][keep], s[k][:7_000]))  # then a restart (t from 0)
+               for k in ('t', 'angle', 'p1', 'p2')]
+    reference = mesh_cycles(*columns)
+    assert reference.gaps == 3
+    rng = np.random.default_rng(7)
+    accumulator = CycleAccumulator(13)
+    start = 0
+    while start < len(columns[0]):
+        stop = start + int(rng.integers(1, 3_000))
+        accumulator.add(*(c[start:stop] for c in columns))
+        start = stop
+    assert_same_table(accumulator.finish(), reference)
+
+
+def test_streamed_analysis_matches_the_in_memory_one_across_parts(tmp_path):
+    from igp_sim.recording.analysis import mesh_cycles
+    from igp_sim.recording.dataset import load_recording, stream_cycles, teeth_parts
+    z13, z11 = SyntheticPump(teeth_pinion=13), SyntheticPump(teeth_pinion=11)
+    (path,) = write_segments(str(tmp_path / 'two.mcap'), [(z13, 37, 13), (z11, 41, 11)])
+    index = load_recording([path], volume=False, index_only=True)
+    assert index.pressure.columns == {} and len(index.pressure) == 78 * 200
+    full = load_recording([path])
+    assert teeth_parts(index) == teeth_parts(full)
+    streamed = stream_cycles(index, block_samples=333)  # blocks straddle the part boundary
+    assert [p.teeth_pinion for p, _ in streamed] == [13, 11]
+    for part, table in streamed:
+        cut = slice(part.start, part.stop)
+        ref = mesh_cycles(*(full.pressure.column(k)[cut] for k in ('t', 'angle', 'p1', 'p2')),
+                          teeth_pinion=part.teeth_pinion)
+        ref.first += part.start
+        assert_same_table(table, ref)

@@ -84,10 +84,11 @@ def _positive_int(text: str) -> int:
 
 
 def _load(args: argparse.Namespace, channels: tuple[str, ...], what: str,
-          volume: bool = False):
+          volume: bool = False, index_only: bool = False):
     from igp_sim.recording.dataset import load_recording
 
-    recording = load_recording(args.files, pressure_topic=args.topic, volume=volume)
+    recording = load_recording(args.files, pressure_topic=args.topic, volume=volume,
+                               index_only=index_only)
     for note in recording.notes:
         print(f'igp-sim: note: {note}', file=sys.stderr)
     if recording.pressure is None or len(recording.pressure) == 0:
@@ -112,23 +113,28 @@ def _report_problems(recording: Any) -> int:
 
 def _tables(recording: Any, teeth: int | None) -> list[tuple[Any, Any]]:
     """``(TeethPart, CycleTable)`` for each part of the recording with its own teeth_pinion;
-    ``first`` indexes the whole pressure block.
+    ``first`` indexes the whole pressure block. A recording loaded ``index_only`` is read
+    again, streamed (bounded memory).
     """
     from igp_sim.recording.analysis import mesh_cycles
-    from igp_sim.recording.dataset import PRESSURE_CHANNELS, teeth_parts
+    from igp_sim.recording.dataset import PRESSURE_CHANNELS, stream_cycles, teeth_parts
 
     block = recording.pressure
-    t, angle, p1, p2 = (block.column(name) for name in PRESSURE_CHANNELS)
-    out = []
-    for part in teeth_parts(recording, teeth):
+    if block.message_t is not None:
+        out = stream_cycles(recording, teeth)
+    else:
+        t, angle, p1, p2 = (block.column(name) for name in PRESSURE_CHANNELS)
+        out = []
+        for part in teeth_parts(recording, teeth):
+            cut = slice(part.start, part.stop)
+            table = mesh_cycles(t[cut], angle[cut], p1[cut], p2[cut],
+                                teeth_pinion=part.teeth_pinion)
+            if table.first is not None:
+                table.first += part.start
+            out.append((part, table))
+    for part, _ in out:
         if part.note:
             print(f'igp-sim: warning: {part.note}', file=sys.stderr)
-        cut = slice(part.start, part.stop)
-        table = mesh_cycles(t[cut], angle[cut], p1[cut], p2[cut],
-                            teeth_pinion=part.teeth_pinion)
-        if table.first is not None:
-            table.first += part.start
-        out.append((part, table))
     return out
 
 
@@ -146,7 +152,7 @@ def _analyze(args: argparse.Namespace) -> int:
     from igp_sim.recording.analysis import summarize
     from igp_sim.recording.dataset import PRESSURE_CHANNELS
 
-    recording = _load(args, PRESSURE_CHANNELS, 'analyze')
+    recording = _load(args, PRESSURE_CHANNELS, 'analyze', index_only=True)
     tables = _tables(recording, args.teeth_pinion)
     cycles = args.cycles and not args.summary_only
     block = recording.pressure

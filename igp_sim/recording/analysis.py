@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['CycleTable', 'mesh_cycles', 'summarize', 'segments']
+__all__ = ['CycleTable', 'CycleAccumulator', 'mesh_cycles', 'summarize', 'segments']
 
 _FIELDS = ('cycle', 't_start', 't_end', 'samples', 'complete', 'speed',
            'p1_max', 'p1_max_angle', 'p1_max_phase', 'p1_min',
@@ -109,8 +109,15 @@ def _cycle_slopes(t: np.ndarray, theta: np.ndarray, starts: np.ndarray,
 
 
 def _segment_cycles(t: np.ndarray, angle: np.ndarray, p1: np.ndarray, p2: np.ndarray,
-                    cycle_angle: float, offset: int) -> dict[str, np.ndarray]:
-    theta = np.unwrap(angle)
+                    cycle_angle: float, offset: int, theta: np.ndarray | None = None,
+                    starts_segment: bool = True, ends_segment: bool = True
+                    ) -> dict[str, np.ndarray]:
+    """Cycles of one gap-free run (or a piece of one that ends at a cycle boundary, with
+    ``theta`` the unwrapped drive angle continuing the earlier pieces); its first cycle is
+    partial if the piece starts the run, its last if it ends it.
+    """
+    if theta is None:
+        theta = np.unwrap(angle)
     k = np.floor(theta / cycle_angle).astype(np.int64)
     starts = np.concatenate(([0], np.flatnonzero(np.diff(k)) + 1))
     ends = np.concatenate((starts[1:], [len(t)]))
@@ -122,7 +129,10 @@ def _segment_cycles(t: np.ndarray, angle: np.ndarray, p1: np.ndarray, p2: np.nda
         'first': starts + offset,
     }
     complete = np.ones(len(starts), dtype=bool)
-    complete[0] = complete[-1] = False
+    if starts_segment:
+        complete[0] = False
+    if ends_segment:
+        complete[-1] = False
     out['complete'] = complete
     out['speed'] = _cycle_slopes(t, theta, starts, lengths)
     for name, p in (('p1', p1), ('p2', p2)):
@@ -165,6 +175,122 @@ def mesh_cycles(t: np.ndarray, angle: np.ndarray, p1: np.ndarray, p2: np.ndarray
                                   else np.float64)
                    for name in names}
     return CycleTable(teeth_pinion=teeth_pinion, gaps=max(0, len(parts) - 1), **columns)
+
+
+def _empty_columns() -> dict[str, np.ndarray]:
+    return {name: np.zeros(0, dtype=bool if name == 'complete' else
+                           np.int64 if name in ('cycle', 'samples', 'first') else np.float64)
+            for name in _FIELDS + ('first',)}
+
+
+class CycleAccumulator:
+    """``mesh_cycles`` over samples fed block by block (``add``), for recordings too large to
+    hold: memory is one block plus the samples of the cycle in progress, and the cycle table.
+
+    ``finish`` returns the table ``mesh_cycles`` gives for all samples at once, except that
+    the gap threshold ``max_step`` (if not given) is 1.5 median steps of the first block with
+    at least ``_STEP_SAMPLES`` steps rather than of the whole recording (the same on the pump's
+    exact sample grid), and angles may differ in the last bits (the drive angle is unwrapped
+    piece by piece).
+    """
+
+    _STEP_SAMPLES = 1000
+
+    def __init__(self, teeth_pinion: int = 13, max_step: float | None = None,
+                 first_index: int = 0) -> None:
+        if teeth_pinion < 1:
+            raise ValueError(f'teeth_pinion must be a positive integer, got {teeth_pinion}')
+        self.teeth_pinion = teeth_pinion
+        self.cycle_angle = 2 * math.pi / teeth_pinion
+        self.max_step = max_step
+        self._parts: list[dict[str, np.ndarray]] = []
+        self._pending: list[np.ndarray] | None = None  # t, angle, p1, p2, theta of the tail
+        self._pending_starts = True  # the tail holds its run's first cycle
+        self._index = first_index  # sample index of the tail's first sample
+        self._runs = 0
+        self._early: list[np.ndarray] = []  # samples held until max_step is known
+
+    def add(self, t: np.ndarray, angle: np.ndarray, p1: np.ndarray, p2: np.ndarray) -> None:
+        """Feed the next samples (in recording order)."""
+        block = [np.asarray(a, dtype=np.float64) for a in (t, angle, p1, p2)]
+        if len({len(a) for a in block}) != 1:
+            raise ValueError('t, angle, p1 and p2 must have the same length')
+        if self.max_step is None:
+            self._early.append(np.column_stack(block))
+            held = sum(len(b) for b in self._early)
+            if held <= self._STEP_SAMPLES:
+                return
+            self._release_early()
+            return
+        self._feed(block)
+
+    def _release_early(self) -> None:
+        early = np.concatenate(self._early) if self._early else np.zeros((0, 4))
+        self._early = []
+        dt = np.diff(early[:, 0])
+        positive = dt[dt > 0]
+        self.max_step = 1.5 * float(np.median(positive)) if len(positive) else math.inf
+        if len(early):
+            self._feed([np.ascontiguousarray(early[:, i]) for i in range(4)])
+
+    def _feed(self, block: list[np.ndarray]) -> None:
+        assert self.max_step is not None
+        if not len(block[0]):
+            return
+        pending = self._pending
+        if pending is not None:
+            t, angle, p1, p2 = (np.concatenate((a, b)) for a, b in zip(pending[:4], block))
+        else:
+            t, angle, p1, p2 = block
+        dt = np.diff(t)
+        breaks = np.flatnonzero(~((dt > 0) & (dt <= self.max_step))) + 1
+        edges = np.concatenate(([0], breaks, [len(t)])).astype(np.int64)
+        for run, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
+            continued = run == 0 and pending is not None
+            if continued:
+                # the tail's unwrapped angle, continued over the new samples of this run
+                held = pending[4]
+                more = np.unwrap(np.concatenate((held[-1:], angle[len(held):b])))
+                theta = np.concatenate((held, more[1:]))
+                starts = self._pending_starts
+            else:
+                theta = np.unwrap(angle[a:b])
+                starts = True
+                self._runs += 1
+            last = run == len(edges) - 2
+            if not last:
+                self._emit(t[a:b], angle[a:b], p1[a:b], p2[a:b], theta, a, starts, True)
+                continue
+            k = np.floor(theta / self.cycle_angle)
+            changes = np.flatnonzero(np.diff(k)) + 1
+            cut = int(changes[-1]) if len(changes) else 0
+            if cut:
+                self._emit(t[a:a + cut], angle[a:a + cut], p1[a:a + cut], p2[a:a + cut],
+                           theta[:cut], a, starts, False)
+                starts = False
+            self._pending = [t[a + cut:b], angle[a + cut:b], p1[a + cut:b], p2[a + cut:b],
+                             theta[cut:]]
+            self._pending_starts = starts
+            self._index += a + cut
+
+    def _emit(self, t: np.ndarray, angle: np.ndarray, p1: np.ndarray, p2: np.ndarray,
+              theta: np.ndarray, start: int, starts: bool, ends: bool) -> None:
+        self._parts.append(_segment_cycles(t, angle, p1, p2, self.cycle_angle,
+                                           self._index + start, theta, starts, ends))
+
+    def finish(self) -> CycleTable:
+        """The table over everything fed."""
+        if self.max_step is None:
+            self._release_early()
+        if self._pending is not None and len(self._pending[0]):
+            t, angle, p1, p2, theta = self._pending
+            self._emit(t, angle, p1, p2, theta, 0, self._pending_starts, True)
+            self._pending = None
+        names = _FIELDS + ('first',)
+        columns = ({name: np.concatenate([p[name] for p in self._parts]) for name in names}
+                   if self._parts else _empty_columns())
+        return CycleTable(teeth_pinion=self.teeth_pinion, gaps=max(0, self._runs - 1),
+                          **columns)
 
 
 def _stats(values: np.ndarray) -> dict[str, float | None]:

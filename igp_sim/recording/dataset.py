@@ -14,12 +14,14 @@ checked against the parameter table.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from igp_sim.parameters import ParameterError, spec, validate_value
+from igp_sim.recording.analysis import CycleAccumulator, CycleTable
 from igp_sim.recording.cdr import CdrError, decode_float64, decode_float64_multi_array
 from igp_sim.recording.reader import (
     McapScanner,
@@ -30,7 +32,8 @@ from igp_sim.recording.reader import (
 )
 
 __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pinion_of',
-           'PUMP_METADATA', 'MissingChannel', 'TeethPart', 'teeth_parts', 'PRESSURE_CHANNELS']
+           'PUMP_METADATA', 'MissingChannel', 'TeethPart', 'teeth_parts', 'PRESSURE_CHANNELS',
+           'stream_cycles', 'decode_samples']
 
 ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
 SCALAR_TYPE = 'std_msgs/msg/Float64'
@@ -65,6 +68,9 @@ class SampleBlock:
     columns: dict[str, np.ndarray]
     message_log_time: np.ndarray
     message_samples: np.ndarray
+    #: First and last ``t`` of each message, shape (messages, 2), when only an index was
+    #: loaded (``load_recording(index_only=True)``: ``columns`` is then empty).
+    message_t: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.message_samples.sum())
@@ -79,7 +85,7 @@ class SampleBlock:
 
     def require(self, labels: Sequence[str], what: str) -> None:
         """``MissingChannel`` unless every one of ``labels`` is present (``what`` needs them)."""
-        missing = [label for label in labels if label not in self.columns]
+        missing = [label for label in labels if label not in self.labels]
         if missing:
             raise MissingChannel(
                 f'{self.topic} has channels {",".join(self.labels)}, not '
@@ -94,12 +100,20 @@ class SampleBlock:
         """Sample ranges of one stream each: a new one starts where ``t`` does not increase
         (the publisher restarted, or another recording follows).
         """
-        t = self.column('t')
-        if not len(t):
-            return []
-        breaks = np.flatnonzero(~(np.diff(t) > 0)) + 1
-        edges = np.concatenate(([0], breaks, [len(t)]))
-        return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+        if 't' not in self.columns and self.message_t is not None:  # index only
+            bounds = self.message_t
+            if not len(bounds):
+                return []
+            breaks = self.message_starts()[np.flatnonzero(~(bounds[1:, 0] > bounds[:-1, 1])) + 1]
+            total = len(self)
+        else:
+            t = self.column('t')
+            if not len(t):
+                return []
+            breaks = np.flatnonzero(~(np.diff(t) > 0)) + 1
+            total = len(t)
+        edges = np.concatenate(([0], breaks, [total]))
+        return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
 @dataclasses.dataclass
@@ -124,32 +138,48 @@ class PumpRecording:
         return self.metadata.get(PUMP_METADATA, {}).get(name)
 
 
+def decode_samples(topic: str, data: bytes) -> tuple[tuple[str, ...], np.ndarray]:
+    """Channel labels and the N x K sample rows of one sample message (``CdrError`` if the
+    message is not an N x K ``Float64MultiArray`` with one label per channel).
+    """
+    dims, offset, values = decode_float64_multi_array(data)
+    if len(dims) < 2:
+        raise CdrError(f'{topic}: message without a 2-D layout (dim = '
+                       f'{[d.label for d in dims]}); expected sample x channel')
+    n, k = dims[0].size, dims[1].size
+    labels = tuple(s.strip() for s in dims[1].label.split(','))
+    if len(labels) != k:
+        raise CdrError(f'{topic}: {len(labels)} channel labels for {k} channels')
+    if len(values) < offset + n * k:
+        raise CdrError(f'{topic}: {len(values)} values for {n} x {k} samples')
+    return labels, values[offset:offset + n * k].reshape(n, k)
+
+
 class _BlockBuilder:
-    def __init__(self, topic: str) -> None:
+    def __init__(self, topic: str, keep: bool = True) -> None:
         self.topic = topic
+        self.keep = keep  # keep the samples, else only each message's first and last t
         self.labels: tuple[str, ...] | None = None
         self.parts: list[np.ndarray] = []
+        self.bounds: list[tuple[float, float]] = []
         self.log_times: list[int] = []
         self.counts: list[int] = []
 
     def add(self, data: bytes, log_time: int) -> None:
-        dims, offset, values = decode_float64_multi_array(data)
-        if len(dims) < 2:
-            raise CdrError(f'{self.topic}: message without a 2-D layout (dim = '
-                           f'{[d.label for d in dims]}); expected sample x channel')
-        n, k = dims[0].size, dims[1].size
-        labels = tuple(s.strip() for s in dims[1].label.split(','))
-        if len(labels) != k:
-            raise CdrError(f'{self.topic}: {len(labels)} channel labels for {k} channels')
+        labels, rows = decode_samples(self.topic, data)
         if self.labels is None:
             self.labels = labels
         elif labels != self.labels:
             raise CdrError(f'{self.topic}: channels changed from {self.labels} to {labels}')
-        if len(values) < offset + n * k:
-            raise CdrError(f'{self.topic}: {len(values)} values for {n} x {k} samples')
-        self.parts.append(values[offset:offset + n * k].reshape(n, k))
+        if self.keep:
+            self.parts.append(rows)
+        elif 't' in labels and len(rows):
+            i = labels.index('t')
+            self.bounds.append((float(rows[0, i]), float(rows[-1, i])))
+        else:
+            self.bounds.append((math.nan, math.nan))
         self.log_times.append(log_time)
-        self.counts.append(n)
+        self.counts.append(len(rows))
 
     def build(self) -> SampleBlock | None:
         if self.labels is None:
@@ -157,6 +187,11 @@ class _BlockBuilder:
         total = sum(self.counts)
         # One column at a time, then the messages are dropped: about one copy of the data
         # is held at once, not three.
+        if not self.keep:
+            return SampleBlock(self.topic, self.labels, {},
+                               np.asarray(self.log_times, dtype=np.int64),
+                               np.asarray(self.counts, dtype=np.int64),
+                               np.asarray(self.bounds, dtype=np.float64).reshape(-1, 2))
         columns = {label: np.empty(total) for label in self.labels}
         at = 0
         parts, self.parts = self.parts[::-1], []
@@ -183,10 +218,12 @@ def _role(topic: str, type_name: str, wanted: dict[str, str | None]) -> str | No
 
 
 def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = None,
-                   volume_topic: str | None = None, volume: bool = True) -> PumpRecording:
+                   volume_topic: str | None = None, volume: bool = True,
+                   index_only: bool = False) -> PumpRecording:
     """Read ``paths`` (files, split files, bag folders). Broken files are listed in
     ``problems`` with what they held before the break; ``volume=False`` skips the volume topic
-    (less memory when it is not needed).
+    (less memory when it is not needed); ``index_only`` keeps of the pressure samples only
+    each message's first and last ``t`` (``SampleBlock.message_t``), for ``stream_cycles``.
 
     Sequence numbers count lost messages within one publisher's stream: they carry over from
     a file to the next part of its split set only, and a sequence that goes back (a new
@@ -241,7 +278,9 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
             last_sequence[seq_key] = message.sequence
         try:
             if role in ('pressure', 'volume'):
-                builder = builders.setdefault(role, _BlockBuilder(topic))
+                builder = builders.get(role)
+                if builder is None:
+                    builder = builders[role] = _BlockBuilder(topic, keep=not index_only)
                 if builder.topic != topic:
                     continue
                 builder.add(message.data, message.log_time)
@@ -343,3 +382,55 @@ def teeth_pinion_of(recording: PumpRecording, override: int | None = None,
         return override
     part = teeth_parts(recording)[0]
     return part.teeth_pinion if part.source == 'recording' else default
+
+
+def stream_cycles(recording: PumpRecording, override: int | None = None,
+                  block_samples: int = 1 << 16) -> list[tuple[TeethPart, CycleTable]]:
+    """The mesh-cycle table of each part of ``recording`` (loaded with ``index_only``),
+    reading its pressure samples again message by message: memory stays at about
+    ``block_samples`` samples plus the tables, whatever the length of the recording.
+    """
+    block = recording.pressure
+    if block is None:
+        return []
+    parts = teeth_parts(recording, override)
+    labels = block.labels
+    columns = [labels.index(name) for name in PRESSURE_CHANNELS]
+    current = 0
+    accumulators = [CycleAccumulator(part.teeth_pinion, first_index=part.start)
+                    for part in parts]
+    held: list[np.ndarray] = []
+    held_count = 0
+    at = 0  # index of the first held sample
+
+    def flush() -> None:
+        nonlocal held, held_count, at, current
+        if not held:
+            return
+        rows = np.concatenate(held) if len(held) > 1 else held[0]
+        held, held_count = [], 0
+        start = 0
+        while start < len(rows):
+            while current < len(parts) - 1 and at + start >= parts[current].stop:
+                current += 1
+            stop = min(len(rows), parts[current].stop - at) if current < len(parts) - 1 \
+                else len(rows)
+            piece = rows[start:stop]
+            accumulators[current].add(*(piece[:, c] for c in columns))
+            start = stop
+        at += len(rows)
+
+    for message in iter_messages(recording.files, topics=[block.topic], problems=[]):
+        try:
+            message_labels, rows = decode_samples(block.topic, message.data)
+        except CdrError as exc:
+            raise ValueError(f'{message.path}: {exc}') from None
+        if message_labels != labels:
+            raise ValueError(f'{message.path}: {block.topic}: channels changed from {labels} '
+                             f'to {message_labels}')
+        held.append(rows)
+        held_count += len(rows)
+        if held_count >= block_samples:
+            flush()
+    flush()
+    return list(zip(parts, (a.finish() for a in accumulators)))
