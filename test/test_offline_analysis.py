@@ -275,3 +275,14 @@ def test_streamed_analysis_matches_the_in_memory_one_across_parts(tmp_path):
                           teeth_pinion=part.teeth_pinion)
         ref.first += part.start
         assert_same_table(table, ref)
+
+
+def test_a_scalar_topic_and_an_out_of_range_teeth_count_are_refused(tmp_path, capsys):
+    (path,) = write_recording(str(tmp_path / 'run.mcap'), messages=5)
+    code, _, err = run('analyze', str(path), '--topic', '/speed', capsys=capsys)
+    assert code == 2 and '/speed is a std_msgs/msg/Float64 topic, not ' \
+        'std_msgs/msg/Float64MultiArray' in err, err
+    with pytest.raises(SystemExit) as exit_:
+        run('analyze', str(path), '--teeth-pinion', '0', capsys=capsys)
+    assert exit_.value.code == 2
+    assert "invalid value '0'; valid range [6, 200]" in capsys.readouterr().err

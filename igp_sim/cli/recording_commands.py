@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                             '"pressure")')
 
     def teeth_arg(p: argparse.ArgumentParser) -> None:
-        p.add_argument('--teeth-pinion', type=_positive_int, default=None, metavar='Z1',
+        p.add_argument('--teeth-pinion', type=_teeth, default=None, metavar='Z1',
                        help='pinion teeth, sets the mesh cycle 2 pi / Z1 (default: from the '
                             "recording's pump parameters, else 13)")
 
@@ -73,14 +73,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_recover)
 
 
-def _positive_int(text: str) -> int:
+def _teeth(text: str) -> int:
+    """``--teeth-pinion``: checked against the parameter table's range for teeth_pinion."""
+    from igp_sim.parameters import ParameterError, validate_value
     try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'must be >= 1, got {value}')
-    return value
+        return int(validate_value('teeth_pinion', text))
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _load(args: argparse.Namespace, channels: tuple[str, ...], what: str,

@@ -265,6 +265,10 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
         if key not in roles:
             type_name = message.schema.name if message.schema else ''
             roles[key] = _role(topic, type_name, wanted)
+            if roles[key] in ('pressure', 'volume') and type_name not in (ARRAY_TYPE, ''):
+                raise ValueError(f'{topic} is a {type_name} topic, not {ARRAY_TYPE}: name a '
+                                 'sample topic (t,angle,p1,p2 like pump_node\'s pressure) with '
+                                 '--topic')
             if roles[key] is not None:
                 topic_roles.setdefault(roles[key], set()).add(topic)
         role = roles[key]
