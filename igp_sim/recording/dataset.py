@@ -185,13 +185,13 @@ class _BlockBuilder:
         if self.labels is None:
             return None
         total = sum(self.counts)
-        # One column at a time, then the messages are dropped: about one copy of the data
-        # is held at once, not three.
         if not self.keep:
             return SampleBlock(self.topic, self.labels, {},
                                np.asarray(self.log_times, dtype=np.int64),
                                np.asarray(self.counts, dtype=np.int64),
                                np.asarray(self.bounds, dtype=np.float64).reshape(-1, 2))
+        # Column by column, dropping each message once copied: about one copy of the data is
+        # held at once, not three.
         columns = {label: np.empty(total) for label in self.labels}
         at = 0
         parts, self.parts = self.parts[::-1], []
