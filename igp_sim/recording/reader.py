@@ -15,7 +15,7 @@ import io
 import re
 import struct
 import zlib
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 
 import yaml
@@ -25,13 +25,14 @@ from mcap.records import Channel, Header, Metadata, Schema
 from igp_sim.recording.writer import MAGIC
 
 __all__ = ['McapFormatError', 'RawMessage', 'McapScanner', 'recording_files', 'iter_messages',
-           'ScanProblem']
+           'ScanProblem', 'continues']
 
 _RECORD_HEADER = struct.Struct('<BQ')
 _MESSAGE = struct.Struct('<HIQQ')
 _CHUNK_FIXED = struct.Struct('<QQQI')
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
+_FOOTER = struct.Struct('<QQI')  # summary_start, summary_offset_start, summary_crc
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
 _OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
 _MAX_RECORD = 1 << 36  # 64 GiB: anything longer is a corrupt length field
@@ -77,6 +78,15 @@ class RawMessage:
         return self.channel.topic
 
 
+def _why(exc: BaseException) -> str:
+    """An exception in words, never empty (some parsers raise without a message)."""
+    text = str(exc).strip()
+    name = type(exc).__name__
+    if not text:
+        return f'its fields do not parse ({name})'
+    return text if name in ('ValueError', 'McapError') else f'{text} ({name})'
+
+
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == '':
         return data
@@ -95,9 +105,11 @@ class McapScanner:
     (name -> list of dicts, in file order) and ``header`` describe what was read.
     """
 
-    def __init__(self, path: str | Path, *, check_crc: bool = True) -> None:
+    def __init__(self, path: str | Path, *, check_crc: bool = True,
+                 on_metadata: Callable[[str, dict[str, str]], None] | None = None) -> None:
         self.path = Path(path)
         self.check_crc = check_crc
+        self.on_metadata = on_metadata  # called with each Metadata record, in file order
         self.header: Header | None = None
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
@@ -126,6 +138,8 @@ class McapScanner:
             offset = 8
             self.good_offset = 8
             in_summary = False
+            summary_start = 0  # where the summary section begins (after DataEnd)
+            summary_crc = 0  # running CRC-32 of the summary section
             while True:
                 head = f.read(9)
                 if not head:
@@ -147,10 +161,14 @@ class McapScanner:
                     if tail != MAGIC:
                         raise McapFormatError(self.path, offset + 9 + length,
                                               'missing closing magic after the footer')
+                    self._check_footer(head + body, offset, summary_start, summary_crc)
                     self.complete = True
                     return
+                if in_summary:
+                    summary_crc = zlib.crc32(body, zlib.crc32(head, summary_crc))
                 if opcode == _OP_DATA_END:
                     self.data_end_offset = offset
+                    summary_start = offset + 9 + length
                     in_summary = True
                 elif not in_summary:
                     yield from self._record(opcode, body, offset, wanted)
@@ -160,6 +178,33 @@ class McapScanner:
         raise McapFormatError(self.path, offset,
                               'ends without a footer (the recording was not finished; '
                               '`igp-sim recover` completes it)')
+
+    def _check_footer(self, record: bytes, offset: int, summary_start: int,
+                      summary_crc: int) -> None:
+        """Raise ``McapFormatError`` unless the Footer at ``offset`` describes the file: its
+        summary offsets where the summary is, its CRC that of the summary section read.
+        """
+        if len(record) != 9 + _FOOTER.size:
+            raise McapFormatError(self.path, offset,
+                                  f'corrupt footer ({len(record) - 9} bytes, expected 20)')
+        start, offsets_start, crc = _FOOTER.unpack_from(record, 9)
+        if start:
+            if summary_start == 0:
+                raise McapFormatError(self.path, offset, 'corrupt footer (it points to a summary '
+                                                         'but the file has no DataEnd record)')
+            if start != summary_start:
+                raise McapFormatError(self.path, offset,
+                                      f'corrupt footer (summary starts at byte {summary_start}, '
+                                      f'the footer says {start})')
+            if offsets_start and not start <= offsets_start <= offset:
+                raise McapFormatError(self.path, offset,
+                                      f'corrupt footer (summary offsets at byte '
+                                      f'{offsets_start}, outside the summary section)')
+            if crc and zlib.crc32(record[:9 + 16], summary_crc) != crc:
+                raise McapFormatError(self.path, offset, 'corrupt footer (summary CRC mismatch)')
+        elif offsets_start:
+            raise McapFormatError(self.path, offset, 'corrupt footer (summary offsets without a '
+                                                     'summary)')
 
     # -- records ------------------------------------------------------------------------------
 
@@ -179,13 +224,15 @@ class McapScanner:
             elif opcode == _OP_METADATA:
                 record = Metadata.read(ReadDataStream(io.BytesIO(body)))
                 self.metadata.setdefault(record.name, []).append(dict(record.metadata))
+                if self.on_metadata is not None:
+                    self.on_metadata(record.name, dict(record.metadata))
             elif opcode == _OP_HEADER:
                 self.header = Header.read(ReadDataStream(io.BytesIO(body)))
         except McapFormatError:
             raise
         except Exception as exc:  # a record whose fields do not parse
             raise McapFormatError(self.path, offset,
-                                  f'corrupt record (opcode 0x{opcode:02x}): {exc}') from None
+                                  f'corrupt record (opcode 0x{opcode:02x}): {_why(exc)}') from None
 
     def _schema(self, body: bytes) -> None:
         schema = Schema.read(ReadDataStream(io.BytesIO(body)))
@@ -223,7 +270,7 @@ class McapScanner:
         except Exception as exc:
             raise McapFormatError(self.path, offset,
                                   f'corrupt chunk ({compression} data does not decompress: '
-                                  f'{exc})') from None
+                                  f'{_why(exc)})') from None
         if len(records) != size:
             raise McapFormatError(self.path, offset, f'corrupt chunk ({len(records)} bytes '
                                                      f'decompressed, header says {size})')
@@ -250,7 +297,7 @@ class McapScanner:
                     self._channel(records[pos + 9:end])
             except Exception as exc:
                 raise McapFormatError(self.path, offset,
-                                      f'corrupt chunk (record at +{pos}: {exc})') from None
+                                      f'corrupt chunk (record at +{pos}: {_why(exc)})') from None
             pos = end
         yield from out
 
@@ -265,27 +312,90 @@ def _natural_key(path: Path) -> tuple:
     return (str(path.parent), path.stem, -1, path.name)
 
 
-def recording_files(paths: Sequence[str | Path]) -> list[Path]:
+def _bag_listing(folder: Path) -> list[Path]:
+    """The files a bag folder's ``metadata.yaml`` lists; ``ValueError`` names what is wrong
+    with it (not YAML, not a rosbag2 mapping, a path that leaves the folder).
+    """
+    meta = folder / 'metadata.yaml'
+    try:
+        doc = yaml.safe_load(meta.read_text(encoding='utf-8'))
+    except yaml.YAMLError as exc:
+        where = getattr(exc, 'problem_mark', None)
+        line = f' (line {where.line + 1})' if where is not None else ''
+        raise ValueError(f'{meta}: not valid YAML{line}: '
+                         f'{getattr(exc, "problem", None) or exc}') from None
+    except UnicodeDecodeError:
+        raise ValueError(f'{meta}: not UTF-8 text') from None
+    if doc is None:
+        doc = {}
+    info = doc.get('rosbag2_bagfile_information', {}) if isinstance(doc, dict) else doc
+    if not isinstance(info, dict):
+        raise ValueError(f'{meta}: expected a mapping with rosbag2_bagfile_information '
+                         f'(rosbag2 metadata), found a {type(info).__name__}')
+    storage = info.get('storage_identifier')
+    if storage not in (None, 'mcap'):
+        raise ValueError(f'{folder}: storage {storage!r} is not MCAP; record with '
+                         '`ros2 bag record -s mcap` or convert with `ros2 bag convert`')
+    names = info.get('relative_file_paths', [])
+    if names is None:
+        names = []
+    if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
+        raise ValueError(f'{meta}: relative_file_paths must be a list of file names, found '
+                         f'{names!r:.80}')
+    root = folder.resolve()
+    listed = []
+    for name in names:
+        candidate = folder / name
+        resolved = candidate.resolve()
+        if Path(name).is_absolute() or (resolved != root and root not in resolved.parents):
+            raise ValueError(f'{meta}: relative_file_paths entry {name!r} points outside the '
+                             'bag folder; refused (a bag lists only files inside its folder)')
+        listed.append(candidate)
+    return listed
+
+
+def _identity(path: Path) -> tuple:
+    """What makes two paths the same file: device and inode (the path if it cannot be read)."""
+    try:
+        info = path.stat()
+    except OSError:
+        return ('path', str(path))
+    return ('inode', info.st_dev, info.st_ino)
+
+
+def _fingerprint(path: Path, size: int = 1 << 16) -> tuple:
+    """Size and hash of the first and last ``size`` bytes: equal for copies of one file."""
+    import hashlib
+    try:
+        with open(path, 'rb') as f:
+            f.seek(0, 2)
+            length = f.tell()
+            f.seek(0)
+            head = f.read(size)
+            f.seek(max(0, length - size))
+            tail = f.read(size)
+    except OSError:
+        return ('path', str(path))
+    return (length, hashlib.sha256(head + tail).hexdigest())
+
+
+def recording_files(paths: Sequence[str | Path], notes: list[str] | None = None) -> list[Path]:
     """The ``.mcap`` files of a recording given as files and/or bag folders, in order.
 
-    A folder with ``metadata.yaml`` (a rosbag2 bag) gives its ``relative_file_paths``; any other
-    folder its ``*.mcap`` files. Split files (``NAME_0.mcap``, ``NAME_1.mcap``, ...) are put in
-    index order. Raises ``FileNotFoundError``/``ValueError`` naming the bad path.
+    A folder with ``metadata.yaml`` (a rosbag2 bag) gives its ``relative_file_paths`` (which
+    must stay inside the folder); any other folder its ``*.mcap`` files. Split files
+    (``NAME_0.mcap``, ``NAME_1.mcap``, ...) are put in index order. A file given twice (by
+    another path, or a byte-identical copy) is used once; ``notes`` (if given) says which
+    were left out. Only regular files are read. Raises ``FileNotFoundError``/``ValueError``
+    naming the bad path.
     """
     files: list[Path] = []
     for item in paths:
         path = Path(item)
         if path.is_dir():
-            meta = path / 'metadata.yaml'
-            if meta.exists():
-                info = (yaml.safe_load(meta.read_text()) or {}).get(
-                    'rosbag2_bagfile_information', {})
-                listed = [path / p for p in info.get('relative_file_paths', [])]
-                if info.get('storage_identifier') not in (None, 'mcap'):
-                    raise ValueError(f'{path}: storage {info.get("storage_identifier")!r} is '
-                                     'not MCAP; record with `ros2 bag record -s mcap` or '
-                                     'convert with `ros2 bag convert`')
-                present = [p for p in listed if p.exists()]
+            if (path / 'metadata.yaml').exists():
+                listed = _bag_listing(path)
+                present = [p for p in listed if p.is_file()]
                 extra = sorted((p for p in path.glob('*.mcap') if p not in listed),
                                key=_natural_key)
                 files.extend(present + extra)
@@ -294,24 +404,56 @@ def recording_files(paths: Sequence[str | Path]) -> list[Path]:
                 if not found:
                     raise FileNotFoundError(f'{path}: folder holds no .mcap files')
                 files.extend(found)
-        elif path.exists():
+        elif path.is_file():
             files.append(path)
+        elif path.exists():
+            raise ValueError(f'{path}: not a regular file (a FIFO, device or socket); give an '
+                             '.mcap file or a bag folder')
         else:
             raise FileNotFoundError(f'{path}: no such file or folder')
     if len(files) > 1:
-        files = sorted(dict.fromkeys(files), key=_natural_key)
+        unique: dict[tuple, Path] = {}
+        copies: dict[tuple, Path] = {}
+        for path in files:
+            first = unique.setdefault(_identity(path), path)
+            if first is not path:
+                if notes is not None and str(first) != str(path):
+                    notes.append(f'{path} is the same file as {first}; read once')
+                continue
+            key = _fingerprint(path)
+            original = copies.setdefault(key, path)
+            if original is not path:
+                del unique[_identity(path)]
+                if notes is not None:
+                    notes.append(f'{path} is a copy of {original} (same size and bytes); '
+                                 'read once')
+        files = sorted(unique.values(), key=_natural_key)
     return files
+
+
+def continues(previous: Path, path: Path) -> bool:
+    """Whether ``path`` is a later part of the split set ``previous`` belongs to
+    (``NAME_<i>.mcap``, then ``NAME_<j>.mcap``, j > i, in one folder): only then do sequence
+    numbers carry over from one file to the next (a missing part is lost messages; another
+    recording is not).
+    """
+    a, b = _INDEX_RE.match(previous.stem), _INDEX_RE.match(path.stem)
+    return (a is not None and b is not None and previous.parent == path.parent
+            and a.group(1) == b.group(1) and int(b.group(2)) > int(a.group(2)))
 
 
 def iter_messages(files: Sequence[Path], topics: Iterable[str] | None = None,
                   problems: list[ScanProblem] | None = None,
-                  scanners: list[McapScanner] | None = None) -> Iterator[RawMessage]:
+                  scanners: list[McapScanner] | None = None,
+                  on_metadata: Callable[[str, dict[str, str]], None] | None = None
+                  ) -> Iterator[RawMessage]:
     """Messages of ``files`` one file after the other; a broken file is reported in
     ``problems`` (if given, else raised at its end) and reading goes on with the next file.
+    ``on_metadata`` is called with every Metadata record where it stands among the messages.
     """
     wanted = None if topics is None else list(topics)
     for path in files:
-        scanner = McapScanner(path)
+        scanner = McapScanner(path, on_metadata=on_metadata)
         if scanners is not None:
             scanners.append(scanner)
         try:
