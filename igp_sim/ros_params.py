@@ -21,6 +21,7 @@ __all__ = [
     'fixed_descriptor',
     'markdown_table',
     'params_file_text',
+    'text_table',
     'ros_type',
     'validate_changes',
     'yaml_scalar',
@@ -174,4 +175,20 @@ def markdown_table(rows: Iterable[ParameterSpec], read_only: Iterable[str] = (),
         out.append(f'| `{row.name}` | {row.kind.__name__} | {row.unit} | '
                    f'`{yaml_scalar(default_value(row))}` | {row.range_text} | {change} | '
                    f'{row.description} |')
+    return '\n'.join(out) + '\n'
+
+
+def text_table(rows: Iterable[ParameterSpec], read_only: Iterable[str] = ()) -> str:
+    """A plain-text table of ``rows`` for ``--help``: name, default, unit, valid range, and
+    whether it can change at run time, then the description.
+    """
+    read_only = frozenset(read_only)
+    rows = list(rows)
+    width = max(len(row.name) for row in rows)
+    out = []
+    for row in rows:
+        unit = '' if row.unit in ('', '-') else f' {row.unit}'
+        fixed = ', read-only' if row.name in read_only else ''
+        out.append(f'  {row.name:<{width}}  {yaml_scalar(default_value(row))}{unit} '
+                   f'(valid {row.range_text}{fixed}): {row.description}')
     return '\n'.join(out) + '\n'

@@ -33,7 +33,8 @@ def node(launch_node):
 def listener(rclpy_context, node):
     """The test's node; ``listener.stream_start`` is the clock time (s) of the stream's first
     sample from /diagnostics (``stream_start_s``): sample t lies at clock stream_start + t."""
-    lis = Listener(rclpy_context, 'test_listener', topics=('pressure', 'volume'))
+    lis = Listener(rclpy_context, 'test_listener', topics=('pressure', 'volume'),
+                   diag_prefix='/pump_node')
     assert lis.spin_until(lambda: min(len(s) for s in lis.streams.values()) >= 3, 20), \
         node.output()
     assert lis.spin_until(lambda: lis.diagnostics and math.isfinite(
@@ -173,7 +174,8 @@ def test_bad_input_is_rejected_and_counted(listener, inputs, node):
     out = node.output()
     # one warning per topic and second (throttled), naming the value and the valid range
     assert "speed: rejected nan: parameter 'speed': invalid value nan (not finite)" in out
-    assert '[-1100, 1100]' in out and 'keeping 200 rad/s' in out
+    # the range that applies without allow_reverse, not the table's [-1100, 1100]
+    assert '[0, 1100]' in out and '[-1100, 1100]' not in out and 'keeping 200 rad/s' in out
     assert out.count('/speed: rejected') == 1
     assert node.proc.poll() is None
 

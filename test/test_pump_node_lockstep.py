@@ -141,7 +141,7 @@ def test_clock_jump_back_restarts_the_stream_from_t_0(launch_node, rclpy_context
     """A clock that jumps back by more than a publish period restarts the stream at the new
     time: logged, counted, t from 0 again, and stream_start_s is the new start."""
     node = launch_node('igp_sim.nodes.pump_node', '--ros-args', '-p', 'use_sim_time:=true')
-    lis = Listener(rclpy_context, 'jumper', topics=('pressure',))
+    lis = Listener(rclpy_context, 'jumper', topics=('pressure',), diag_prefix='/pump_node')
     clock = lis.node.create_publisher(
         Clock, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     stream = lis.streams['pressure']

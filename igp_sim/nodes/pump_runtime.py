@@ -1,0 +1,568 @@
+"""The runtime of pump_node, composable into any rclpy node (plain or managed).
+
+``PumpRuntime(node)`` declares the parameters of the one table on ``node``, builds and compiles
+the model (``_warm_up``), and wires the topics, parameter callbacks and the 1 Hz diagnostics
+timer. ``start()`` starts a production thread that sleeps until the next message is due on the
+node clock, produces its N samples in one compiled call per input change, passes the pressure
+rows through ``processor`` and publishes from preallocated buffers; the executor is left to
+subscriptions, parameters, services and diagnostics. ``stop()`` joins the thread; ``restart()``
+restarts the stream at t = 0 at the next clock reading.
+
+Timing guarantees (see docs/pump_node.md): sample k of a stream has ``t = k / sample_rate``
+exactly and lies at clock time ``stream_start + t``; every message holds N samples and is
+published once the clock has passed its last sample; an input received at clock time T applies
+from the first sample after T. With ``use_sim_time`` the samples depend only on the ``/clock``
+readings at which inputs arrive (lockstep runs are bit-identical). A clock that jumps back, or
+switches between system and sim time, restarts the stream; one that leaps ahead by more than
+``MAX_BACKLOG_S`` skips ahead on the same grid (a gap in t, counted as ``samples_skipped``).
+"""
+
+from __future__ import annotations
+
+import array
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType, JumpThreshold
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+from igp_sim import ros_params
+from igp_sim.core.pressure import PressureModel
+from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
+from igp_sim.nodes.schedule import InputSchedule, StreamClock
+from igp_sim.parameters import (
+    MODEL_PARAMETERS,
+    NODE_PARAMETERS,
+    ModelParameters,
+    ParameterError,
+    spec,
+    validate_value,
+)
+
+#: Every parameter of the node, in table order.
+ALL_PARAMETERS = MODEL_PARAMETERS + NODE_PARAMETERS
+
+#: Parameters fixed at start (``live=False`` in the table): the gear and side-plate geometry
+#: cannot change on a running pump, and sample_rate/publish_rate define the sample grid and the
+#: message size that consumers rely on.
+READ_ONLY = frozenset(row.name for row in ALL_PARAMETERS if not row.live)
+
+#: Inputs that arrive as messages as well as parameters; they take effect at the next sample.
+INPUTS = ('speed', 'inlet_pressure', 'outlet_pressure')
+
+_MODEL_NAMES = frozenset(p.name for p in MODEL_PARAMETERS)
+_ALL_NAMES = frozenset(p.name for p in ALL_PARAMETERS)
+
+#: Lag behind the clock (s) above which diagnostics say WARN / ERROR.
+LAG_WARN_S = 0.1
+LAG_ERROR_S = 1.0
+#: Most simulated time the node catches up after falling behind, s; a clock that leaps further
+#: ahead is skipped (the stream resumes at the new time, on the same grid).
+MAX_BACKLOG_S = 1.0
+#: Longest sleep of the production thread, s (it is woken on every /clock change anyway).
+MAX_SLEEP_S = 0.1
+#: Minimum interval between two warnings about the same rejected input, s (steady time).
+WARN_THROTTLE_S = 1.0
+
+
+def layout(channels: tuple[str, ...], n: int) -> MultiArrayLayout:
+    """Layout of a message of ``n`` samples x ``len(channels)`` channels, row-major."""
+    k = len(channels)
+    return MultiArrayLayout(dim=[
+        MultiArrayDimension(label='sample', size=n, stride=n * k),
+        MultiArrayDimension(label=','.join(channels), size=k, stride=k)], data_offset=0)
+
+
+class ArrayPublisher:
+    """A ``Float64MultiArray`` publisher of N x K rows with one preallocated message buffer.
+
+    ``rows`` is a writable N x K numpy view of the buffer: fill it and ``publish()``, or
+    ``publish(other_rows)`` to copy other rows in first.
+    """
+
+    def __init__(self, node: Node, topic: str, channels: tuple[str, ...], n: int,
+                 qos: QoSProfile) -> None:
+        self.publisher = node.create_publisher(Float64MultiArray, topic, qos)
+        self._buffer = array.array('d', bytes(8 * n * len(channels)))
+        self.rows = np.frombuffer(self._buffer, dtype=np.float64).reshape(n, len(channels))
+        self._msg = Float64MultiArray(layout=layout(channels, n))
+        self._msg.data = self._buffer
+
+    @property
+    def topic_name(self) -> str:
+        return self.publisher.topic_name
+
+    def publish(self, rows: np.ndarray | None = None) -> None:
+        if rows is not None and rows is not self.rows:
+            self.rows[...] = rows
+        self._msg.data = self._buffer
+        self.publisher.publish(self._msg)
+
+
+class MessageProcessor(Protocol):
+    """A processing step between the simulated pressures and the ``pressure`` topic.
+
+    ``process(rows, first_index)`` gets the N x 4 rows of one message (t, angle, p1, p2; a
+    view into a reused buffer: copy what you keep) and the stream index of its first sample,
+    and returns the row arrays to publish now: ``[rows]`` (possibly changed in place), ``[]``
+    to drop the message, or several to release held ones. ``restart(first_index)`` is called
+    whenever the stream starts, restarts or skips ahead. Both run on the production thread.
+    """
+
+    def process(self, rows: np.ndarray, first_index: int) -> Sequence[np.ndarray]: ...
+
+    def restart(self, first_index: int) -> None: ...
+
+
+class PassThrough:
+    """The default processing step: publish the simulated pressures as they are."""
+
+    def process(self, rows: np.ndarray, first_index: int) -> Sequence[np.ndarray]:
+        return (rows,)
+
+    def restart(self, first_index: int) -> None:
+        pass
+
+
+class PumpRuntime:
+    """Clock, sample grid, inputs, production thread, publishing and diagnostics of a pump."""
+
+    def __init__(self, node: Node, processor: MessageProcessor | None = None) -> None:
+        self.node = node
+        self.processor: MessageProcessor = processor or PassThrough()
+        self._log = node.get_logger()
+        values = ros_params.declare_parameters(node, ALL_PARAMETERS, READ_ONLY)
+        self._params = ModelParameters.from_mapping(
+            {k: v for k, v in values.items() if k in _MODEL_NAMES})
+        self._allow_reverse: bool = values['allow_reverse']
+        self._hardware_id: str = values.get('hardware_id', 'igp_sim')
+        if self._params.speed < 0 and not self._allow_reverse:
+            raise ParameterError(
+                f'parameter speed={self._params.speed!r} rad/s is negative (reverse rotation); '
+                'set allow_reverse:=true to allow it')
+        self.sample_rate: float = values['sample_rate']
+        self.n = max(1, round(self.sample_rate / values['publish_rate']))
+        self.message_period = self.n / self.sample_rate
+        if abs(self.message_period * values['publish_rate'] - 1.0) > 1e-9:
+            self._log.warning(
+                f'sample_rate/publish_rate = {self.sample_rate / values["publish_rate"]:g} '
+                f'is not an integer: publishing {self.n} samples per message, '
+                f'{1.0 / self.message_period:g} messages/s')
+
+        self._schedule = InputSchedule({name: float(getattr(self._params, name))
+                                        for name in INPUTS})
+        self._clock = StreamClock(self.sample_rate, self.n,
+                                  tolerance_ns=int(self.message_period * 1e9),
+                                  max_backlog_s=MAX_BACKLOG_S)
+        self._stream: PressureStream | None = None
+        self._offset = 0  # stream index of the stream's sample 0 (after a skip ahead)
+        self._next = 0  # stream index of the next sample to produce
+        self._last_good = [math.nan, math.nan]  # last finite p1, p2 (for the hold)
+        self._last_t = math.nan  # t of the last published sample, s since the stream start
+        self._waiting = False
+        self._k = np.arange(self.n, dtype=np.float64)
+
+        # counters for diagnostics
+        self.messages = 0
+        self.samples = 0  # produced since the node started, over every (re)start
+        self._rejected = dict.fromkeys(INPUTS, 0)
+        self._rejected_window = 0
+        self._replaced = 0
+        self._replaced_window = 0
+        self._skipped_window = 0
+        self._solver_error = ''
+        self._solver_errors_window = 0
+        self._compute_s = 0.0
+        self._warned: dict[str, tuple[float, int]] = {}  # name -> (last warning, suppressed)
+        self._window = (time.monotonic(), time.process_time(), 0, 0.0, None)
+
+        self._model = self._warm_up()
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.pressure = ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, self.n, qos)
+        self.volume = ArrayPublisher(node, 'volume', VOLUME_CHANNELS, self.n, qos)
+        self._pressure_rows = np.empty((self.n, len(PRESSURE_CHANNELS)))
+        self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._subs = {
+            name: node.create_subscription(
+                Float64, name, lambda msg, name=name: self._on_input(name, msg.data), 10)
+            for name in INPUTS}
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_timer = node.create_timer(1.0, self.publish_diagnostics, clock=steady)
+        node.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._thread: threading.Thread | None = None
+        # woken on every /clock change and on a switch between system and sim time
+        self._jump_handle = node.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=Duration(nanoseconds=1),
+                          min_backward=Duration(nanoseconds=-1), on_clock_change=True),
+            post_callback=lambda _jump: self._wake.set())
+        self._log.info(
+            f'ready: {self.sample_rate:g} samples/s, {self.n} samples per message on '
+            f'{self.pressure.topic_name} and {self.volume.topic_name}; '
+            f'speed {self._schedule.inputs["speed"]:g} rad/s')
+
+    # --- life cycle ----------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Start producing (a new stream at the next clock reading)."""
+        if self._thread is not None:
+            return
+        self._clock.grid = None
+        self._stream = None
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name='pump_stream', daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop producing; the message in production is finished and published first."""
+        thread, self._thread = self._thread, None
+        if thread is None:
+            return
+        self._stop.set()
+        self._wake.set()
+        thread.join(timeout)
+
+    def restart(self, reason: str = 'restart requested') -> None:
+        """Restart the stream at t = 0 at the next clock reading (any thread)."""
+        self._clock.restart_requested = reason
+        self._wake.set()
+
+    def destroy(self) -> None:
+        """Stop, and release the clock's jump handle."""
+        self.stop()
+        if self._jump_handle is not None:
+            self._jump_handle.unregister()
+            self._jump_handle = None
+
+    def _warm_up(self) -> PressureModel:
+        """Build the model and run the solver once on a throw-away stream, so that the
+        geometry and any JIT compilation are done before the clock starts; the model.
+        """
+        s = PressureStream(self._params, self.sample_rate)
+        s.advance(self.n, *(self._schedule.inputs[name] for name in INPUTS))
+        return s.model
+
+    # --- production thread ---------------------------------------------------------------
+
+    def _run(self) -> None:
+        clock = self.node.get_clock()
+        while not self._stop.is_set():
+            self._wake.clear()
+            try:
+                wait = self._step(clock)
+            except Exception as exc:  # noqa: BLE001 - never let the stream die silently
+                self._log.error(f'stream step failed: {type(exc).__name__}: {exc}',
+                                throttle_duration_sec=1.0)
+                wait = MAX_SLEEP_S
+            if wait > 0:
+                self._wake.wait(wait)
+
+    def _step(self, clock: Any) -> float:
+        """Produce what is due at the current clock reading; seconds until the next is due."""
+        now = clock.now().nanoseconds
+        decision = self._clock.observe(now, clock.ros_time_is_active, self._next)
+        if decision.action == 'wait':
+            self._waiting = True
+            return MAX_SLEEP_S
+        self._waiting = False
+        if decision.action in ('start', 'restart'):
+            if decision.reason:
+                self._log.warning(f'{decision.reason}: restarting the stream (t from 0 again)')
+            self._new_stream(0)
+            self._log.info(f'stream started at clock t={clock_text(now)} s')
+        elif decision.action == 'skip':
+            self._log.warning(
+                f'{decision.reason}: skipping {decision.skipped} samples, resuming at '
+                f't={decision.skip_to / self.sample_rate:.6f} s (a gap in t)')
+            self._skipped_window += decision.skipped
+            self._new_stream(decision.skip_to)
+        due = decision.due if decision.action == 'run' else self._clock.grid.due(now)
+        while self._next + self.n <= due and not self._stop.is_set():
+            if not self._produce_message():
+                return MAX_SLEEP_S
+        next_due = self._clock.grid.time_ns(self._next + self.n - 1)
+        return min(MAX_SLEEP_S, max(0.0, (next_due - clock.now().nanoseconds) * 1e-9))
+
+    def _new_stream(self, first: int) -> None:
+        """A stream whose sample 0 is stream index ``first``: from t = 0 with the shaft at
+        angle 0, or (skipping ahead) where the shaft has turned to at the speed in force.
+        """
+        for event in self._schedule.reset(first):
+            self._model = event[3]
+        angle = 0.0
+        if first and self._stream is not None:
+            turned = self._schedule.inputs['speed'] * (first - self._next + 1) / self.sample_rate
+            angle = math.fmod(self._stream.angle + turned, 2.0 * math.pi)
+        self._stream = PressureStream(self._model, self.sample_rate, start_angle=angle)
+        self._offset = self._next = first
+        self._last_t = math.nan
+        self.processor.restart(first)
+
+    def _produce_message(self) -> bool:
+        """Produce and publish the next N samples; False if the solver failed."""
+        stream, start, n = self._stream, self._next, self.n
+        end = start + n
+        self._schedule.commit(end)
+        rows = self._pressure_rows
+        volume = self.volume.rows
+        t0 = time.perf_counter()
+        k = start
+        try:
+            while k < end:
+                for event in self._schedule.take(k):
+                    stream.set_model(event[3])
+                stop = max(k + 1, self._schedule.next_index(end))
+                inputs = self._schedule.inputs
+                chunk = stream.advance(stop - k, inputs['speed'], inputs['inlet_pressure'],
+                                       inputs['outlet_pressure'])
+                a, b = k - start, stop - start
+                rows[a:b, 1] = volume[a:b, 1] = chunk.angle
+                rows[a:b, 2], rows[a:b, 3] = chunk.p1, chunk.p2
+                volume[a:b, 2], volume[a:b, 3], volume[a:b, 4] = chunk.V1, chunk.V2, chunk.V
+                k = stop
+        except Exception as exc:  # noqa: BLE001 - keep streaming, report in diagnostics
+            self._solver_error = f'{type(exc).__name__}: {exc}'
+            self._solver_errors_window += 1
+            self._log.error(f'solver failed at sample {k}: {self._solver_error}',
+                            throttle_duration_sec=1.0)
+            # the stream cannot go on from a half-made message: the next starts afresh
+            self._clock.restart_requested = 'the solver failed'
+            return False
+        finally:
+            self._compute_s += time.perf_counter() - t0
+        self._next = end
+        self.samples += n
+        # t = k / sample_rate exactly (a correctly rounded division, not an accumulated or
+        # multiplied step), the same on both topics
+        np.add(self._k, float(start), out=rows[:, 0])
+        np.divide(rows[:, 0], self.sample_rate, out=rows[:, 0])
+        volume[:, 0] = rows[:, 0]
+        self._hold_nonfinite(rows, volume)
+        self._last_t = float(rows[-1, 0])
+        for out in self.processor.process(rows, start):
+            self.pressure.publish(out)
+        self.volume.publish()
+        self.messages += 1
+        return True
+
+    def _hold_nonfinite(self, p_rows: np.ndarray, v_rows: np.ndarray) -> None:
+        """Never publish a non-finite pressure for an existing cell: hold the last good one."""
+        for cell in (0, 1):
+            p = p_rows[:, 2 + cell]
+            finite = np.isfinite(p)
+            bad = ~finite & np.isfinite(v_rows[:, 2 + cell])
+            if bad.any():
+                self._replaced += int(bad.sum())
+                self._replaced_window += int(bad.sum())
+                last = self._last_good[cell]
+                if not math.isfinite(last):
+                    last = self._schedule.inputs['inlet_pressure']
+                for i in np.flatnonzero(bad | finite):
+                    if finite[i]:
+                        last = p[i]
+                    else:
+                        p[i] = last
+                self._log.error(
+                    f'solver gave a non-finite p{cell + 1} for an existing cell: holding the '
+                    'last finite value', throttle_duration_sec=1.0)
+            if finite.any():
+                self._last_good[cell] = float(p[finite][-1])
+
+    # --- inputs (executor thread) --------------------------------------------------------
+
+    def _due_now(self) -> int:
+        grid = self._clock.grid
+        return 0 if grid is None else grid.due(self.node.get_clock().now().nanoseconds)
+
+    def queue_input(self, name: str, value: float) -> None:
+        """Apply input ``name`` from the first sample after the current clock time."""
+        self._schedule.add(self._due_now(), 'input', name, float(value))
+
+    def _check_speed(self, value: Any, allow_reverse: bool) -> float:
+        """``value`` as a valid speed, rad/s; the refusal quotes the range that applies."""
+        if allow_reverse:
+            return validate_value('speed', value)
+        row = spec('speed')
+        try:
+            number = validate_value('speed', value)
+        except ParameterError as exc:
+            raise ParameterError(str(exc).replace(row.range_text, f'[0, {row.high:g}]') +
+                                 ' (negative only with allow_reverse true)') from None
+        if number < 0:
+            raise ParameterError(
+                f'speed {value!r} rad/s is negative (reverse rotation); valid: '
+                f'[0, {row.high:g}] rad/s unless allow_reverse is true')
+        return number
+
+    def _on_input(self, name: str, value: float) -> None:
+        try:
+            if name == 'speed':
+                value = self._check_speed(value, self._allow_reverse)
+            else:
+                value = validate_value(name, value)
+        except ParameterError as exc:
+            self._reject(name, value, str(exc))
+            return
+        self.queue_input(name, value)
+
+    def _reject(self, name: str, value: Any, reason: str) -> None:
+        self._rejected[name] += 1
+        self._rejected_window += 1
+        now = time.monotonic()
+        last, suppressed = self._warned.get(name, (-math.inf, 0))
+        if now - last < WARN_THROTTLE_S:
+            self._warned[name] = (last, suppressed + 1)
+            return
+        more = f' ({suppressed} more rejected since the last warning)' if suppressed else ''
+        self._log.warning(
+            f'{self._subs[name].topic_name}: rejected {value!r}: {reason}; keeping '
+            f'{self._schedule.latest(name):g} {spec(name).unit}{more}')
+        self._warned[name] = (now, 0)
+
+    def _on_set_parameters(self, parameters: list[Any]) -> SetParametersResult:
+        try:
+            changes = ros_params.validate_changes(parameters, _ALL_NAMES)
+            allow_reverse = changes.get('allow_reverse', self._allow_reverse)
+            if 'speed' in changes:
+                self._check_speed(changes['speed'], allow_reverse)
+            elif not allow_reverse and self._schedule.latest('speed') < 0:
+                raise ParameterError(
+                    f'cannot set allow_reverse false while the speed is '
+                    f'{self._schedule.latest("speed"):g} rad/s; set a speed >= 0 first')
+            model = {k: v for k, v in changes.items() if k in _MODEL_NAMES}
+            params = self._params.replace(**model) if model else self._params
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if set(model) - set(INPUTS):
+            # Build the model here, not in the stream: a set that the core cannot build is
+            # rejected. Only live parameters can change, so the geometry is reused (cheap).
+            try:
+                built = self._model.with_parameters(params)
+            except Exception as exc:  # noqa: BLE001 - reported to the caller
+                return SetParametersResult(
+                    successful=False, reason=f'the pump model cannot be built with '
+                    f'{", ".join(f"{k}={v!r}" for k, v in model.items())}: {exc}')
+            self._model = built
+            self._schedule.add(self._due_now(), 'model', '', built)
+        self._allow_reverse = allow_reverse
+        self._params = params
+        if 'hardware_id' in changes:
+            self._hardware_id = changes['hardware_id']
+        for name in INPUTS:
+            if name in changes:
+                self.queue_input(name, changes[name])
+        return SetParametersResult(successful=True)
+
+    # --- diagnostics (executor thread) ---------------------------------------------------
+
+    def diagnostic_status(self) -> DiagnosticStatus:
+        """The stream's status now; counters over the window since the last call."""
+        now_ns = self.node.get_clock().now().nanoseconds
+        wall, cpu, produced0, compute0, sim_now0 = self._window
+        wall1, cpu1, produced = time.monotonic(), time.process_time(), self.samples
+        sim_now = now_ns * 1e-9
+        d_sim = (produced - produced0) / self.sample_rate
+        d_clock = None if sim_now0 is None else sim_now - sim_now0
+        rtf = d_sim / d_clock if d_clock else math.nan
+        d_compute = self._compute_s - compute0
+        speedup = d_sim / d_compute if d_compute > 0 else math.nan
+        cpu_percent = 100.0 * (cpu1 - cpu) / max(wall1 - wall, 1e-9)
+        stream, grid, sc = self._stream, self._clock.grid, self._clock
+        started = stream is not None and grid is not None
+        if started:
+            # clock now - (stream start + t of the last published sample); before the first
+            # message, the stream start (t = 0). Differences in integer ns: no rounding of the
+            # clock's epoch seconds.
+            last = self._last_t if math.isfinite(self._last_t) else self._offset / self.sample_rate
+            lag = max(0.0, (now_ns - grid.start_ns) * 1e-9 - last)
+        else:
+            lag = 0.0
+        solver = stream.status if started else 'not started'
+
+        level, problems = DiagnosticStatus.OK, []
+        if not started or self._waiting:
+            level = DiagnosticStatus.WARN
+            problems.append('waiting for /clock' if self._waiting else 'not started')
+        if lag > max(LAG_WARN_S, 5 * self.message_period) and not self._waiting:
+            level = max(level, DiagnosticStatus.WARN)
+            problems.append(f'{lag:.3f} s behind the clock')
+        if lag > LAG_ERROR_S and not self._waiting:
+            level = DiagnosticStatus.ERROR
+        if started and solver != 'ok':
+            level = max(level, DiagnosticStatus.WARN)
+            problems.append(f'solver: {solver}')
+        if self._rejected_window:
+            level = max(level, DiagnosticStatus.WARN)
+            problems.append(f'{self._rejected_window} inputs rejected')
+        if self._skipped_window:
+            level = max(level, DiagnosticStatus.WARN)
+            problems.append(f'clock leapt ahead: {self._skipped_window} samples skipped')
+        if self._solver_errors_window:
+            level = DiagnosticStatus.ERROR
+            problems.append(f'solver failed: {self._solver_error}')
+        if self._replaced_window:
+            level = DiagnosticStatus.ERROR
+            problems.append(f'{self._replaced_window} non-finite pressures held')
+        inputs = self._schedule.inputs
+        values = {
+            'real_time_factor': rtf,
+            'lag_s': lag,
+            'samples_produced': produced,
+            'messages_published': self.messages,
+            'samples_per_message': self.n,
+            'sample_rate_hz': self.sample_rate,
+            'inputs_rejected': sum(self._rejected.values()),
+            **{f'rejected_{name}': count for name, count in self._rejected.items()},
+            'solver_status': solver,
+            'solver_speed_x_realtime': speedup,
+            'cpu_percent': cpu_percent,
+            'nonfinite_pressures_held': self._replaced,
+            'clock_jumps': sc.jumps_back,
+            'clock_source_changes': sc.source_changes,
+            'clock_skips': sc.skips,
+            'samples_skipped': sc.samples_skipped,
+            'sim_time_s': clock_text(now_ns),
+            'stream_start_s': clock_text(grid.start_ns) if started else math.nan,
+            'speed_rad_s': inputs['speed'],
+            'inlet_pressure_pa': inputs['inlet_pressure'],
+            'outlet_pressure_pa': inputs['outlet_pressure'],
+        }
+        self._window = (wall1, cpu1, produced, self._compute_s, sim_now if started else None)
+        self._rejected_window = self._replaced_window = self._solver_errors_window = 0
+        self._skipped_window = 0
+        return DiagnosticStatus(
+            level=level, name=self.node.get_fully_qualified_name(),
+            message='; '.join(problems) if problems else 'ok', hardware_id=self._hardware_id,
+            values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
+
+    def publish_diagnostics(self) -> None:
+        diag = DiagnosticArray(status=[self.diagnostic_status()])
+        diag.header.stamp = self.node.get_clock().now().to_msg()
+        self._pub_diag.publish(diag)
+
+
+def clock_text(ns: int) -> str:
+    """A clock time in s, exact to the ns (a double would round epoch seconds to 0.24 us)."""
+    sign, ns = ('-', -ns) if ns < 0 else ('', ns)
+    return f'{sign}{ns // 10**9}.{ns % 10**9:09d}'
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, float):
+        return 'nan' if math.isnan(value) else f'{value:.9g}'
+    return str(value)
+
+
+#: The hook's type, for annotations: rows, first index -> rows to publish.
+ProcessFunction = Callable[[np.ndarray, int], Sequence[np.ndarray]]

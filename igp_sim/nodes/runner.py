@@ -1,0 +1,103 @@
+"""The one ``main()`` of the igp_sim nodes: arguments, signals, errors, spinning.
+
+``run_node`` prints usage and the node's parameter table for ``-h``/``--help`` (before
+``--ros-args``) and exits 0 without starting ROS; turns ROS argument errors (a missing or
+malformed ``--params-file``, a trailing ``-p``, an unknown ``--flag``, ``-p name:=``) and bad
+parameters into one line on stderr and exit 2, never a traceback; and spins the node until
+SIGINT/SIGTERM. The signals only set a flag that the spin loop checks, so that the node is never
+torn down in the middle of a callback (rclpy's own handlers shut the context down at once).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+#: ``spin(node, executor, stop) -> exit code``: the node's own loop (default: spin until stop).
+SpinFunction = Callable[[Any, Any, threading.Event], int]
+
+
+def wants_help(argv: Sequence[str]) -> bool:
+    """True if ``-h`` or ``--help`` is among the arguments before ``--ros-args``."""
+    for arg in argv[1:]:
+        if arg == '--ros-args':
+            return False
+        if arg in ('-h', '--help'):
+            return True
+    return False
+
+
+def usage_text(name: str, description: str, table: str) -> str:
+    """The ``--help`` text of node ``name``."""
+    return (f'usage: {name} [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] '
+            f'[-r __ns:=/NAMESPACE] ...]\n'
+            f'       ros2 run igp_sim {name} --ros-args ...\n\n{description.strip()}\n\n'
+            f'parameters:\n{table}')
+
+
+def default_spin(node: Any, executor: Any, stop: threading.Event) -> int:
+    import rclpy
+
+    while not stop.is_set() and rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+    return 0
+
+
+def _ros_error_text(exc: BaseException) -> str:
+    text = ' '.join(str(exc).split()) or type(exc).__name__
+    return text.replace(', at ./src/rcl/arguments.c', ' (rcl arguments)')
+
+
+def run_node(name: str, factory: Callable[[], Any], args: Sequence[str] | None = None, *,
+             help_text: Callable[[], str] | str = '', spin: SpinFunction = default_spin,
+             errors: tuple[type[BaseException], ...] = (ValueError, OSError)) -> int:
+    """Run the node made by ``factory()`` until SIGINT/SIGTERM; the exit code.
+
+    ``args`` is the whole command line (default ``sys.argv``). Exit 0 after a signal (or what
+    ``spin`` returns), 2 for bad ROS arguments or a construction error of a type in ``errors``
+    (``ParameterError`` is a ``ValueError``).
+    """
+    argv = list(sys.argv if args is None else args)
+    if wants_help(argv):
+        print(help_text() if callable(help_text) else help_text)
+        return 0
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl's argument errors have no common base
+        print(f'{name}: error: invalid ROS arguments: {_ros_error_text(exc)}\n'
+              f'{name}: usage: {name} --ros-args -p NAME:=VALUE --params-file FILE ... '
+              f'(see {name} --help)', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    node = None
+    try:
+        try:
+            node = factory()
+        except errors as exc:
+            print(f'{name}: error: {exc}', file=sys.stderr)
+            return 2
+        except Exception as exc:  # noqa: BLE001 - e.g. rcl's parameter-override errors
+            if type(exc).__module__.startswith('rclpy') or 'RCLError' in type(exc).__name__:
+                print(f'{name}: error: {_ros_error_text(exc)}', file=sys.stderr)
+                return 2
+            raise
+        executor.add_node(node)
+        return spin(node, executor, stop)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
