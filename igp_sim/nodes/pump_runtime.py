@@ -38,6 +38,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiA
 from igp_sim import ros_params
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
+from igp_sim.nodes.frames import fill_rows, hold_nonfinite
 from igp_sim.nodes.schedule import InputSchedule, StreamClock
 from igp_sim.parameters import (
     MODEL_PARAMETERS,
@@ -83,19 +84,30 @@ def layout(channels: tuple[str, ...], n: int) -> MultiArrayLayout:
 
 
 class ArrayPublisher:
-    """A ``Float64MultiArray`` publisher of N x K rows with one preallocated message buffer.
+    """A ``Float64MultiArray`` publisher of N x K rows from one preallocated serialized message.
 
-    ``rows`` is a writable N x K numpy view of the buffer: fill it and ``publish()``, or
+    The message (layout and N x K doubles) is serialized once; ``rows`` is a writable N x K
+    numpy view of its data section, so publishing is a copy of the bytes into the middleware,
+    with no Python message object and no conversion. Fill ``rows`` and ``publish()``, or
     ``publish(other_rows)`` to copy other rows in first.
     """
 
     def __init__(self, node: Node, topic: str, channels: tuple[str, ...], n: int,
                  qos: QoSProfile) -> None:
+        from rclpy.serialization import deserialize_message, serialize_message
+
         self.publisher = node.create_publisher(Float64MultiArray, topic, qos)
-        self._buffer = array.array('d', bytes(8 * n * len(channels)))
-        self.rows = np.frombuffer(self._buffer, dtype=np.float64).reshape(n, len(channels))
-        self._msg = Float64MultiArray(layout=layout(channels, n))
-        self._msg.data = self._buffer
+        size = n * len(channels)
+        template = Float64MultiArray(layout=layout(channels, n),
+                                     data=array.array('d', bytes(8 * size)))
+        self._buffer = bytearray(serialize_message(template))
+        offset = len(self._buffer) - 8 * size  # data is the last field, 8-byte aligned
+        self.rows = np.frombuffer(self._buffer, dtype='<f8', count=size,
+                                  offset=offset).reshape(n, len(channels))
+        self.rows[...] = np.arange(size).reshape(n, len(channels))
+        check = deserialize_message(bytes(self._buffer), Float64MultiArray)
+        if list(check.data) != list(range(size)) or check.layout != template.layout:
+            raise RuntimeError('unexpected serialized layout of Float64MultiArray')
 
     @property
     def topic_name(self) -> str:
@@ -104,8 +116,7 @@ class ArrayPublisher:
     def publish(self, rows: np.ndarray | None = None) -> None:
         if rows is not None and rows is not self.rows:
             self.rows[...] = rows
-        self._msg.data = self._buffer
-        self.publisher.publish(self._msg)
+        self.publisher.publish(bytes(self._buffer))
 
 
 class MessageProcessor(Protocol):
@@ -166,10 +177,10 @@ class PumpRuntime:
         self._stream: PressureStream | None = None
         self._offset = 0  # stream index of the stream's sample 0 (after a skip ahead)
         self._next = 0  # stream index of the next sample to produce
-        self._last_good = [math.nan, math.nan]  # last finite p1, p2 (for the hold)
+        self._resume: int | None = None  # where a message the solver failed in goes on
+        self._last_good = np.full(2, math.nan)  # last finite p1, p2 (for the hold)
         self._last_t = math.nan  # t of the last published sample, s since the stream start
         self._waiting = False
-        self._k = np.arange(self.n, dtype=np.float64)
 
         # counters for diagnostics
         self.messages = 0
@@ -189,7 +200,6 @@ class PumpRuntime:
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.pressure = ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, self.n, qos)
         self.volume = ArrayPublisher(node, 'volume', VOLUME_CHANNELS, self.n, qos)
-        self._pressure_rows = np.empty((self.n, len(PRESSURE_CHANNELS)))
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._subs = {
             name: node.create_subscription(
@@ -250,27 +260,38 @@ class PumpRuntime:
         geometry and any JIT compilation are done before the clock starts; the model.
         """
         s = PressureStream(self._params, self.sample_rate)
-        s.advance(self.n, *(self._schedule.inputs[name] for name in INPUTS))
+        chunk = s.advance(self.n, *(self._schedule.inputs[name] for name in INPUTS))
+        out = np.stack([chunk.t, chunk.angle, chunk.p1, chunk.p2, chunk.V1, chunk.V2, chunk.V])
+        rows = np.empty((self.n, len(PRESSURE_CHANNELS)))
+        volume = np.empty((self.n, len(VOLUME_CHANNELS)))
+        fill_rows(out, 0, 0, self.sample_rate, rows, volume)  # compiled now, not at t = 0
+        hold_nonfinite(rows, volume, np.full(2, math.nan), 0.0)
         return s.model
 
     # --- production thread ---------------------------------------------------------------
 
     def _run(self) -> None:
         clock = self.node.get_clock()
+        handle = clock.handle
         while not self._stop.is_set():
             self._wake.clear()
             try:
-                wait = self._step(clock)
+                wait = self._step(clock, handle)
             except Exception as exc:  # noqa: BLE001 - never let the stream die silently
                 self._log.error(f'stream step failed: {type(exc).__name__}: {exc}',
                                 throttle_duration_sec=1.0)
                 wait = MAX_SLEEP_S
-            if wait > 0:
-                self._wake.wait(wait)
+            if wait <= 0:
+                continue
+            if clock.ros_time_is_active or self._clock.restart_requested:
+                self._wake.wait(wait)  # set on every /clock change
+            else:
+                time.sleep(wait)  # system time: nothing to wait for but the due time
 
-    def _step(self, clock: Any) -> float:
+    def _step(self, clock: Any, handle: Any) -> float:
         """Produce what is due at the current clock reading; seconds until the next is due."""
-        now = clock.now().nanoseconds
+        now = handle.get_now().nanoseconds
+        read_at = time.perf_counter()
         decision = self._clock.observe(now, clock.ros_time_is_active, self._next)
         if decision.action == 'wait':
             self._waiting = True
@@ -291,8 +312,11 @@ class PumpRuntime:
         while self._next + self.n <= due and not self._stop.is_set():
             if not self._produce_message():
                 return MAX_SLEEP_S
+        # until the last sample of the next message is due: from the reading above, less the
+        # time spent since (one clock reading per wake-up)
         next_due = self._clock.grid.time_ns(self._next + self.n - 1)
-        return min(MAX_SLEEP_S, max(0.0, (next_due - clock.now().nanoseconds) * 1e-9))
+        wait = (next_due - now) * 1e-9 - (time.perf_counter() - read_at)
+        return min(MAX_SLEEP_S, max(0.0, wait))
 
     def _new_stream(self, first: int) -> None:
         """A stream whose sample 0 is stream index ``first``: from t = 0 with the shaft at
@@ -306,6 +330,7 @@ class PumpRuntime:
             angle = math.fmod(self._stream.angle + turned, 2.0 * math.pi)
         self._stream = PressureStream(self._model, self.sample_rate, start_angle=angle)
         self._offset = self._next = first
+        self._resume = None
         self._last_t = math.nan
         self.processor.restart(first)
 
@@ -314,10 +339,10 @@ class PumpRuntime:
         stream, start, n = self._stream, self._next, self.n
         end = start + n
         self._schedule.commit(end)
-        rows = self._pressure_rows
+        rows = self.pressure.rows
         volume = self.volume.rows
         t0 = time.perf_counter()
-        k = start
+        k = start if self._resume is None else self._resume  # after a solver failure
         try:
             while k < end:
                 for event in self._schedule.take(k):
@@ -326,58 +351,36 @@ class PumpRuntime:
                 inputs = self._schedule.inputs
                 chunk = stream.advance(stop - k, inputs['speed'], inputs['inlet_pressure'],
                                        inputs['outlet_pressure'])
-                a, b = k - start, stop - start
-                rows[a:b, 1] = volume[a:b, 1] = chunk.angle
-                rows[a:b, 2], rows[a:b, 3] = chunk.p1, chunk.p2
-                volume[a:b, 2], volume[a:b, 3], volume[a:b, 4] = chunk.V1, chunk.V2, chunk.V
+                out = chunk.t.base  # the 7 x n array behind the chunk's channels
+                if out is None or out.shape != (7, stop - k):
+                    out = np.stack([chunk.t, chunk.angle, chunk.p1, chunk.p2, chunk.V1,
+                                    chunk.V2, chunk.V])
+                fill_rows(out, start, k - start, self.sample_rate, rows, volume)
                 k = stop
         except Exception as exc:  # noqa: BLE001 - keep streaming, report in diagnostics
             self._solver_error = f'{type(exc).__name__}: {exc}'
             self._solver_errors_window += 1
             self._log.error(f'solver failed at sample {k}: {self._solver_error}',
                             throttle_duration_sec=1.0)
-            # the stream cannot go on from a half-made message: the next starts afresh
-            self._clock.restart_requested = 'the solver failed'
+            self._resume = k  # samples start .. k - 1 are in the buffers: go on from k
             return False
         finally:
             self._compute_s += time.perf_counter() - t0
-        self._next = end
+        self._next, self._resume = end, None
         self.samples += n
-        # t = k / sample_rate exactly (a correctly rounded division, not an accumulated or
-        # multiplied step), the same on both topics
-        np.add(self._k, float(start), out=rows[:, 0])
-        np.divide(rows[:, 0], self.sample_rate, out=rows[:, 0])
-        volume[:, 0] = rows[:, 0]
-        self._hold_nonfinite(rows, volume)
+        held = hold_nonfinite(rows, volume, self._last_good,
+                              self._schedule.inputs['inlet_pressure'])
+        if held:
+            self._replaced += held
+            self._replaced_window += held
+            self._log.error('solver gave a non-finite pressure for an existing cell: holding '
+                            'the last finite value', throttle_duration_sec=1.0)
         self._last_t = float(rows[-1, 0])
         for out in self.processor.process(rows, start):
             self.pressure.publish(out)
         self.volume.publish()
         self.messages += 1
         return True
-
-    def _hold_nonfinite(self, p_rows: np.ndarray, v_rows: np.ndarray) -> None:
-        """Never publish a non-finite pressure for an existing cell: hold the last good one."""
-        for cell in (0, 1):
-            p = p_rows[:, 2 + cell]
-            finite = np.isfinite(p)
-            bad = ~finite & np.isfinite(v_rows[:, 2 + cell])
-            if bad.any():
-                self._replaced += int(bad.sum())
-                self._replaced_window += int(bad.sum())
-                last = self._last_good[cell]
-                if not math.isfinite(last):
-                    last = self._schedule.inputs['inlet_pressure']
-                for i in np.flatnonzero(bad | finite):
-                    if finite[i]:
-                        last = p[i]
-                    else:
-                        p[i] = last
-                self._log.error(
-                    f'solver gave a non-finite p{cell + 1} for an existing cell: holding the '
-                    'last finite value', throttle_duration_sec=1.0)
-            if finite.any():
-                self._last_good[cell] = float(p[finite][-1])
 
     # --- inputs (executor thread) --------------------------------------------------------
 
