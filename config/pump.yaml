@@ -62,3 +62,5 @@
     publish_rate: 100.0
     # accept negative speed (pump turned backwards); valid true or false
     allow_reverse: false
+    # hardware_id of the /diagnostics status (e.g. the rig or transducer); valid any text
+    hardware_id: 'igp_sim'

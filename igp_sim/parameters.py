@@ -55,6 +55,8 @@ class ParameterSpec:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
         if self.kind is bool:
             return 'true or false'
+        if self.kind is str:
+            return 'any text'
         lo = '(' if self.low_open else '['
         hi = ')' if self.high_open else ']'
         low = '-inf' if self.low is None else f'{self.low:g}'
@@ -129,6 +131,8 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _p('publish_rate', 'Hz', 100.0, 'messages per second on pressure and volume', low=1.0,
        high=10_000.0, live=False),
     _p('allow_reverse', '-', False, 'accept negative speed (pump turned backwards)', kind=bool),
+    _p('hardware_id', '-', 'igp_sim', 'hardware_id of the /diagnostics status (e.g. the rig or '
+       'transducer)', kind=str),
 )
 
 _ALL = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS}

@@ -16,6 +16,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from igp_sim.parameters import ParameterError, ParameterSpec, validate_value
 
 __all__ = [
+    'as_double',
     'declare_parameters',
     'descriptor',
     'fixed_descriptor',
@@ -33,7 +34,7 @@ _TYPES = {
     str: ParameterType.PARAMETER_STRING,
     bool: ParameterType.PARAMETER_BOOL,
 }
-_TYPE_NAMES = {float: 'a floating-point number (e.g. 1.0, not 1)', int: 'an integer',
+_TYPE_NAMES = {float: 'a number (e.g. 300, 1.5 or 5e6)', int: 'an integer',
                str: 'a string', bool: 'true or false'}
 
 
@@ -89,16 +90,45 @@ def fixed_descriptor(description: str, low: float | None = None, high: float | N
     return desc
 
 
+def as_double(param: Any) -> Any:
+    """An rclpy ``Parameter`` holding an integer or a numeric string (``300``, ``'5e6'``, what
+    ``ros2 param set`` and ``-p name:=300`` send) as the same value of type DOUBLE; any other
+    parameter unchanged (a non-numeric string is then refused by its type).
+    """
+    from rclpy.parameter import Parameter
+
+    if param.type_ == Parameter.Type.INTEGER:
+        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+    if param.type_ == Parameter.Type.STRING:
+        try:
+            return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
+        except ValueError:
+            return param
+    return param
+
+
 def declare_parameters(node: Any, rows: Iterable[ParameterSpec],
                        read_only: Iterable[str] = ()) -> dict[str, Any]:
     """Declare ``rows`` on ``node`` with defaults and descriptors; return validated values.
 
-    Values come from overrides (``-p``, ``--params-file``) where given. Raises
-    ``ParameterError`` listing every override that has the wrong type or is out of range.
+    Values come from overrides (``-p``, ``--params-file``) where given. Integers and numeric
+    strings are accepted for every floating-point row, at start-up and when set at run time (a
+    pre-set-parameters callback converts them; the ranges are checked on the converted value).
+    Raises ``ParameterError`` listing every override that has the wrong type or is out of
+    range.
     """
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
     read_only = frozenset(read_only)
+    rows = list(rows)
+    doubles = frozenset(row.name for row in rows if row.kind is float)
+    # rclpy has no public access to the overrides and calls no pre-set callback on declare
+    overrides = getattr(node, '_parameter_overrides', None)
+    if isinstance(overrides, dict):
+        for name in doubles & overrides.keys():
+            overrides[name] = as_double(overrides[name])
+    node.add_pre_set_parameters_callback(
+        lambda params: [as_double(p) if p.name in doubles else p for p in params])
     values: dict[str, Any] = {}
     errors = []
     for row in rows:

@@ -183,8 +183,8 @@ def test_bad_input_is_rejected_and_counted(listener, inputs, node):
 def test_parameter_rejection_names_value_and_range(listener):
     r = set_param(listener, 'speed', 5000.0)
     assert not r.successful and '5000' in r.reason and '1100' in r.reason
-    r = set_param(listener, 'speed', 5)  # an integer for a double
-    assert not r.successful and 'type' in r.reason.lower()
+    r = set_param(listener, 'speed', 5000)  # an integer for a double: converted, then checked
+    assert not r.successful and '5000' in r.reason and '1100' in r.reason
     r = set_param(listener, 'speed', -5.0)
     assert not r.successful and 'allow_reverse' in r.reason
     r = set_param(listener, 'discharge_coeff', 0.0)  # open bound (0, 1]

@@ -32,7 +32,7 @@ def test_params_file(launch_node, tmp_path):
 
 @pytest.mark.parametrize('args, message', [
     (['-p', 'speed:=5000.0'], "'speed'"),
-    (['-p', 'speed:=300'], "'speed' must be a floating-point number"),
+    (['-p', 'speed:=fast'], "'speed' must be a number"),
     (['-p', 'speed:=-5.0'], 'allow_reverse'),
     (['-p', 'face_width:=0.0'], '(0, 1]'),
     (['-p', 'teeth_ring:=14'], 'teeth_ring >= teeth_pinion + 2'),

@@ -83,14 +83,30 @@ def test_declare_uses_defaults_and_overrides(node):
 
 
 def test_declare_reports_every_bad_override(node):
-    n = node([Parameter('speed', value=300), Parameter('face_width', value=0.0),
+    n = node([Parameter('speed', value='fast'), Parameter('face_width', value=0.0),
               Parameter('module', value=1.0)])
     with pytest.raises(ParameterError) as err:
         ros_params.declare_parameters(n, ROWS)
     text = str(err.value)
-    assert "'speed' must be a floating-point number" in text
+    assert "'speed' must be a number" in text
     assert "'face_width'" in text and '(0, 1]' in text  # open bound, beyond the ROS range
     assert "'module'" in text and '0.05' in text
+
+
+def test_integers_and_numeric_strings_are_doubles_at_start_and_at_run_time(node):
+    n = node([Parameter('speed', value=300), Parameter('outlet_pressure', value='5e6'),
+              Parameter('teeth_pinion', value=12)])
+    values = ros_params.declare_parameters(n, ROWS)
+    assert values['speed'] == 300.0 and type(values['speed']) is float
+    assert values['outlet_pressure'] == 5e6 and values['teeth_pinion'] == 12
+    assert n.get_parameter('speed').type_ == Parameter.Type.DOUBLE
+    for value, expected in ((5000000, 5e6), ('5.0e+6', 5e6), (' 2500000 ', 2.5e6)):
+        assert n.set_parameters([Parameter('outlet_pressure', value=value)])[0].successful
+        assert n.get_parameter('outlet_pressure').value == expected
+    bad = n.set_parameters([Parameter('outlet_pressure', value='2e9')])[0]  # same range check
+    assert not bad.successful and n.get_parameter('outlet_pressure').value == 2.5e6
+    assert not n.set_parameters([Parameter('outlet_pressure', value='high')])[0].successful
+    assert not n.set_parameters([Parameter('teeth_pinion', value='13')])[0].successful
 
 
 def test_validate_changes():
