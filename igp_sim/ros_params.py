@@ -22,6 +22,7 @@ __all__ = [
     'fixed_descriptor',
     'markdown_table',
     'params_file_text',
+    'descriptors_text',
     'text_table',
     'ros_type',
     'validate_changes',
@@ -221,4 +222,18 @@ def text_table(rows: Iterable[ParameterSpec], read_only: Iterable[str] = ()) -> 
         fixed = ', read-only' if row.name in read_only else ''
         out.append(f'  {row.name:<{width}}  {yaml_scalar(default_value(row))}{unit} '
                    f'(valid {row.range_text}{fixed}): {row.description}')
+    return '\n'.join(out) + '\n'
+
+
+def descriptors_text(parameters: Mapping[str, tuple[Any, ParameterDescriptor]]) -> str:
+    """A plain-text table for ``--help`` of a node's own ``{name: (default, descriptor)}``."""
+    width = max(len(name) for name in parameters)
+    out = []
+    for name, (default, desc) in parameters.items():
+        shown = repr(default) if isinstance(default, (str, bool, int, float, list)) else 'unset'
+        extra = f' ({desc.additional_constraints})' if desc.additional_constraints else ''
+        for r in desc.floating_point_range or desc.integer_range:
+            extra += f' (valid [{r.from_value:g}, {r.to_value:g}])'
+        fixed = ', read-only' if desc.read_only else ''
+        out.append(f'  {name:<{width}}  {shown}{fixed}: {desc.description}{extra}')
     return '\n'.join(out) + '\n'

@@ -23,12 +23,9 @@ import time
 from importlib import import_module
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from igp_sim.recording.bag import MIN_SPLIT_SIZE, BagWriter, OutputLayout
 from igp_sim.recording.dataset import PUMP_METADATA
@@ -363,38 +360,29 @@ def _check(values: dict[str, Any]) -> None:
                           f'{MIN_SPLIT_SIZE} B')
 
 
+def _spin(node: RecorderNode, executor: Any, stop: threading.Event) -> int:
+    while not stop.is_set() and node.failed is None:
+        executor.spin_once(timeout_sec=0.1)
+    node.finish()
+    executor.remove_node(node)
+    return 1 if node.failed is not None else 0
+
+
+def help_text() -> str:
+    """``recorder_node --help``: usage and the node's parameters."""
+    from igp_sim.nodes.runner import usage_text
+    from igp_sim.ros_params import descriptors_text
+
+    return usage_text('recorder_node', __doc__.split('\n\n')[0], descriptors_text(PARAMETERS))
+
+
 def main(args: list[str] | None = None) -> int:
     """Record until SIGINT/SIGTERM (exit 0); bad parameters or output exit 2, a write error 1."""
-    stop = threading.Event()
+    from igp_sim.nodes.runner import run_node
 
-    def on_signal(signum: int, frame: Any) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
     if hasattr(signal, 'SIGXFSZ'):  # a file size limit: get EFBIG, not death
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node: RecorderNode | None = None
-    code = 0
-    try:
-        try:
-            node = RecorderNode()
-        except (ValueError, OSError) as exc:
-            print(f'recorder_node: error: {exc}', file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and node.failed is None:
-            executor.spin_once(timeout_sec=0.1)
-        node.finish()
-        code = 1 if node.failed is not None else 0
-        executor.remove_node(node)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node('recorder_node', RecorderNode, args, help_text=help_text, spin=_spin)
 
 
 __all__ = ['RecorderNode', 'main', 'DEFAULT_TOPICS', 'PARAMETERS', 'ConfigError']

@@ -14,7 +14,6 @@ byte where it breaks and the node exits with 1. SIGINT/SIGTERM stop playback (ex
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import threading
 import time
@@ -22,13 +21,10 @@ from importlib import import_module
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 
 from igp_sim.recording.qos import from_yaml, offer_for_recording, to_rclpy
 from igp_sim.recording.reader import (
@@ -278,40 +274,33 @@ def _channels(path: Path) -> tuple[dict[str, tuple[str, str]], int | None] | Non
     return out, first
 
 
+def _spin(node: ReplayNode, executor: Any, stop: threading.Event) -> int:
+    node.start()
+    while not stop.is_set() and not node.done.is_set():
+        executor.spin_once(timeout_sec=0.05)
+    node.stop.set()
+    node.done.wait(5.0)
+    logger = node.get_logger()
+    for problem in node.problems:
+        logger.error(f'{problem} (played the {node.published} messages before it)')
+    logger.info(f'done: published {node.published} messages, latest '
+                f'{node.max_late * 1e3:.2f} ms behind schedule')
+    return 1 if node.problems else 0
+
+
+def help_text() -> str:
+    """``replay_node --help``: usage and the node's parameters."""
+    from igp_sim.nodes.runner import usage_text
+    from igp_sim.ros_params import descriptors_text
+
+    return usage_text('replay_node', __doc__.split('\n\n')[0], descriptors_text(PARAMETERS))
+
+
 def main(args: list[str] | None = None) -> int:
     """Play, then exit 0; 1 if the recording is broken; 2 for bad parameters."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
+    from igp_sim.nodes.runner import run_node
 
-    def on_signal(signum: int, frame: Any) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    node: ReplayNode | None = None
-    try:
-        try:
-            node = ReplayNode()
-        except (ValueError, OSError) as exc:
-            print(f'replay_node: error: {exc}', file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        node.start()
-        while not stop.is_set() and not node.done.is_set():
-            executor.spin_once(timeout_sec=0.05)
-        node.stop.set()
-        node.done.wait(5.0)
-        logger = node.get_logger()
-        for problem in node.problems:
-            logger.error(f'{problem} (played the {node.published} messages before it)')
-        logger.info(f'done: published {node.published} messages, latest '
-                    f'{node.max_late * 1e3:.2f} ms behind schedule')
-        return 1 if node.problems else 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node('replay_node', ReplayNode, args, help_text=help_text, spin=_spin)
 
 
 __all__ = ['ReplayNode', 'main', 'PARAMETERS', 'ConfigError']

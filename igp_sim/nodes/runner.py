@@ -10,6 +10,7 @@ torn down in the middle of a callback (rclpy's own handlers shut the context dow
 
 from __future__ import annotations
 
+import re
 import signal
 import sys
 import threading
@@ -20,14 +21,22 @@ from typing import Any
 SpinFunction = Callable[[Any, Any, threading.Event], int]
 
 
-def wants_help(argv: Sequence[str]) -> bool:
-    """True if ``-h`` or ``--help`` is among the arguments before ``--ros-args``."""
+def user_arguments(argv: Sequence[str]) -> list[str]:
+    """The arguments outside ``--ros-args ... [--]`` blocks (the program name left out)."""
+    out, in_ros = [], False
     for arg in argv[1:]:
         if arg == '--ros-args':
-            return False
-        if arg in ('-h', '--help'):
-            return True
-    return False
+            in_ros = True
+        elif arg == '--' and in_ros:
+            in_ros = False
+        elif not in_ros:
+            out.append(arg)
+    return out
+
+
+def wants_help(argv: Sequence[str]) -> bool:
+    """True if ``-h`` or ``--help`` is among the arguments outside ``--ros-args``."""
+    return any(arg in ('-h', '--help') for arg in user_arguments(argv))
 
 
 def usage_text(name: str, description: str, table: str) -> str:
@@ -47,8 +56,12 @@ def default_spin(node: Any, executor: Any, stop: threading.Event) -> int:
 
 
 def _ros_error_text(exc: BaseException) -> str:
+    """Rcl's error text without its source locations; unknown arguments listed plainly."""
     text = ' '.join(str(exc).split()) or type(exc).__name__
-    return text.replace(', at ./src/rcl/arguments.c', ' (rcl arguments)')
+    text = re.sub(r', at \S+:\d+', '', text).replace('failed to initialize rcl: ', '')
+    if 'UnknownROSArgs' in type(exc).__name__:
+        text = f'unknown ROS arguments {text.strip("[]")}'
+    return text
 
 
 def run_node(name: str, factory: Callable[[], Any], args: Sequence[str] | None = None, *,
@@ -64,6 +77,11 @@ def run_node(name: str, factory: Callable[[], Any], args: Sequence[str] | None =
     if wants_help(argv):
         print(help_text() if callable(help_text) else help_text)
         return 0
+    unknown = user_arguments(argv)
+    if unknown:
+        print(f'{name}: error: unknown arguments {" ".join(unknown)}: ROS arguments go after '
+              f'--ros-args (see {name} --help)', file=sys.stderr)
+        return 2
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
