@@ -157,7 +157,26 @@ class SpeedProfile:
         """Read the YAML form (see the module docstring)."""
         import yaml
 
-        data = yaml.safe_load(Path(path).read_text())
+        try:
+            data = yaml.safe_load(Path(path).read_text())
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, 'problem_mark', None)
+            where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+            problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+            raise ValueError(f'{path}: not a valid YAML speed profile: {problem}{where}'
+                             ) from None
+        except UnicodeDecodeError:
+            raise ValueError(f'{path}: not a text file (expected a YAML speed profile)'
+                             ) from None
+        try:
+            return cls._from_data(data, path)
+        except ValueError as exc:
+            text = str(exc)
+            raise ValueError(text if text.startswith(f'{path}:') else f'{path}: {text}'
+                             ) from None
+
+    @classmethod
+    def _from_data(cls, data: Any, path: str | Path) -> SpeedProfile:
         duration = None
         if isinstance(data, dict):
             if 'duration' in data:

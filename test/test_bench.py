@@ -34,3 +34,28 @@ def test_bench_rejects_a_bad_profile(ros_env):
     out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert 'bad speed' in out.stderr and 'rpm' in out.stderr
+
+
+def test_bench_arguments_are_not_ros_arguments_and_bad_ones_are_named(ros_env):
+    # -p goes to pump_node only (the bench's own node used to read it as a remap rule)
+    cmd = [sys.executable, '-m', 'igp_sim.cli.main', 'bench', '--duration', '1', '-p',
+           'bulk_modulus:=abc']
+    out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert "parameter 'bulk_modulus' must be a number" in out.stderr
+    assert 'pump_node exited with 2 at start' in out.stderr and 'Traceback' not in out.stderr
+
+
+def test_bench_rejects_a_malformed_profile_file(ros_env, tmp_path):
+    bad = tmp_path / 'profile.yaml'
+    for text, message in (('profile:\n  - {t: 0, speed: 1500 rpm\n', 'not a valid YAML'),
+                          ('profile:\n  - {t: 0, speed: fast}\n', 'bad speed'),
+                          ('- 3\n', 'bad segment'), (b'\xff\xfe\x00', 'not a text file')):
+        if isinstance(text, bytes):
+            bad.write_bytes(text)
+        else:
+            bad.write_text(text)
+        cmd = [sys.executable, '-m', 'igp_sim.cli.main', 'bench', '--profile', str(bad)]
+        out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=60)
+        assert out.returncode == 2 and 'Traceback' not in out.stderr, out.stderr
+        assert f'{bad}: ' in out.stderr and message in out.stderr, out.stderr

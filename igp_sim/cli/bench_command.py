@@ -83,6 +83,10 @@ def stop_process(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: floa
     return proc.returncode
 
 
+class NodeExited(RuntimeError):
+    """The pump_node the bench started exited before it streamed."""
+
+
 class BenchClient:
     """The bench's own node: publishes ``speed`` and records ``pressure`` and diagnostics."""
 
@@ -130,7 +134,8 @@ class BenchClient:
         while not (self.speed.get_subscription_count() and self.sub.get_publisher_count()
                    and self.chunks):
             if proc is not None and proc.poll() is not None:
-                raise RuntimeError(f'pump_node exited with {proc.returncode} at start')
+                raise NodeExited(f'pump_node exited with {proc.returncode} at start (its '
+                                 'message is above)')
             if time.monotonic() > deadline:
                 raise RuntimeError(f'no pump_node answered on {self.speed.topic_name} and '
                                    f'{self.sub.topic_name} within {timeout:g} s')
@@ -221,11 +226,17 @@ def run(args: argparse.Namespace) -> int:
 
     proc = None if args.no_launch else start_pump_node(_param_args(args, profile), env)
     context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    # args: the bench's own command line is not ROS arguments (rclpy would read sys.argv)
+    rclpy.init(args=['igp-sim'], context=context,
+               signal_handler_options=SignalHandlerOptions.NO)
     client = BenchClient(context, args.namespace)
     exit_code = None
     try:
-        client.wait_ready(60.0, proc)
+        try:
+            client.wait_ready(60.0, proc)
+        except NodeExited as exc:  # its reason is on stderr already (its own output)
+            print(f'igp-sim bench: error: {exc}', file=sys.stderr)
+            return 2
         t0 = time.monotonic()
         client.drive(profile, duration, args.rate)
         client.spin_for(0.3)  # the last messages in flight
