@@ -71,6 +71,8 @@ LAG_ERROR_S = 1.0
 MAX_BACKLOG_S = 1.0
 #: Longest sleep of the production thread, s (it is woken on every /clock change anyway).
 MAX_SLEEP_S = 0.1
+#: Smallest history depth of the pressure and volume publishers, messages.
+HISTORY_MIN = 100
 #: Minimum interval between two warnings about the same rejected input, s (steady time).
 WARN_THROTTLE_S = 1.0
 
@@ -197,7 +199,10 @@ class PumpRuntime:
         self._window = (time.monotonic(), time.process_time(), 0, 0.0, None)
 
         self._model = self._warm_up()
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        # one second of messages (at least 100): a reliable subscriber that stalls for less
+        # than that loses nothing
+        qos = QoSProfile(depth=max(HISTORY_MIN, math.ceil(1.0 / self.message_period)),
+                         reliability=ReliabilityPolicy.RELIABLE)
         self.pressure = ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, self.n, qos)
         self.volume = ArrayPublisher(node, 'volume', VOLUME_CHANNELS, self.n, qos)
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)

@@ -1,0 +1,75 @@
+"""The baseline of benchmarks/pump_node.py: a plain rclpy node that publishes pump_node's
+traffic from a timer (no physics): every 1/publish_rate s one ``pressure`` message of N x 4 and
+one ``volume`` message of N x 5 doubles (``std_msgs/Float64MultiArray``, the same layout and
+QoS), t = k / sample_rate on the same grid, spun by rclpy's SingleThreadedExecutor.
+
+    python benchmarks/plain_publisher.py --sample-rate 20000 --publish-rate 1000 --ros-args ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import array
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--sample-rate', type=float, default=20000.0)
+    parser.add_argument('--publish-rate', type=float, default=100.0)
+    args, ros_args = parser.parse_known_args()
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Float64MultiArray
+
+    from igp_sim.nodes.pump_runtime import layout
+
+    rclpy.init(args=[sys.argv[0], *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    node = rclpy.create_node('plain_publisher')
+    n = max(1, round(args.sample_rate / args.publish_rate))
+    # pump_node's QoS: one second of messages, at least 100
+    qos = QoSProfile(depth=max(100, round(args.publish_rate)),
+                     reliability=ReliabilityPolicy.RELIABLE)
+    pubs = [(node.create_publisher(Float64MultiArray, topic, qos), layout(channels, n), k)
+            for topic, channels, k in (('pressure', ('t', 'angle', 'p1', 'p2'), 4),
+                                       ('volume', ('t', 'angle', 'V1', 'V2', 'V'), 5))]
+    state = {'k': 0}
+    buffers = [np.random.default_rng(0).random((n, width)) for _, _, width in pubs]
+
+    def on_timer() -> None:
+        k = state['k']
+        t = np.arange(k, k + n) / args.sample_rate
+        for (publisher, lay, _), rows in zip(pubs, buffers):
+            rows[:, 0] = t
+            publisher.publish(Float64MultiArray(layout=lay, data=array.array('d', rows.tobytes())))
+        state['k'] = k + n
+
+    node.create_timer(1.0 / args.publish_rate, on_timer)
+    node.get_logger().info(f'ready: {n} samples per message at {args.publish_rate:g} Hz')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
