@@ -40,8 +40,8 @@ def main() -> int:
         signal.signal(sig, lambda *_: stop.set())
     node = rclpy.create_node('plain_publisher')
     n = max(1, round(args.sample_rate / args.publish_rate))
-    # pump_node's QoS: one second of messages, at least 100
-    qos = QoSProfile(depth=max(100, round(args.publish_rate)),
+    # pump_node's QoS: two seconds of messages, at least 100
+    qos = QoSProfile(depth=max(100, round(2 * args.publish_rate)),
                      reliability=ReliabilityPolicy.RELIABLE)
     pubs = [(node.create_publisher(Float64MultiArray, topic, qos), layout(channels, n), k)
             for topic, channels, k in (('pressure', ('t', 'angle', 'p1', 'p2'), 4),

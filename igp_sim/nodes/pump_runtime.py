@@ -71,7 +71,9 @@ LAG_ERROR_S = 1.0
 MAX_BACKLOG_S = 1.0
 #: Longest sleep of the production thread, s (it is woken on every /clock change anyway).
 MAX_SLEEP_S = 0.1
-#: Smallest history depth of the pressure and volume publishers, messages.
+#: History of the pressure and volume publishers: this long in messages, s, at least
+#: HISTORY_MIN messages.
+HISTORY_S = 2.0
 HISTORY_MIN = 100
 #: Minimum interval between two warnings about the same rejected input, s (steady time).
 WARN_THROTTLE_S = 1.0
@@ -199,10 +201,12 @@ class PumpRuntime:
         self._window = (time.monotonic(), time.process_time(), 0, 0.0, None)
 
         self._model = self._warm_up()
-        # one second of messages (at least 100): a reliable subscriber that stalls for less
-        # than that loses nothing
-        qos = QoSProfile(depth=max(HISTORY_MIN, math.ceil(1.0 / self.message_period)),
-                         reliability=ReliabilityPolicy.RELIABLE)
+        # HISTORY_S of messages (at least 100): after a stall of the node, its catch-up burst
+        # (at most MAX_BACKLOG_S of messages) is not overwritten before a reliable subscriber,
+        # itself stalled for up to a second, has taken it
+        qos = QoSProfile(
+            depth=max(HISTORY_MIN, math.ceil(HISTORY_S / self.message_period)),
+            reliability=ReliabilityPolicy.RELIABLE)
         self.pressure = ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, self.n, qos)
         self.volume = ArrayPublisher(node, 'volume', VOLUME_CHANNELS, self.n, qos)
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
