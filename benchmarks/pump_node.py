@@ -9,9 +9,14 @@ both (raw CDR, RELIABLE) and for ``--duration`` s measures:
 - CPU of each process from /proc (user + system), % of one core;
 - samples expected / received / missing at the subscriber (continuity of ``t``: the samples
   from the first to the last received, on the exact grid k / sample_rate);
-- publish period p50/p99/max: message inter-arrival times at the subscriber, ms;
-- latency p50/p99/max: arrival time of a message minus the clock time of its last sample
-  (``stream_start_s`` from /diagnostics + t; both on the wall clock), ms (pump_node only).
+- publish period p50/p99/max: intervals between the messages' source timestamps (written by
+  the publisher), ms;
+- latency p50/p99/max: the middleware's receive timestamp of a message minus the clock time
+  of its last sample (``stream_start_s`` from /diagnostics + t; both on the wall clock), ms,
+  and the publish delay (source timestamp minus that clock time) (pump_node only).
+
+This process takes the messages by polling the subscriptions (raw CDR), not through an
+executor, so that on a loaded machine it keeps up with both publishers.
 
 Then ``--nodes`` pump_nodes (default 8) at the defaults in namespaces /pump0 ... /pump7: each
 node's CPU and missing samples, and the total.
@@ -81,24 +86,39 @@ class Stream:
         from std_msgs.msg import Float64MultiArray
 
         self.channels, self.n = channels, n
-        self.arrivals: list[float] = []  # wall clock, s
+        self.arrivals: list[float] = []  # received by the middleware, wall clock, s
+        self.sent: list[float] = []  # written by the publisher, wall clock, s
         self.t_first: list[float] = []
         self.t_last: list[float] = []
         self.samples: list[int] = []
         self.recording = False
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.sub = node.create_subscription(Float64MultiArray, topic, self._on_message, qos,
                                             raw=True)
 
-    def _on_message(self, data: bytes) -> None:
+    def poll(self) -> None:
+        """Take every message waiting (not through an executor: its cost per message would
+        make this process, not the publisher, the bottleneck on a loaded machine)."""
+        handle = self.sub.handle
+        while True:
+            with handle:
+                taken = handle.take_message(self.sub.msg_type, True)
+            if taken is None:
+                return
+            info = taken[1]
+            self._on_message(taken[0], info['source_timestamp'] * 1e-9,
+                             info['received_timestamp'] * 1e-9)
+
+    def _on_message(self, data: bytes, sent: float = math.nan,
+                    received: float = math.nan) -> None:
         if not self.recording:
             return
-        now = time.time()
+        self.sent.append(sent)
         # the doubles are the message's last field: the N x K rows end the buffer
         size = self.n * self.channels
         rows = np.frombuffer(data, dtype='<f8', count=size,
                              offset=len(data) - 8 * size).reshape(self.n, self.channels)
-        self.arrivals.append(now)
+        self.arrivals.append(received)
         self.t_first.append(float(rows[0, 0]))
         self.t_last.append(float(rows[-1, 0]))
         self.samples.append(self.n)
@@ -116,7 +136,7 @@ class Stream:
         gaps = np.round((first[1:] - last[:-1]) * rate).astype(np.int64) - 1
         out.update(samples_expected=expected, samples_missing=expected - samples,
                    gaps=int(np.sum(gaps != 0)))
-        periods = np.diff(arrivals) * 1e3
+        periods = np.diff(np.array(self.sent)) * 1e3  # publish period, at the publisher
         out.update(period_ms_p50=float(np.percentile(periods, 50)),
                    period_ms_p99=float(np.percentile(periods, 99)),
                    period_ms_max=float(periods.max()))
@@ -125,6 +145,10 @@ class Stream:
             out.update(latency_ms_p50=float(np.percentile(latency, 50)),
                        latency_ms_p99=float(np.percentile(latency, 99)),
                        latency_ms_max=float(latency.max()))
+            delay = (np.array(self.sent) - (stream_start + last)) * 1e3
+            out.update(publish_delay_ms_p50=float(np.percentile(delay, 50)),
+                       publish_delay_ms_p99=float(np.percentile(delay, 99)),
+                       publish_delay_ms_max=float(delay.max()))
         return out
 
 
@@ -137,6 +161,8 @@ class Client:
         from rclpy.executors import SingleThreadedExecutor
 
         self.node = rclpy.create_node('pump_node_benchmark', context=context)
+        # the streams' node is polled, never spun
+        self.raw_node = rclpy.create_node('pump_node_benchmark_streams', context=context)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self.streams: dict[str, Stream] = {}
@@ -148,13 +174,20 @@ class Client:
             self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
 
     def add(self, topic: str, channels: int, n: int) -> Stream:
-        self.streams[topic] = Stream(self.node, topic, channels, n)
+        self.streams[topic] = Stream(self.raw_node, topic, channels, n)
         return self.streams[topic]
 
     def spin_for(self, seconds: float) -> None:
+        """Take the streams' messages every 0.5 ms, diagnostics every 50 ms."""
         deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
+        next_spin = 0.0
+        while (now := time.monotonic()) < deadline:
+            for stream in self.streams.values():
+                stream.poll()
+            if now >= next_spin:
+                self.executor.spin_once(timeout_sec=0.0)
+                next_spin = now + 0.05
+            time.sleep(0.0005)
 
     def wait_for(self, predicate: Any, timeout: float) -> bool:
         deadline = time.monotonic() + timeout
@@ -166,6 +199,7 @@ class Client:
 
     def close(self) -> None:
         self.executor.shutdown()
+        self.raw_node.destroy_node()
         self.node.destroy_node()
 
 

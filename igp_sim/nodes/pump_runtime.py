@@ -209,6 +209,7 @@ class PumpRuntime:
             reliability=ReliabilityPolicy.RELIABLE)
         self.pressure = ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, self.n, qos)
         self.volume = ArrayPublisher(node, 'volume', VOLUME_CHANNELS, self.n, qos)
+        self._pressure_rows = np.zeros_like(self.pressure.rows)
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._subs = {
             name: node.create_subscription(
@@ -348,7 +349,9 @@ class PumpRuntime:
         stream, start, n = self._stream, self._next, self.n
         end = start + n
         self._schedule.commit(end)
-        rows = self.pressure.rows
+        # the processor's input is a buffer of its own: what it returns is copied into the
+        # message buffer, so it may return held rows as well as these
+        rows = self._pressure_rows
         volume = self.volume.rows
         t0 = time.perf_counter()
         k = start if self._resume is None else self._resume  # after a solver failure
