@@ -91,6 +91,7 @@ class StreamClock:
         if sim_active and now_ns == 0:
             return Decision('wait')
         if self.grid is None:
+            self.restart_requested = ''  # a first start is a fresh stream anyway
             return self._start('start', now_ns, sim_active, '')
         if self.restart_requested:
             reason, self.restart_requested = self.restart_requested, ''
