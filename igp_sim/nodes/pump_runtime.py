@@ -210,6 +210,11 @@ class PumpRuntime:
         self.pressure = ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, self.n, qos)
         self.volume = ArrayPublisher(node, 'volume', VOLUME_CHANNELS, self.n, qos)
         self._pressure_rows = np.zeros_like(self.pressure.rows)
+        # compile the buffer filling for these very arrays now, not at t = 0 (the views into
+        # the serialized messages are not 8-byte aligned: a type of their own for numba)
+        fill_rows(np.zeros((7, self.n)), 0, 0, self.sample_rate, self._pressure_rows,
+                  self.volume.rows)
+        hold_nonfinite(self._pressure_rows, self.volume.rows, np.full(2, math.nan), 0.0)
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._subs = {
             name: node.create_subscription(
@@ -270,12 +275,7 @@ class PumpRuntime:
         geometry and any JIT compilation are done before the clock starts; the model.
         """
         s = PressureStream(self._params, self.sample_rate)
-        chunk = s.advance(self.n, *(self._schedule.inputs[name] for name in INPUTS))
-        out = np.stack([chunk.t, chunk.angle, chunk.p1, chunk.p2, chunk.V1, chunk.V2, chunk.V])
-        rows = np.empty((self.n, len(PRESSURE_CHANNELS)))
-        volume = np.empty((self.n, len(VOLUME_CHANNELS)))
-        fill_rows(out, 0, 0, self.sample_rate, rows, volume)  # compiled now, not at t = 0
-        hold_nonfinite(rows, volume, np.full(2, math.nan), 0.0)
+        s.advance(self.n, *(self._schedule.inputs[name] for name in INPUTS))
         return s.model
 
     # --- production thread ---------------------------------------------------------------
