@@ -222,17 +222,17 @@ def run_configuration(client: Client, name: str, rate: float, publish_rate: floa
                       duration: float, volume: bool = False) -> dict[str, Any]:
     """pump_node and the plain publisher side by side at one configuration."""
     rates = ['-p', f'sample_rate:={rate!r}', '-p', f'publish_rate:={publish_rate!r}']
-    pump = start(pump_command(), [*rates, '-p', f'speed:={rpm * RPM!r}', '-r',
-                                  f'__ns:=/{name}'])
-    plain = start([sys.executable, str(ROOT / 'benchmarks' / 'plain_publisher.py'),
-                   '--sample-rate', repr(rate), '--publish-rate', repr(publish_rate)],
-                  ['-r', f'__ns:=/plain_{name}'])
     n = round(rate / publish_rate)
     streams = {'pump_node': client.add(f'/{name}/pressure', 4, n),
                'plain': client.add(f'/plain_{name}/pressure', 4, n)}
     if volume:  # subscribed as a recorder would (not counted); both publishers alike
         client.add(f'/{name}/volume', 5, n)
         client.add(f'/plain_{name}/volume', 5, n)
+    pump = start(pump_command(), [*rates, '-p', f'speed:={rpm * RPM!r}', '-r',
+                                  f'__ns:=/{name}'])
+    plain = start([sys.executable, str(ROOT / 'benchmarks' / 'plain_publisher.py'),
+                   '--sample-rate', repr(rate), '--publish-rate', repr(publish_rate)],
+                  ['-r', f'__ns:=/plain_{name}'])
     try:
         if not client.wait_for(lambda: all(s.sub.get_publisher_count() for s in
                                            streams.values()) and
