@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from igp_sim.core.jit import jit
+from igp_sim.core.jit import ENABLED, jit
 
 
 @jit
@@ -53,3 +53,38 @@ def hold_nonfinite(p_rows: np.ndarray, v_rows: np.ndarray, last_good: np.ndarray
                 held += 1
         last_good[c] = last
     return held
+
+
+if not ENABLED:  # without numba: the same numbers from numpy, not a Python loop per sample
+    def fill_rows(out: np.ndarray, first: int, offset: int, rate: float,  # noqa: F811
+                  p_rows: np.ndarray, v_rows: np.ndarray) -> None:
+        """Rows ``offset ..`` of the message from ``out`` (7 x n); sample ``first + row``."""
+        end = offset + out.shape[1]
+        t = np.arange(first + offset, first + end) / rate
+        p_rows[offset:end, 0] = v_rows[offset:end, 0] = t
+        p_rows[offset:end, 1:4] = out[1:4].T
+        v_rows[offset:end, 1] = out[1]
+        v_rows[offset:end, 2:5] = out[4:7].T
+
+    def hold_nonfinite(p_rows: np.ndarray, v_rows: np.ndarray,  # noqa: F811
+                       last_good: np.ndarray, fallback: float) -> int:
+        """Hold the last finite p1/p2 where a cell exists but its pressure is not finite."""
+        held = 0
+        for c in range(2):
+            p = p_rows[:, 2 + c]
+            finite = np.isfinite(p)
+            bad = ~finite & np.isfinite(v_rows[:, 2 + c])
+            last = last_good[c]
+            if bad.any():
+                for i in np.flatnonzero(bad | finite):
+                    if finite[i]:
+                        last = p[i]
+                    else:
+                        if not math.isfinite(last):
+                            last = fallback
+                        p[i] = last
+                        held += 1
+            elif finite.any():
+                last = p[finite][-1]
+            last_good[c] = last
+        return held
