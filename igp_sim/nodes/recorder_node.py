@@ -160,13 +160,13 @@ class RecorderNode(Node):
     # -- discovery ----------------------------------------------------------------------------
 
     def _discover(self) -> None:
-        """One poll of the graph for the topics not settled yet (see ``TopicPlan``)."""
+        """One poll of the graph for the topics not settled yet (see ``TopicPlan``), and of
+        the pump's publishers (a restart stores its parameters again) even when all are.
+        """
         if self.failed is not None:
             return
         pending = self._plan.pending()
-        if not pending:
-            return
-        graph = dict(self.get_topic_names_and_types())
+        graph = dict(self.get_topic_names_and_types()) if pending else {}
         for topic in pending:
             infos = self.get_publishers_info_by_topic(topic) if topic in graph else []
             recorded = self._recorded.get(topic)
