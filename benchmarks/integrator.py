@@ -43,6 +43,7 @@ sys.path.insert(0, str(REPO))
 from igp_sim.core import kernel as K  # noqa: E402
 from igp_sim.core.pressure import PressureModel  # noqa: E402
 from igp_sim.core.stream import PressureStream  # noqa: E402
+from igp_sim.paper_reference import PAPER_CASES  # noqa: E402
 from igp_sim.parameters import ModelParameters  # noqa: E402
 
 RPM = 2 * math.pi / 60  # rad/s per rpm
@@ -287,7 +288,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--ramp-seconds', type=float, default=0.04,
                         help='duration of the 500 -> 6000 rpm ramp (default 0.04 s)')
     args = parser.parse_args(argv)
-    model = PressureModel.build(ModelParameters())
+    model = PressureModel.build(ModelParameters(**PAPER_CASES['iii']))  # constant beta
     results: dict[str, dict[str, float]] = {}
     for rpm in (3000, 6000):
         results[str(rpm)] = measure(model, constant(rpm, args.seconds),

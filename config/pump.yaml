@@ -47,7 +47,7 @@
     # laminar/turbulent transition pressure dp_t; valid [0.001, 1e+06] Pa
     transition_pressure: 1000.0
     # free air volume fraction at p_atm (0 = constant beta); valid [0, 0.5]
-    air_fraction: 0.0
+    air_fraction: 0.005
     # polytropic index n of the free air; valid [1, 1.4]
     polytropic_index: 1.0
     # inlet port pressure (gauge); valid [-90000, 1e+08] Pa

@@ -3,7 +3,8 @@
 Cases (MODEL.md section 7): inlet 0, outlet 10 MPa; (i) no backlash, no groove; (ii) backlash
 0.06 mm ("0.06 m" in the paper is a typo), no groove; (iii) backlash 0.06 mm and grooves with
 edges at 0.5 pi m. Face width, speed, bulk modulus and density are not given in the paper: the
-table defaults apply.
+table defaults apply. The paper's oil has a constant bulk modulus, so every case sets
+``air_fraction = 0`` explicitly (the table's default has free air and a cavitation floor).
 """
 
 from __future__ import annotations
@@ -11,11 +12,13 @@ from __future__ import annotations
 from typing import Any
 
 NO_GROOVES = {'groove_outlet_edge': -1.0, 'groove_inlet_edge': -1.0}
+#: The paper's oil model: constant bulk modulus, no free air (negative absolute pressure allowed).
+CONSTANT_BETA = {'air_fraction': 0.0}
 
 PAPER_CASES: dict[str, dict[str, Any]] = {
-    'i': {'backlash': 0.0, **NO_GROOVES},
-    'ii': {'backlash': 6e-5, **NO_GROOVES},
-    'iii': {'backlash': 6e-5},
+    'i': {'backlash': 0.0, **NO_GROOVES, **CONSTANT_BETA},
+    'ii': {'backlash': 6e-5, **NO_GROOVES, **CONSTANT_BETA},
+    'iii': {'backlash': 6e-5, **CONSTANT_BETA},
 }
 
 #: What the paper reports: cell minima (value as printed, "mm^3"; angle rad) and pressure peaks

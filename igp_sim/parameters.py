@@ -113,7 +113,7 @@ MODEL_PARAMETERS: tuple[ParameterSpec, ...] = (
        low_open=True),
     _p('transition_pressure', 'Pa', 1000.0, 'laminar/turbulent transition pressure dp_t',
        low=1e-3, high=1e6),
-    _p('air_fraction', '-', 0.0, 'free air volume fraction at p_atm (0 = constant beta)',
+    _p('air_fraction', '-', 0.005, 'free air volume fraction at p_atm (0 = constant beta)',
        low=0.0, high=0.5),
     _p('polytropic_index', '-', 1.0, 'polytropic index n of the free air', low=1.0, high=1.4),
     _p('inlet_pressure', 'Pa', 0.0, 'inlet port pressure (gauge)', low=-9e4, high=1e8),
@@ -210,7 +210,7 @@ class ModelParameters:
     density: float = 870.0
     discharge_coeff: float = 0.62
     transition_pressure: float = 1000.0
-    air_fraction: float = 0.0
+    air_fraction: float = 0.005
     polytropic_index: float = 1.0
     inlet_pressure: float = 0.0
     outlet_pressure: float = 1e7

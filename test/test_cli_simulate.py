@@ -61,6 +61,7 @@ def test_flags_override_and_paper_variant(capsys):
     data = json.loads(capsys.readouterr().out)
     assert data['variant'] == 'paper'
     assert data['parameters']['backlash'] == 0.0
+    assert data['parameters']['air_fraction'] == 0.0  # the paper's constant bulk modulus
     assert data['cells']['V1']['min_angle'] == pytest.approx(math.pi / 26, rel=1e-9)
     assert data['cells']['V2']['min_angle'] == pytest.approx(3 * math.pi / 26, rel=1e-9)
 

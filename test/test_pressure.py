@@ -17,8 +17,9 @@ def case_ii():
 
 
 def test_sealed_cells_follow_the_closed_form():
-    """hj = 0, no groove, no leak: each cell keeps its oil, P = P_birth + beta ln(V_b/V)."""
-    params = ModelParameters(backlash=0.0, **NO_GROOVES)
+    """hj = 0, no groove, no leak, constant beta (the closed form's model): each cell keeps
+    its oil, P = P_birth + beta ln(V_b/V)."""
+    params = ModelParameters(backlash=0.0, air_fraction=0.0, **NO_GROOVES)
     r = simulate_cycle(PressureModel.build(params), rtol=1e-10)
     for p, v in ((r.p1, r.V1), (r.p2, r.V2)):
         ok = ~np.isnan(v)
@@ -84,6 +85,20 @@ def test_air_keeps_absolute_pressure_positive():
     assert np.nanmin(constant.p2) < -101325.0  # the paper's constant-beta model goes negative
 
 
+def test_default_oil_has_free_air_and_stays_above_vacuum():
+    """The default (0.5 % free air) keeps case iii above vacuum; the peaks move < 0.1 %."""
+    default = ModelParameters()
+    assert default.air_fraction == 0.005
+    r = simulate_cycle(PressureModel.build(default))
+    constant = simulate_cycle(PressureModel.build(default.replace(air_fraction=0.0)))
+    for name in ('p1', 'p2'):
+        assert np.nanmin(getattr(r, name)) > -101325.0
+        peak, angle, _ = r.peak(name)
+        assert peak == pytest.approx(constant.peak(name)[0], rel=1e-3)
+        assert peak < constant.peak(name)[0]  # the free air softens the oil
+        assert angle == pytest.approx(constant.peak(name)[1], abs=1e-3)
+
+
 def test_paper_variant_uses_the_papers_parabolas():
     model = PressureModel.build(ModelParameters(backlash=0.0, **NO_GROOVES), 'paper')
     z, g = 13, model.geometry
@@ -107,3 +122,10 @@ def test_live_parameter_changes_reuse_the_geometry():
     regenerated = model.with_parameters(model.params.replace(backlash=3e-5))
     assert regenerated.profiles is not model.profiles
     assert regenerated.constants[K.C_BACKLASH_AREA] == pytest.approx(3e-5 * 0.02)
+
+
+def test_the_papers_cases_use_its_constant_bulk_modulus():
+    from igp_sim.paper_reference import PAPER_CASES
+
+    for case in PAPER_CASES.values():
+        assert ModelParameters(**case).air_fraction == 0.0

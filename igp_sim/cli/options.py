@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from typing import Any
 
 from igp_sim.parameters import MODEL_PARAMETERS, NODE_PARAMETERS, ModelParameters, load_yaml
@@ -24,9 +25,12 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
                                 f'valid: {row.range_text}')
 
 
-def model_parameters(args: argparse.Namespace) -> ModelParameters:
-    """ModelParameters from defaults, then ``--params`` file, then explicit flags."""
-    values: dict[str, Any] = {}
+def model_parameters(args: argparse.Namespace,
+                     defaults: Mapping[str, Any] | None = None) -> ModelParameters:
+    """ModelParameters from the table defaults, then ``defaults`` (e.g. the paper variant's
+    constant bulk modulus), then the ``--params`` file, then explicit flags.
+    """
+    values: dict[str, Any] = dict(defaults or {})
     if getattr(args, 'params', None):
         values.update((k, v) for k, v in load_yaml(args.params).items() if k not in _NOT_MODEL)
     for row in MODEL_PARAMETERS:

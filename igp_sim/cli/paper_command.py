@@ -107,7 +107,8 @@ def comparison_table(runs: dict[tuple[str, str], CycleResult]) -> str:
                 f'{pc * 1e-6:.1f} MPa at {ac:.4f} rad | {pp * 1e-6:.1f} MPa at {ap:.4f} rad | '
                 + _peak_reason(case, name) + ' |')
     lines += ['', 'Minimum pressures (constant bulk modulus allows negative absolute pressure, '
-              'as in the paper; set air_fraction > 0 for the cavitation model):', '']
+              'as in the paper: these cases set air_fraction 0; the default 0.005 has free air '
+              'and a cavitation floor):', '']
     for case in PAPER_CASES:
         rc = runs[case, 'consistent']
         lines.append(f"- case ({case}): p1 min {rc.peak('p1')[2] * 1e-6:.1f} MPa, "

@@ -13,6 +13,7 @@ from igp_sim.cli.options import add_model_options, model_parameters
 from igp_sim.core.cycle import CycleResult, simulate_cycle
 from igp_sim.core.pressure import VARIANTS, PressureModel
 from igp_sim.core.summary import cell_summary, geometry_summary, pressure_summary
+from igp_sim.paper_reference import CONSTANT_BETA
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,8 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     'drive contact is at the pitch point; SI units throughout.')
     add_model_options(p)
     p.add_argument('--variant', choices=VARIANTS, default='consistent',
-                   help="'consistent' (MODEL.md) or 'paper' (the paper's literal eqs. 15-17 "
-                        "and fixed topology) [%(default)s]")
+                   help="'consistent' (MODEL.md) or 'paper' (the paper's literal eqs. 15-17, "
+                        "fixed topology and constant bulk modulus: air_fraction 0 unless "
+                        "given) [%(default)s]")
     p.add_argument('--json', action='store_true', help='print one JSON object (SI units)')
     p.add_argument('--csv', metavar='FILE', help='write phi,p1,p2,V1,V2,V samples as CSV')
     p.add_argument('--plot', metavar='FILE.png', help='write a pressure and volume plot')
@@ -35,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the cycle and print its summary."""
-    params = model_parameters(args)
+    # the paper variant is the paper's model: constant bulk modulus unless asked otherwise
+    params = model_parameters(args, CONSTANT_BETA if args.variant == 'paper' else None)
     model = PressureModel.build(params, args.variant)
     result = simulate_cycle(model, rtol=args.rtol)
     report = {
