@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
-    'ParameterSpec', 'ParameterError', 'MODEL_PARAMETERS', 'NODE_PARAMETERS', 'ModelParameters',
+    'ParameterSpec', 'ParameterError', 'MODEL_PARAMETERS', 'NODE_PARAMETERS',
+    'INSTRUMENT_PARAMETERS', 'ModelParameters',
     'spec', 'validate_value', 'load_yaml', 'ATMOSPHERIC_PRESSURE',
 ]
 
@@ -55,6 +56,8 @@ class ParameterSpec:
             return 'one of ' + ', '.join(repr(c) for c in self.choices)
         if self.kind is bool:
             return 'true or false'
+        if self.kind is str:
+            return 'a string'
         lo = '(' if self.low_open else '['
         hi = ')' if self.high_open else ']'
         low = '-inf' if self.low is None else f'{self.low:g}'
@@ -131,7 +134,34 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _p('allow_reverse', '-', False, 'accept negative speed (pump turned backwards)', kind=bool),
 )
 
-_ALL = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS}
+#: The bench instrument of pump_node (igp_sim/instrument): the transducer between the ideal
+#: cell pressures and the published ``pressure`` topic (defaults ideal) and the fault list.
+INSTRUMENT_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _p('sensor_bandwidth', 'Hz', 0.0,
+       'natural frequency of the transducer second-order response (0 = ideal)', low=0.0,
+       high=1e6),
+    _p('sensor_damping', '-', 1.0 / math.sqrt(2.0),
+       'damping ratio of the transducer second-order response', low=0.0, high=10.0,
+       low_open=True),
+    _p('sensor_noise', 'Pa', 0.0, 'white noise on p1 and p2, rms', low=0.0, high=1e9),
+    _p('sensor_seed', '-', 0, 'seed of the transducer noise and the random faults', kind=int,
+       low=0, high=2**31 - 1),
+    _p('sensor_resolution', 'Pa', 0.0, 'transducer resolution, Pa per count (0 = none)',
+       low=0.0, high=1e8),
+    _p('sensor_range_min', 'Pa', -1e12, 'transducer range minimum (gauge); readings saturate',
+       low=-1e12, high=1e12),
+    _p('sensor_range_max', 'Pa', 1e12, 'transducer range maximum (gauge); readings saturate',
+       low=-1e12, high=1e12),
+    _p('sensor_offset', 'Pa', 0.0, 'transducer zero offset', low=-1e9, high=1e9),
+    _p('sensor_gain', '-', 1.0, 'transducer gain (sensitivity error)', low=-100.0, high=100.0),
+    _p('publish_true_pressure', '-', False,
+       'also publish pressure_true, the ideal p1/p2 on the same sample grid', kind=bool,
+       live=False),
+    _p('faults', '-', '[]', 'sensor faults, a YAML list of {channel, kind, start, duration, '
+       'value, rate} (see docs/pump_node.md)', kind=str),
+)
+
+_ALL = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS + INSTRUMENT_PARAMETERS}
 
 
 def spec(name: str) -> ParameterSpec:

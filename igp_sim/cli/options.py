@@ -6,10 +6,17 @@ import argparse
 from collections.abc import Mapping
 from typing import Any
 
-from igp_sim.parameters import MODEL_PARAMETERS, NODE_PARAMETERS, ModelParameters, load_yaml
+from igp_sim.parameters import (
+    INSTRUMENT_PARAMETERS,
+    MODEL_PARAMETERS,
+    NODE_PARAMETERS,
+    ModelParameters,
+    load_yaml,
+)
 
 #: names a ROS 2 params file may carry beside the model parameters
-_NOT_MODEL = {row.name for row in NODE_PARAMETERS} | {'use_sim_time'}
+_NOT_MODEL = ({row.name for row in NODE_PARAMETERS + INSTRUMENT_PARAMETERS}
+              | {'use_sim_time'})
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:

@@ -1,0 +1,160 @@
+"""The bench instrument: two transducers (p1, p2) and the fault list over a stream's samples.
+
+Pure numpy, no ROS; the node calls ``Instrument.process`` on each chunk of ideal pressures
+before publishing and ``Instrument.message_fate`` on each message. Samples are addressed by
+their index k in the stream (``t = k / sample_rate``), so the output for a given seed, inputs
+and fault list does not depend on how the samples are grouped into chunks or messages.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from igp_sim.instrument.faults import ADDITIVE_KINDS, Fault
+from igp_sim.instrument.noise import standard_normal, stream_id, uniform
+from igp_sim.instrument.transducer import Transducer, TransducerSettings
+
+__all__ = ['Instrument']
+
+_IDEAL = TransducerSettings()
+
+
+class Instrument:
+    """Transducer model and fault injection for the channels p1, p2 of one stream."""
+
+    def __init__(self, settings: TransducerSettings, sample_rate: float,
+                 faults: Sequence[Fault] = ()) -> None:
+        self.sample_rate = float(sample_rate)
+        self._channels = (Transducer(settings, sample_rate, 0),
+                          Transducer(settings, sample_rate, 1))
+        self._settings = settings
+        self.faults = faults
+
+    @property
+    def settings(self) -> TransducerSettings:
+        """The transducer settings in force (both channels)."""
+        return self._settings
+
+    @settings.setter
+    def settings(self, settings: TransducerSettings) -> None:
+        if settings == self._settings:
+            return
+        dynamics = (settings.bandwidth, settings.damping) != (self._settings.bandwidth,
+                                                               self._settings.damping)
+        self._settings = settings
+        for channel in self._channels:
+            if dynamics:
+                channel.settings = settings  # new filter, restarts at rest
+            else:
+                channel.replace_static(settings)
+
+    @property
+    def faults(self) -> tuple[Fault, ...]:
+        """The fault list in force; setting it replaces the whole list (``()`` clears)."""
+        return self._faults
+
+    @faults.setter
+    def faults(self, faults: Sequence[Fault]) -> None:
+        self._faults = tuple(faults)
+        #: sample-index window [first, end) of each fault
+        self._windows = [(self._index(f.start), self._index(f.end)) for f in self._faults]
+        self._held: dict[tuple[int, int], float] = {}  # (entry, channel) -> stuck reading
+
+    def _index(self, t: float) -> float:
+        """The first sample index k with k / sample_rate >= t (t within 1e-9 of a sample
+        counts as on it, so that start + duration lands on the grid); inf stays inf.
+        """
+        if math.isinf(t):
+            return t
+        return math.ceil(t * self.sample_rate - 1e-9)
+
+    def reset(self) -> None:
+        """A power cycle: filters at rest, stuck faults forget their held readings."""
+        for channel in self._channels:
+            channel.reset()
+        self._held = {}
+
+    @property
+    def ideal(self) -> bool:
+        """True when the output equals the input: ideal settings and no faults."""
+        return self._settings == _IDEAL and not self._faults
+
+    def times(self, first: int, n: int) -> np.ndarray:
+        """Stream times of samples ``first .. first + n - 1``, s (k / sample_rate exactly)."""
+        return np.arange(first, first + n) / self.sample_rate
+
+    def process(self, first: int, pressures: np.ndarray) -> np.ndarray:
+        """The readings for the ideal ``pressures`` (n x 2: p1, p2, Pa gauge) of samples
+        ``first ..``; a new array, NaN where a cell does not exist or a ``nan`` fault acts.
+        """
+        ideal = np.asarray(pressures, dtype=np.float64)
+        if self.ideal:
+            return ideal.copy()
+        n = len(ideal)
+        t = self.times(first, n)
+        k = np.arange(first, first + n)
+        out = np.empty_like(ideal)
+        windows = [(fault, (k >= k0) & (k < k1))
+                   for fault, (k0, k1) in zip(self._faults, self._windows, strict=True)
+                   if k0 < first + n and k1 > first]
+        seed = self._settings.seed
+        for c, transducer in enumerate(self._channels):
+            y = transducer.respond(ideal[:, c])
+            mine = [(fault, mask) for fault, mask in windows if c in fault.channels]
+            for fault, mask in mine:
+                if fault.kind in ADDITIVE_KINDS:
+                    self._add(fault, mask, y, t, seed, c, first)
+            y += transducer.noise(first, n)
+            transducer.digitise(y)
+            for fault, mask in mine:
+                if fault.kind == 'stuck':
+                    key = (fault.index, c)
+                    if key not in self._held:
+                        self._held[key] = float(y[np.argmax(mask)])
+                    y[mask] = self._held[key]
+                elif fault.kind == 'saturate':
+                    s = self._settings
+                    y[mask] = s.range_min if fault.value < 0 else s.range_max
+                elif fault.kind == 'nan':
+                    y[mask] = math.nan
+            out[:, c] = y
+        return out
+
+    def _add(self, fault: Fault, mask: np.ndarray, y: np.ndarray, t: np.ndarray, seed: int,
+             channel: int, first: int) -> None:
+        """Apply an additive or multiplicative fault to ``y`` in place where ``mask``."""
+        if fault.kind == 'offset':
+            y[mask] += fault.value
+        elif fault.kind == 'gain':
+            y[mask] *= fault.value
+        elif fault.kind == 'drift':
+            y[mask] += fault.value * (t[mask] - fault.start)
+        elif fault.kind == 'noise':
+            draws = standard_normal(seed, stream_id(1, fault.index, channel), first, len(y))
+            y[mask] += fault.value * draws[mask]
+        elif fault.kind == 'spike':
+            draws = uniform(seed, stream_id(2, fault.index, channel), first, len(y))
+            y[mask & (draws < fault.rate / self.sample_rate)] += fault.value
+
+    def message_fate(self, first: int, n: int) -> tuple[bool, float]:
+        """``(dropped, delay_s)`` of the message of samples ``first .. first + n - 1``: dropped
+        if a ``dropout`` covers any of its samples; delayed by the largest ``delay`` in force
+        at its last sample.
+        """
+        last = first + n - 1
+        dropped, delay = False, 0.0
+        for fault, (k0, k1) in zip(self._faults, self._windows, strict=True):
+            if fault.kind == 'dropout' and k0 <= last and first < k1:
+                dropped = True
+            elif fault.kind == 'delay' and k0 <= last < k1:
+                delay = max(delay, fault.value)
+        return dropped, delay
+
+    def active(self, t: float) -> list[str]:
+        """Labels (``kind:channel``) of the faults in force at stream time ``t``, sorted."""
+        k = self._index(t)
+        return sorted({fault.label for fault, (k0, k1) in zip(self._faults, self._windows,
+                                                               strict=True) if k0 <= k < k1})
