@@ -27,6 +27,7 @@ setup(
         'console_scripts': [
             'igp-sim = igp_sim.cli.main:main',
             'pump_node = igp_sim.nodes.pump_node:main',
+            'managed_pump_node = igp_sim.nodes.managed_pump_node:main',
             'recorder_node = igp_sim.nodes.recorder_node:main',
             'replay_node = igp_sim.nodes.replay_node:main',
         ],

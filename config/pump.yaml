@@ -62,3 +62,25 @@
     publish_rate: 100.0
     # accept negative speed (pump turned backwards); valid true or false
     allow_reverse: false
+    # natural frequency of the transducer second-order response (0 = ideal); valid [0, 1e+06] Hz
+    sensor_bandwidth: 0.0
+    # damping ratio of the transducer second-order response; valid (0, 10]
+    sensor_damping: 0.7071067811865475
+    # white noise on p1 and p2, rms; valid [0, 1e+09] Pa
+    sensor_noise: 0.0
+    # seed of the transducer noise and the random faults; valid [0, 2.14748e+09]
+    sensor_seed: 0
+    # transducer resolution, Pa per count (0 = none); valid [0, 1e+08] Pa
+    sensor_resolution: 0.0
+    # transducer range minimum (gauge); readings saturate; valid [-1e+12, 1e+12] Pa
+    sensor_range_min: -1000000000000.0
+    # transducer range maximum (gauge); readings saturate; valid [-1e+12, 1e+12] Pa
+    sensor_range_max: 1000000000000.0
+    # transducer zero offset; valid [-1e+09, 1e+09] Pa
+    sensor_offset: 0.0
+    # transducer gain (sensitivity error); valid [-100, 100]
+    sensor_gain: 1.0
+    # also publish pressure_true, the ideal p1/p2 on the same sample grid; valid true or false
+    publish_true_pressure: false
+    # sensor faults, a YAML list of {channel, kind, start, duration, value, rate} (see docs/pump_node.md); valid a string
+    faults: '[]'

@@ -14,6 +14,7 @@ from pathlib import Path
 #: executable name -> module whose ``main()`` it runs (the same as setup.py's entry points)
 EXECUTABLES = {
     'pump_node': 'igp_sim.nodes.pump_node',
+    'managed_pump_node': 'igp_sim.nodes.managed_pump_node',
     'recorder_node': 'igp_sim.nodes.recorder_node',
     'replay_node': 'igp_sim.nodes.replay_node',
     'igp-sim': 'igp_sim.cli.main',

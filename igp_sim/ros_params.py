@@ -93,7 +93,8 @@ def declare_parameters(node: Any, rows: Iterable[ParameterSpec],
                        read_only: Iterable[str] = ()) -> dict[str, Any]:
     """Declare ``rows`` on ``node`` with defaults and descriptors; return validated values.
 
-    Values come from overrides (``-p``, ``--params-file``) where given. Raises
+    Values come from overrides (``-p``, ``--params-file``) where given; a parameter already
+    declared (a managed node configured again) keeps its current value. Raises
     ``ParameterError`` listing every override that has the wrong type or is out of range.
     """
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -102,6 +103,13 @@ def declare_parameters(node: Any, rows: Iterable[ParameterSpec],
     values: dict[str, Any] = {}
     errors = []
     for row in rows:
+        if node.has_parameter(row.name):  # a managed node configured again: keep the value
+            param = node.get_parameter(row.name)
+            try:
+                values[row.name] = validate_value(row.name, param.value)
+            except ParameterError as exc:
+                errors.append(str(exc))
+            continue
         try:
             param = node.declare_parameter(row.name, default_value(row),
                                            descriptor(row, row.name in read_only))

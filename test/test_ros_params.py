@@ -11,11 +11,18 @@ from rclpy.parameter import Parameter
 
 from igp_sim import ros_params
 from igp_sim.nodes import pump_node
-from igp_sim.parameters import MODEL_PARAMETERS, NODE_PARAMETERS, ParameterError, load_yaml, spec
+from igp_sim.parameters import (
+    INSTRUMENT_PARAMETERS,
+    MODEL_PARAMETERS,
+    NODE_PARAMETERS,
+    ParameterError,
+    load_yaml,
+    spec,
+)
 
 ROS_DOMAIN_ID = 60
 REPO = Path(__file__).resolve().parent.parent
-ROWS = MODEL_PARAMETERS + NODE_PARAMETERS
+ROWS = MODEL_PARAMETERS + NODE_PARAMETERS + INSTRUMENT_PARAMETERS
 
 
 def test_descriptors_follow_the_table():

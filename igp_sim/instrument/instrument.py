@@ -9,6 +9,7 @@ and fault list does not depend on how the samples are grouped into chunks or mes
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 
 import numpy as np
@@ -32,6 +33,29 @@ class Instrument:
                           Transducer(settings, sample_rate, 1))
         self._settings = settings
         self.faults = faults
+        #: changes set at run time: (sample index, settings or None, faults or None)
+        self._pending: list[tuple[int, TransducerSettings | None, tuple[Fault, ...] | None]] = []
+        self._lock = threading.Lock()
+
+    def schedule(self, index: int, settings: TransducerSettings | None = None,
+                 faults: Sequence[Fault] | None = None) -> None:
+        """Apply new settings and/or a new fault list from sample ``index`` on (any thread);
+        ``process`` splits its chunk there, so a change lands on an exact sample.
+        """
+        with self._lock:
+            self._pending.append((index, settings, None if faults is None else tuple(faults)))
+            self._pending.sort(key=lambda change: change[0])
+
+    def _apply_due(self, index: int) -> int | None:
+        """Apply the changes due at or before ``index``; the index of the next, or None."""
+        with self._lock:
+            while self._pending and self._pending[0][0] <= index:
+                _, settings, faults = self._pending.pop(0)
+                if settings is not None:
+                    self.settings = settings
+                if faults is not None:
+                    self.faults = faults
+            return self._pending[0][0] if self._pending else None
 
     @property
     def settings(self) -> TransducerSettings:
@@ -72,7 +96,10 @@ class Instrument:
         return math.ceil(t * self.sample_rate - 1e-9)
 
     def reset(self) -> None:
-        """A power cycle: filters at rest, stuck faults forget their held readings."""
+        """A power cycle: pending changes apply now, filters at rest, stuck faults forget
+        their held readings.
+        """
+        self._apply_due(2**62)
         for channel in self._channels:
             channel.reset()
         self._held = {}
@@ -91,6 +118,15 @@ class Instrument:
         ``first ..``; a new array, NaN where a cell does not exist or a ``nan`` fault acts.
         """
         ideal = np.asarray(pressures, dtype=np.float64)
+        n = len(ideal)
+        change = self._apply_due(first)
+        if change is not None and change < first + n:  # split at the change
+            cut = change - first
+            return np.concatenate([self._process(first, ideal[:cut]),
+                                   self.process(change, ideal[cut:])])
+        return self._process(first, ideal)
+
+    def _process(self, first: int, ideal: np.ndarray) -> np.ndarray:
         if self.ideal:
             return ideal.copy()
         n = len(ideal)

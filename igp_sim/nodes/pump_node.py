@@ -6,7 +6,10 @@ A thin ROS 2 adapter over ``igp_sim.core.stream.PressureStream``. Interface (rel
   all ``std_msgs/Float64``; until a message arrives the parameters of the same names apply;
 - publishes ``pressure`` (channels ``t,angle,p1,p2``) and ``volume`` (``t,angle,V1,V2,V``) as
   ``std_msgs/Float64MultiArray``, N samples x K channels row-major, NaN where a cell does not
-  exist; and ``/diagnostics`` at 1 Hz.
+  exist; and ``/diagnostics`` at 1 Hz;
+- bench instrument (``igp_sim.nodes.bench_instrument``): p1/p2 on ``pressure`` pass through
+  the transducer model and the ``faults`` list; ``pressure_true`` (if
+  ``publish_true_pressure``) has the ideal p1/p2; the ``~/reset`` service restarts at t = 0.
 
 Timing: the stream starts at the first reading of the node clock (wall time, or the first
 non-zero ``/clock`` with ``use_sim_time``), logged as "stream started at clock t=... s" and
@@ -30,16 +33,28 @@ from typing import Any
 from rclpy.node import Node
 
 from igp_sim import ros_params
+from igp_sim.nodes import bench_instrument
+from igp_sim.nodes.bench_instrument import BenchInstrument
+from igp_sim.nodes.pump_runtime import ALL_PARAMETERS as RUNTIME_PARAMETERS
 from igp_sim.nodes.pump_runtime import (
-    ALL_PARAMETERS,
     INPUTS,
-    READ_ONLY,
     PumpRuntime,
     layout,  # noqa: F401 - part of this module's interface
 )
-from igp_sim.parameters import MODEL_PARAMETERS
+from igp_sim.nodes.pump_runtime import READ_ONLY as RUNTIME_READ_ONLY
+from igp_sim.parameters import INSTRUMENT_PARAMETERS, MODEL_PARAMETERS
 
+#: Every parameter of the node (runtime and instrument), in table order.
+ALL_PARAMETERS = RUNTIME_PARAMETERS + INSTRUMENT_PARAMETERS
+READ_ONLY = RUNTIME_READ_ONLY | bench_instrument.READ_ONLY
 _MODEL_NAMES = frozenset(p.name for p in MODEL_PARAMETERS)
+
+
+def build_runtime(node: Node) -> PumpRuntime:
+    """The pump runtime on ``node`` with the bench instrument as its message processor."""
+    runtime = PumpRuntime(node)
+    runtime.processor = BenchInstrument(node, runtime)
+    return runtime
 
 
 class PumpNode(Node):
@@ -47,7 +62,7 @@ class PumpNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('pump_node', **kwargs)
-        self.runtime = PumpRuntime(self)
+        self.runtime = build_runtime(self)
         self.runtime.start()
 
     def destroy_node(self) -> None:

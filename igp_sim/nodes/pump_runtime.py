@@ -111,14 +111,17 @@ class ArrayPublisher:
 class MessageProcessor(Protocol):
     """A processing step between the simulated pressures and the ``pressure`` topic.
 
-    ``process(rows, first_index)`` gets the N x 4 rows of one message (t, angle, p1, p2; a
-    view into a reused buffer: copy what you keep) and the stream index of its first sample,
-    and returns the row arrays to publish now: ``[rows]`` (possibly changed in place), ``[]``
-    to drop the message, or several to release held ones. ``restart(first_index)`` is called
-    whenever the stream starts, restarts or skips ahead. Both run on the production thread.
+    ``process(rows, first_index, volume)`` gets the N x 4 rows of one message (t, angle, p1,
+    p2) and its N x 5 ``volume`` rows (both views into reused buffers: copy what you keep) and
+    the stream index of its first sample, and returns the ``(pressure, volume)`` row pairs to
+    publish now: ``[(rows, volume)]`` (possibly changed in place), ``[]`` to drop the message,
+    or several to release held ones. ``restart(first_index)`` is called whenever the stream
+    starts, restarts or skips ahead. Both run on the production thread. An optional
+    ``diagnostics() -> (level, problems, values)`` adds to the node's diagnostic status.
     """
 
-    def process(self, rows: np.ndarray, first_index: int) -> Sequence[np.ndarray]: ...
+    def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
+                ) -> Sequence[tuple[np.ndarray, np.ndarray]]: ...
 
     def restart(self, first_index: int) -> None: ...
 
@@ -126,8 +129,9 @@ class MessageProcessor(Protocol):
 class PassThrough:
     """The default processing step: publish the simulated pressures as they are."""
 
-    def process(self, rows: np.ndarray, first_index: int) -> Sequence[np.ndarray]:
-        return (rows,)
+    def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
+                ) -> Sequence[tuple[np.ndarray, np.ndarray]]:
+        return ((rows, volume),)
 
     def restart(self, first_index: int) -> None:
         pass
@@ -196,7 +200,8 @@ class PumpRuntime:
                 Float64, name, lambda msg, name=name: self._on_input(name, msg.data), 10)
             for name in INPUTS}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._diag_timer = node.create_timer(1.0, self.publish_diagnostics, clock=steady)
+        self._diag_timer = node.create_timer(1.0, self.publish_diagnostics, clock=steady,
+                                             autostart=False)  # runs while started
         node.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._stop = threading.Event()
@@ -223,12 +228,14 @@ class PumpRuntime:
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name='pump_stream', daemon=True)
         self._thread.start()
+        self._diag_timer.reset()
 
     def stop(self, timeout: float = 5.0) -> None:
         """Stop producing; the message in production is finished and published first."""
         thread, self._thread = self._thread, None
         if thread is None:
             return
+        self._diag_timer.cancel()
         self._stop.set()
         self._wake.set()
         thread.join(timeout)
@@ -244,6 +251,20 @@ class PumpRuntime:
         if self._jump_handle is not None:
             self._jump_handle.unregister()
             self._jump_handle = None
+
+    def release(self) -> None:
+        """Destroy, and remove from the node everything this runtime created on it
+        (publishers, subscriptions, timer, parameter callback), so that a managed node can be
+        configured again; its parameters stay declared.
+        """
+        self.destroy()
+        node = self.node
+        node.remove_on_set_parameters_callback(self._on_set_parameters)
+        node.destroy_timer(self._diag_timer)
+        for sub in self._subs.values():
+            node.destroy_subscription(sub)
+        for pub in (self.pressure.publisher, self.volume.publisher, self._pub_diag):
+            node.destroy_publisher(pub)
 
     def _warm_up(self) -> PressureModel:
         """Build the model and run the solver once on a throw-away stream, so that the
@@ -350,9 +371,9 @@ class PumpRuntime:
         volume[:, 0] = rows[:, 0]
         self._hold_nonfinite(rows, volume)
         self._last_t = float(rows[-1, 0])
-        for out in self.processor.process(rows, start):
-            self.pressure.publish(out)
-        self.volume.publish()
+        for p_rows, v_rows in self.processor.process(rows, start, volume):
+            self.pressure.publish(p_rows)
+            self.volume.publish(v_rows)
         self.messages += 1
         return True
 
@@ -381,13 +402,14 @@ class PumpRuntime:
 
     # --- inputs (executor thread) --------------------------------------------------------
 
-    def _due_now(self) -> int:
+    def due_now(self) -> int:
+        """Stream index of the first sample after the current clock time (0 before start)."""
         grid = self._clock.grid
         return 0 if grid is None else grid.due(self.node.get_clock().now().nanoseconds)
 
     def queue_input(self, name: str, value: float) -> None:
         """Apply input ``name`` from the first sample after the current clock time."""
-        self._schedule.add(self._due_now(), 'input', name, float(value))
+        self._schedule.add(self.due_now(), 'input', name, float(value))
 
     def _check_speed(self, value: Any, allow_reverse: bool) -> float:
         """``value`` as a valid speed, rad/s; the refusal quotes the range that applies."""
@@ -454,7 +476,7 @@ class PumpRuntime:
                     successful=False, reason=f'the pump model cannot be built with '
                     f'{", ".join(f"{k}={v!r}" for k, v in model.items())}: {exc}')
             self._model = built
-            self._schedule.add(self._due_now(), 'model', '', built)
+            self._schedule.add(self.due_now(), 'model', '', built)
         self._allow_reverse = allow_reverse
         self._params = params
         if 'hardware_id' in changes:
@@ -538,6 +560,12 @@ class PumpRuntime:
             'inlet_pressure_pa': inputs['inlet_pressure'],
             'outlet_pressure_pa': inputs['outlet_pressure'],
         }
+        extra = getattr(self.processor, 'diagnostics', None)
+        if extra is not None:
+            extra_level, extra_problems, extra_values = extra()
+            level = max(level, extra_level)
+            problems += extra_problems
+            values.update(extra_values)
         self._window = (wall1, cpu1, produced, self._compute_s, sim_now if started else None)
         self._rejected_window = self._replaced_window = self._solver_errors_window = 0
         self._skipped_window = 0
@@ -564,5 +592,6 @@ def _text(value: Any) -> str:
     return str(value)
 
 
-#: The hook's type, for annotations: rows, first index -> rows to publish.
-ProcessFunction = Callable[[np.ndarray, int], Sequence[np.ndarray]]
+#: The hook's type, for annotations: rows, first index, volume -> row pairs to publish.
+ProcessFunction = Callable[[np.ndarray, int, np.ndarray],
+                           Sequence[tuple[np.ndarray, np.ndarray]]]

@@ -1,0 +1,161 @@
+"""The bench instrument on a pump node: transducer, faults, ``pressure_true`` and ``~/reset``.
+
+A thin ROS adapter over ``igp_sim.instrument`` that plugs into ``PumpRuntime`` as its message
+processor. It declares the instrument's rows of the parameter table on the node, validates
+changes to them (a bad ``faults`` list is refused whole, with the entry and field named) and
+schedules them from the first sample after the clock time they arrive at, like every input. On
+each message it publishes the ideal p1/p2 on ``pressure_true`` (if ``publish_true_pressure``),
+turns p1/p2 into transducer readings with the faults in force, and drops (``dropout``) or
+holds back (``delay``) whole ``pressure``/``volume`` messages. ``~/reset``
+(``std_srvs/Trigger``) restarts the stream at t = 0 with fresh cells and a sensor at rest.
+Diagnostics gain ``active_faults`` (WARN while one is in force), message and reset counters.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from igp_sim import ros_params
+from igp_sim.core.stream import PRESSURE_CHANNELS
+from igp_sim.instrument import Instrument, TransducerSettings, parse_faults
+from igp_sim.instrument.delay import DelayLine
+from igp_sim.nodes.pump_runtime import ArrayPublisher, PumpRuntime
+from igp_sim.parameters import INSTRUMENT_PARAMETERS, ParameterError
+
+#: Instrument parameters fixed at start.
+READ_ONLY = frozenset(row.name for row in INSTRUMENT_PARAMETERS if not row.live)
+_NAMES = frozenset(row.name for row in INSTRUMENT_PARAMETERS)
+
+
+class BenchInstrument:
+    """``PumpRuntime``'s message processor for a bench (see the module docstring)."""
+
+    def __init__(self, node: Node, runtime: PumpRuntime) -> None:
+        self.node, self.runtime = node, runtime
+        self._log = node.get_logger()
+        values = ros_params.declare_parameters(node, INSTRUMENT_PARAMETERS, READ_ONLY)
+        settings = TransducerSettings.from_parameters(values)
+        self._faults_text: str = values['faults']
+        self.instrument = Instrument(settings, runtime.sample_rate,
+                                     parse_faults(self._faults_text, 0.0))
+        self._lock = threading.Lock()
+        self._delay = DelayLine()
+        self._last_t = 0.0
+        self.dropped = self.delayed = self.resets = 0
+        self._reset_window = 0
+        self._true = None
+        if values['publish_true_pressure']:
+            qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+            self._true = ArrayPublisher(node, 'pressure_true', PRESSURE_CHANNELS, runtime.n, qos)
+        self._reset_service = node.create_service(Trigger, '~/reset', self._on_reset)
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def release(self) -> None:
+        """Remove everything this created on the node (a managed node's cleanup)."""
+        self.node.remove_on_set_parameters_callback(self._validate)
+        self.node.remove_post_set_parameters_callback(self._apply)
+        self.node.destroy_service(self._reset_service)
+        if self._true is not None:
+            self.node.destroy_publisher(self._true.publisher)
+
+    # --- parameters and reset (executor thread) ----------------------------------------
+
+    def _changes(self, parameters: list[Any], due: int) -> tuple[TransducerSettings, Any]:
+        """The new settings and fault list (None if unchanged) from sample ``due`` on (the
+        start of entries without one); ``ParameterError`` if bad.
+        """
+        changes = ros_params.validate_changes(parameters, _NAMES)
+        settings = TransducerSettings.from_parameters(changes, self.instrument.settings)
+        faults = None
+        if 'faults' in changes:
+            faults = parse_faults(changes['faults'], due / self.runtime.sample_rate)
+        return settings, faults
+
+    def _validate(self, parameters: list[Any]) -> SetParametersResult:
+        try:
+            self._changes(parameters, self.runtime.due_now())
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, parameters: list[Any]) -> None:
+        if not any(p.name in _NAMES for p in parameters):
+            return
+        due = self.runtime.due_now()
+        settings, faults = self._changes(parameters, due)  # validated just before
+        with self._lock:
+            if faults is not None:
+                self._faults_text = next(p.value for p in parameters if p.name == 'faults')
+        self.instrument.schedule(due, settings, faults)
+        if faults is not None:
+            labels = ', '.join(f.label for f in faults) or 'none'
+            self._log.info(f'faults from t={due / self.runtime.sample_rate:.6f} s: {labels}')
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        self.resets += 1
+        self._reset_window += 1
+        self._log.info('~/reset: restarting the stream at t = 0 with fresh cells '
+                       '(a power cycle of the sensor)')
+        self.runtime.restart('~/reset')
+        response.success = True
+        response.message = 'the stream restarts at t = 0 with fresh cells'
+        return response
+
+    # --- the message processor (production thread) -------------------------------------
+
+    def restart(self, first_index: int) -> None:
+        """A (re)start of the stream: the sensor at rest, faults relative to the new t."""
+        with self._lock:
+            text = self._faults_text
+        self.instrument.reset()
+        self.instrument.faults = parse_faults(text, first_index / self.runtime.sample_rate)
+        self._delay.clear()
+
+    def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
+                ) -> list[tuple[np.ndarray, np.ndarray]]:
+        if self._true is not None:
+            self._true.publish(rows)
+        rows[:, 2:4] = self.instrument.process(first_index, rows[:, 2:4])
+        dropped, delay = self.instrument.message_fate(first_index, len(rows))
+        t_last = float(rows[-1, 0])
+        self._last_t = t_last
+        out: list[tuple[np.ndarray, np.ndarray]] = []
+        if dropped:
+            self.dropped += 1
+        elif delay > 0 or len(self._delay):
+            if delay > 0:
+                self.delayed += 1
+            self._delay.push(t_last + delay, (rows.copy(), volume.copy()))
+        else:
+            out.append((rows, volume))
+        return self._delay.pop_due(t_last) + out
+
+    def diagnostics(self) -> tuple[int, list[str], dict[str, Any]]:
+        """``(level, problems, values)`` for the node's diagnostic status."""
+        active = self.instrument.active(self._last_t)
+        level, problems = DiagnosticStatus.OK, []
+        if active:
+            level = DiagnosticStatus.WARN
+            problems.append('faults active: ' + ', '.join(active))
+        if self._reset_window:
+            problems.append('reset: the stream restarted at t = 0')
+            self._reset_window = 0
+        values = {
+            'active_faults': ', '.join(active) if active else 'none',
+            'faults_listed': len(self.instrument.faults),
+            'messages_dropped': self.dropped,
+            'messages_delayed': self.delayed,
+            'messages_held': len(self._delay),
+            'resets': self.resets,
+        }
+        return level, problems, values
