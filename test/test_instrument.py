@@ -229,3 +229,31 @@ def test_reset_restarts_the_filter_and_forgets_stuck_readings():
     instrument.reset()
     again = instrument.process(0, np.full((10, 2), 2e6))  # at rest at 2 MPa again
     assert np.allclose(again, 2e6, rtol=1e-12) and len(np.unique(again[:, 0])) == 1
+
+
+def test_a_scheduled_change_lands_on_its_exact_sample():
+    from igp_sim.instrument.delay import DelayLine
+
+    ideal = ramp(1000)
+    instrument = Instrument(TransducerSettings(), FS)
+    instrument.schedule(333, settings=TransducerSettings(offset=5.0),
+                        faults=parse_faults('[{channel: p2, kind: nan}]', 333 / FS))
+    out = run(instrument, ideal, [200])
+    assert np.array_equal(out[:333], ideal[:333])
+    assert np.array_equal(out[333:, 0], ideal[333:, 0] + 5.0) and np.isnan(out[333:, 1]).all()
+    line = DelayLine()
+    line.push(0.5, 'a')
+    line.push(0.2, 'b')  # released after 'a': order is kept
+    assert line.pop_due(0.3) == [] and line.pop_due(0.5) == ['a', 'b'] and len(line) == 0
+
+
+def test_a_params_file_campaign_loads_and_validates():
+    from pathlib import Path
+
+    from igp_sim.parameters import load_yaml
+
+    path = Path(__file__).resolve().parent.parent / 'config' / 'fault_campaign.yaml'
+    values = load_yaml(path)
+    faults = parse_faults(values['faults'])
+    assert [f.kind for f in faults] == ['stuck', 'drift', 'dropout', 'spike', 'saturate']
+    assert TransducerSettings.from_parameters(values).noise > 0

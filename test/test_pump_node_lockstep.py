@@ -1,6 +1,8 @@
 """pump_node with use_sim_time driven in lockstep by a test node publishing /clock and inputs:
 two runs are bit-identical, and equal a PressureStream driven offline with the same inputs; t
-counts from the stream start, also after a restart when the clock jumps back."""
+counts from the stream start, also after a restart when the clock jumps back. With transducer
+noise, a filter, a resolution and faults (from the command line and set at run time) the runs are
+bit-identical too, and equal the offline stream through the same Instrument."""
 
 from __future__ import annotations
 
@@ -10,11 +12,14 @@ import re
 import numpy as np
 import pytest
 from conftest import Listener
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
 from igp_sim.core.stream import PressureStream
+from igp_sim.instrument import Instrument, TransducerSettings, parse_faults
 from igp_sim.parameters import ModelParameters
 
 ROS_DOMAIN_ID = 62
@@ -25,6 +30,14 @@ TICK_NS = 10**7  # and moves by one message period per tick
 TICKS = 12
 #: inputs sent after the node has published this many messages: (topic, value)
 INPUTS = {5: [('speed', 300.0)], 8: [('speed', math.nan), ('outlet_pressure', 5e6)]}
+#: the bench instrument's runs: transducer settings and faults from the command line, and a
+#: new fault list set through the parameter service after this many messages
+SENSOR = {'sensor_noise': 1e5, 'sensor_seed': 7, 'sensor_bandwidth': 3000.0,
+          'sensor_resolution': 1000.0}
+FAULTS = ('[{channel: p1, kind: stuck, start: 0.02, duration: 0.015}, '
+          '{channel: p2, kind: spike, value: 1e6, rate: 500}]')
+FAULTS_AT = (6, '[{channel: both, kind: drift, value: 1e7}, {channel: p2, kind: noise, '
+                'value: 5e4, start: 0.09}]')
 
 
 def tick(publisher, ns):
@@ -34,9 +47,28 @@ def tick(publisher, ns):
     publisher.publish(msg)
 
 
-def drive(launch_node, context, name):
-    """One lockstep run; the pressure and volume samples (M x 4, M x 5)."""
-    node = launch_node('igp_sim.nodes.pump_node', '--ros-args', '-p', 'use_sim_time:=true')
+def set_faults(lis, text):
+    """Set ``faults`` through the parameter service; wait for the answer."""
+    client = lis.node.create_client(SetParameters, '/pump_node/set_parameters')
+    try:
+        assert client.wait_for_service(timeout_sec=10)
+        pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=text)
+        future = client.call_async(SetParameters.Request(
+            parameters=[Parameter(name='faults', value=pv)]))
+        assert lis.spin_until(future.done, 10)
+        assert future.result().results[0].successful, future.result().results[0].reason
+    finally:
+        lis.node.destroy_client(client)
+
+
+def drive(launch_node, context, name, bench=False):
+    """One lockstep run; the pressure and volume samples (M x 4, M x 5). ``bench``: with the
+    transducer settings and faults above."""
+    args = ['-p', 'use_sim_time:=true']
+    if bench:
+        args += [a for k, v in SENSOR.items() for a in ('-p', f'{k}:={v}')]
+        args += ['-p', f"faults:='{FAULTS}'"]
+    node = launch_node('igp_sim.nodes.pump_node', '--ros-args', *args)
     lis = Listener(context, name, topics=('pressure', 'volume'), diag_prefix=None)
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     clock = lis.node.create_publisher(Clock, '/clock', qos)
@@ -57,7 +89,9 @@ def drive(launch_node, context, name):
             for topic, value in INPUTS.get(i, ()):
                 pubs[topic].publish(Float64(data=value))
                 assert pubs[topic].wait_for_all_acked()
-            if i in INPUTS:
+            if bench and i == FAULTS_AT[0]:
+                set_faults(lis, FAULTS_AT[1])
+            if i in INPUTS or (bench and i == FAULTS_AT[0]):
                 lis.spin_for(0.1)  # received before the next tick
         lis.spin_for(0.1)
         assert len(stream) == TICKS  # nothing published beyond the clock
@@ -73,6 +107,11 @@ def drive(launch_node, context, name):
 @pytest.fixture(scope='module')
 def runs(launch_node, rclpy_context):
     return [drive(launch_node, rclpy_context, f'driver{k}') for k in range(2)]
+
+
+@pytest.fixture(scope='module')
+def bench_runs(launch_node, rclpy_context):
+    return [drive(launch_node, rclpy_context, f'bench{k}', bench=True) for k in range(2)]
 
 
 def offline():
@@ -182,3 +221,29 @@ def test_clock_jump_back_restarts_the_stream_from_t_0(launch_node, rclpy_context
     finally:
         lis.close()
         assert node.stop() == 0
+
+
+def test_bench_runs_with_noise_and_faults_are_bit_identical(bench_runs):
+    (p0, v0), (p1, v1) = bench_runs
+    assert p0.shape == (TICKS * N, 4)
+    assert p0.tobytes() == p1.tobytes()
+    assert v0.tobytes() == v1.tobytes()
+
+
+def test_bench_run_equals_the_offline_stream_through_the_instrument(bench_runs):
+    p, v = bench_runs[0]
+    p_ref, v_ref = offline()
+    np.testing.assert_array_equal(v, v_ref)  # the volumes are not touched
+    np.testing.assert_array_equal(p[:, :2], p_ref[:, :2])
+    settings = TransducerSettings.from_parameters(SENSOR)
+    instrument = Instrument(settings, RATE, parse_faults(FAULTS))
+    due = FAULTS_AT[0] * N + 1  # set at clock T0 + 6 ticks: from the first sample after it
+    instrument.schedule(due, faults=parse_faults(FAULTS_AT[1], due / RATE))
+    expected = np.concatenate([instrument.process(k, p_ref[k:k + N, 2:])
+                               for k in range(0, len(p_ref), N)])
+    np.testing.assert_array_equal(p[:, 2:], expected)
+    # and the faults did act: p1 stuck for 0.015 s from t = 0.02, the drift from the set
+    stuck = p[400:700, 2]
+    assert np.all(stuck == stuck[0]) and p[399, 2] != stuck[0] and p[700, 2] != stuck[0]
+    drift = p[due:, 2:] - p_ref[due:, 2:]
+    assert np.mean(drift[-N:]) > 1e7 * (len(p) - N - due) / RATE - 3e4

@@ -13,37 +13,47 @@ from scipy.special import ndtri
 
 __all__ = ['uniform', 'standard_normal', 'stream_id']
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_M64 = (1 << 64) - 1
+_GOLDEN_INT = 0x9E3779B97F4A7C15
+_GOLDEN = np.uint64(_GOLDEN_INT)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11 = (np.uint64(n) for n in (30, 27, 31, 11))
 _MASK53 = 2.0 ** -53
 
 
+def _splitmix_int(x: int) -> int:
+    """The splitmix64 finaliser on a Python int (mod 2^64)."""
+    x &= _M64
+    x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & _M64
+    x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & _M64
+    return x ^ (x >> 31)
+
+
 def _splitmix(x: np.ndarray) -> np.ndarray:
-    """The splitmix64 finaliser (wrapping uint64 arithmetic), elementwise."""
-    with np.errstate(over='ignore'):
-        x = (x ^ (x >> np.uint64(30))) * _MIX1
-        x = (x ^ (x >> np.uint64(27))) * _MIX2
-        return x ^ (x >> np.uint64(31))
+    """The splitmix64 finaliser on a uint64 array (array arithmetic wraps silently)."""
+    x = (x ^ (x >> _S30)) * _MIX1
+    x = (x ^ (x >> _S27)) * _MIX2
+    return x ^ (x >> _S31)
 
 
 def stream_id(*parts: int) -> int:
     """A 64-bit stream number from small integers (e.g. fault entry, channel)."""
-    x = np.uint64(0x2545F4914F6CDD1D)
-    with np.errstate(over='ignore'):
-        for part in parts:
-            x = _splitmix((x ^ np.uint64(part & 0xFFFFFFFFFFFFFFFF)) + _GOLDEN)
-    return int(x)
+    x = 0x2545F4914F6CDD1D
+    for part in parts:
+        x = _splitmix_int((x ^ part) + _GOLDEN_INT)
+    return x
+
+
+def _key(seed: int, stream: int) -> np.uint64:
+    return np.uint64(_splitmix_int(_splitmix_int(seed + _GOLDEN_INT) ^ (stream & _M64)))
 
 
 def uniform(seed: int, stream: int, first: int, n: int) -> np.ndarray:
     """``n`` uniform deviates in (0, 1) for sample indices ``first .. first + n - 1``."""
-    with np.errstate(over='ignore'):
-        key = _splitmix(np.uint64(seed & 0xFFFFFFFFFFFFFFFF) + _GOLDEN)
-        key = _splitmix(key ^ np.uint64(stream & 0xFFFFFFFFFFFFFFFF))
-        index = np.arange(first, first + n, dtype=np.uint64)
-        bits = _splitmix((index + np.uint64(1)) * _GOLDEN ^ key)
-    return ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * _MASK53
+    index = np.arange(first + 1, first + n + 1, dtype=np.uint64)
+    bits = _splitmix(index * _GOLDEN ^ _key(seed, stream))
+    return ((bits >> _S11).astype(np.float64) + 0.5) * _MASK53
 
 
 def standard_normal(seed: int, stream: int, first: int, n: int) -> np.ndarray:

@@ -56,6 +56,9 @@ class BenchInstrument:
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
             self._true = ArrayPublisher(node, 'pressure_true', PRESSURE_CHANNELS, runtime.n, qos)
         self._reset_service = node.create_service(Trigger, '~/reset', self._on_reset)
+        if self.instrument.faults:
+            self._log.info('faults: ' + ', '.join(
+                f'{f.label} from t={f.start:g} s' for f in self.instrument.faults))
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
 
