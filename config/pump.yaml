@@ -62,6 +62,8 @@
     publish_rate: 100.0
     # accept negative speed (pump turned backwards); valid true or false
     allow_reverse: false
+    # hardware_id of the /diagnostics status (e.g. the rig or transducer); valid any text
+    hardware_id: 'igp_sim'
     # natural frequency of the transducer second-order response (0 = ideal); valid [0, 1e+06] Hz
     sensor_bandwidth: 0.0
     # damping ratio of the transducer second-order response; valid (0, 10]
@@ -82,5 +84,5 @@
     sensor_gain: 1.0
     # also publish pressure_true, the ideal p1/p2 on the same sample grid; valid true or false
     publish_true_pressure: false
-    # sensor faults, a YAML list of {channel, kind, start, duration, value, rate} (see docs/pump_node.md); valid a string
+    # sensor faults, a YAML list of {channel, kind, start, duration, value, rate} (see docs/pump_node.md); valid any text
     faults: '[]'
