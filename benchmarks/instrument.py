@@ -10,8 +10,8 @@ Three configurations at 20 kHz, 200 samples per message (the node's defaults):
 
 Offline (``Instrument.process`` on the node's 200-sample chunks of a real stream): ns per
 sample and % of one core at 20 kHz. On the node (unless ``--offline-only``): pump_node at
-1500 rpm for ``--duration`` s per configuration, CPU % of one core of the whole process
-(benchmarks/pump_node.py's ``measure``), and its real-time factor.
+1500 rpm for ``--duration`` s per configuration, CPU % of one core of the whole process (from
+/proc), and the real-time factor of what a subscriber received.
 
     python benchmarks/instrument.py [--duration 10] [--offline-only] [--json]
 
@@ -71,15 +71,21 @@ def offline(seconds: float = 20.0, repeats: int = 3) -> dict[str, dict[str, floa
     return out
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process ``pid``, s."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def on_node(duration: float) -> dict[str, dict[str, float]]:
-    """pump_node's CPU and real-time factor per configuration, 1500 rpm."""
+    """pump_node's CPU (% of a core, whole process) and real-time factor per configuration,
+    1500 rpm, recorded by a subscriber for ``duration`` s."""
     os.environ.setdefault('ROS_DOMAIN_ID', '71')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from pump_node import measure
+    from igp_sim.cli.bench_command import BenchClient, start_pump_node, stop_process
 
     context = rclpy.Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
@@ -88,10 +94,21 @@ def on_node(duration: float) -> dict[str, dict[str, float]]:
         for name, (sensor, faults) in CONFIGS.items():
             extra = [a for k, v in sensor.items() for a in ('-p', f'{k}:={v!r}')]
             extra += ['-p', f"faults:='{faults}'"]
-            r = measure(context, 1500.0, duration, extra)
-            out[name] = {'cpu_percent': r['cpu_percent'],
-                         'real_time_factor': r['real_time_factor'],
-                         'period_ms_p99': r['period_ms_p99']}
+            proc = start_pump_node(extra)
+            client = BenchClient(context)
+            try:
+                client.wait_ready(60.0, proc)
+                client.spin_for(1.0)  # settled
+                client.chunks.clear()
+                cpu0, wall0 = cpu_seconds(proc.pid), time.monotonic()
+                client.spin_for(duration)
+                cpu1, wall1 = cpu_seconds(proc.pid), time.monotonic()
+                samples = sum(len(c) for c in client.chunks)
+            finally:
+                stop_process(proc)
+                client.close()
+            out[name] = {'cpu_percent': 100.0 * (cpu1 - cpu0) / (wall1 - wall0),
+                         'real_time_factor': samples / RATE / (wall1 - wall0)}
     finally:
         context.try_shutdown()
     return out
@@ -113,13 +130,12 @@ def main() -> int:
         return 0
     print(f'bench instrument, {RATE:g} Hz, {N} samples per message, {os.cpu_count()} CPUs')
     print('configuration        offline ns/sample  % core at 20 kHz'
-          + ('   node cpu %   RTF   p99 ms' if 'node_1500_rpm' in result else ''))
+          + ('   node cpu %   RTF' if 'node_1500_rpm' in result else ''))
     for name, r in result['offline'].items():
         line = f'{name:20s} {r["ns_per_sample"]:12.1f} {r["core_percent_at_20khz"]:14.2f}'
         if 'node_1500_rpm' in result:
             n = result['node_1500_rpm'][name]
-            line += (f' {n["cpu_percent"]:12.1f} {n["real_time_factor"]:7.3f} '
-                     f'{n["period_ms_p99"]:7.2f}')
+            line += f' {n["cpu_percent"]:12.1f} {n["real_time_factor"]:7.3f}'
         print(line)
     return 0
 

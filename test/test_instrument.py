@@ -63,7 +63,7 @@ def test_normal_deviates_are_a_function_of_the_index():
 @pytest.mark.parametrize('zeta', [0.3, 1 / math.sqrt(2), 1.0, 2.0])
 def test_step_response_matches_the_analytic_second_order_response(zeta):
     fn = 500.0
-    tr = Transducer(TransducerSettings(bandwidth=fn, damping=zeta), FS, 0)
+    tr = Transducer(TransducerSettings(bandwidth=fn, damping=zeta), FS)
     x = np.ones(400)
     x[0] = 0.0  # at rest at 0, then a unit step from sample 1
     y = np.concatenate([tr.respond(x[:37]), tr.respond(x[37:])])  # state carried
@@ -83,7 +83,7 @@ def test_step_response_matches_the_analytic_second_order_response(zeta):
 
 def test_bandwidth_is_the_minus_3db_frequency_at_default_damping():
     fn = 200.0
-    tr = Transducer(TransducerSettings(bandwidth=fn), FS, 0)
+    tr = Transducer(TransducerSettings(bandwidth=fn), FS)
     t = np.arange(40_000) / FS
     y = tr.respond(np.sin(2 * np.pi * fn * t))
     amplitude = np.max(np.abs(y[20_000:]))
@@ -91,7 +91,7 @@ def test_bandwidth_is_the_minus_3db_frequency_at_default_damping():
 
 
 def test_filter_restarts_at_rest_after_a_gap():
-    tr = Transducer(TransducerSettings(bandwidth=200.0), FS, 0)
+    tr = Transducer(TransducerSettings(bandwidth=200.0), FS)
     x = np.full(100, 5e6)
     x[40:60] = np.nan
     y = tr.respond(x)

@@ -133,6 +133,22 @@ def test_dropout_leaves_a_gap_between_messages(listener):
     assert np.max(np.diff(true_t[true_t > t_set])) < 1e-4 + 1e-9
 
 
+def test_delay_holds_messages_back_in_order_and_loses_none(listener):
+    count = len(listener.streams['pressure'])
+    result = set_faults(listener, '[{kind: delay, value: 0.3, duration: 0.5}]')
+    assert result.successful, result.reason
+    t_set = newest_t(listener)
+    wait_t(listener, t_set + 1.2)
+    msgs = messages_from(listener, 'pressure', count)
+    received = np.array([r for r, _ in msgs])
+    rows = np.concatenate([r for _, r in msgs])
+    np.testing.assert_allclose(np.diff(rows[:, 0]), 1.0 / RATE, rtol=0, atol=1e-9)  # none lost
+    assert np.max(np.diff(received)) >= 0.25  # the stream paused while the delay set in
+    diag_count = len(listener.diagnostics)
+    assert listener.spin_until(lambda: len(listener.diagnostics) > diag_count, 5)
+    assert int(listener.last_diagnostic()['messages_delayed']) >= 40
+
+
 def test_invalid_list_is_refused_whole_with_a_reason_and_empty_clears(listener):
     assert set_faults(listener, '[{channel: p2, kind: offset, value: 1e6}]').successful
     bad = set_faults(listener, '[{channel: p1, kind: stuck}, {channel: p4, kind: drift}]')

@@ -29,8 +29,7 @@ class Instrument:
     def __init__(self, settings: TransducerSettings, sample_rate: float,
                  faults: Sequence[Fault] = ()) -> None:
         self.sample_rate = float(sample_rate)
-        self._channels = (Transducer(settings, sample_rate, 0),
-                          Transducer(settings, sample_rate, 1))
+        self._transducer = Transducer(settings, sample_rate)
         self._settings = settings
         self.faults = faults
         #: changes set at run time: (sample index, settings or None, faults or None)
@@ -64,16 +63,8 @@ class Instrument:
 
     @settings.setter
     def settings(self, settings: TransducerSettings) -> None:
-        if settings == self._settings:
-            return
-        dynamics = (settings.bandwidth, settings.damping) != (self._settings.bandwidth,
-                                                               self._settings.damping)
         self._settings = settings
-        for channel in self._channels:
-            if dynamics:
-                channel.settings = settings  # new filter, restarts at rest
-            else:
-                channel.replace_static(settings)
+        self._transducer.settings = settings  # new bandwidth or damping: at rest again
 
     @property
     def faults(self) -> tuple[Fault, ...]:
@@ -82,9 +73,11 @@ class Instrument:
 
     @faults.setter
     def faults(self, faults: Sequence[Fault]) -> None:
-        self._faults = tuple(faults)
-        #: sample-index window [first, end) of each fault
-        self._windows = [(self._index(f.start), self._index(f.end)) for f in self._faults]
+        faults = tuple(faults)
+        #: (fault, (first, end) sample-index window), swapped in one assignment so that a
+        #: reader on another thread (diagnostics) never sees half a list
+        self._windows = tuple((f, (self._index(f.start), self._index(f.end))) for f in faults)
+        self._faults = faults
         self._held: dict[tuple[int, int], float] = {}  # (entry, channel) -> stuck reading
 
     def _index(self, t: float) -> float:
@@ -100,8 +93,7 @@ class Instrument:
         their held readings.
         """
         self._apply_due(2**62)
-        for channel in self._channels:
-            channel.reset()
+        self._transducer.reset()
         self._held = {}
 
     @property
@@ -132,20 +124,21 @@ class Instrument:
         n = len(ideal)
         t = self.times(first, n)
         k = np.arange(first, first + n)
-        out = np.empty_like(ideal)
         windows = [(fault, (k >= k0) & (k < k1))
-                   for fault, (k0, k1) in zip(self._faults, self._windows, strict=True)
-                   if k0 < first + n and k1 > first]
+                   for fault, (k0, k1) in self._windows if k0 < first + n and k1 > first]
         seed = self._settings.seed
-        for c, transducer in enumerate(self._channels):
-            y = transducer.respond(ideal[:, c])
-            mine = [(fault, mask) for fault, mask in windows if c in fault.channels]
-            for fault, mask in mine:
-                if fault.kind in ADDITIVE_KINDS:
-                    self._add(fault, mask, y, t, seed, c, first)
-            y += transducer.noise(first, n)
-            transducer.digitise(y)
-            for fault, mask in mine:
+        out = self._transducer.respond(ideal)
+        for fault, mask in windows:
+            if fault.kind in ADDITIVE_KINDS:
+                for c in fault.channels:
+                    self._add(fault, mask, out[:, c], t, seed, c, first)
+        noise = self._transducer.noise(first, n, out.shape[1])
+        if noise is not None:
+            out += noise
+        self._transducer.digitise(out)
+        for fault, mask in windows:
+            for c in fault.channels:
+                y = out[:, c]
                 if fault.kind == 'stuck':
                     key = (fault.index, c)
                     if key not in self._held:
@@ -156,7 +149,6 @@ class Instrument:
                     y[mask] = s.range_min if fault.value < 0 else s.range_max
                 elif fault.kind == 'nan':
                     y[mask] = math.nan
-            out[:, c] = y
         return out
 
     def _add(self, fault: Fault, mask: np.ndarray, y: np.ndarray, t: np.ndarray, seed: int,
@@ -182,7 +174,7 @@ class Instrument:
         """
         last = first + n - 1
         dropped, delay = False, 0.0
-        for fault, (k0, k1) in zip(self._faults, self._windows, strict=True):
+        for fault, (k0, k1) in self._windows:
             if fault.kind == 'dropout' and k0 <= last and first < k1:
                 dropped = True
             elif fault.kind == 'delay' and k0 <= last < k1:
@@ -192,5 +184,4 @@ class Instrument:
     def active(self, t: float) -> list[str]:
         """Labels (``kind:channel``) of the faults in force at stream time ``t``, sorted."""
         k = self._index(t)
-        return sorted({fault.label for fault, (k0, k1) in zip(self._faults, self._windows,
-                                                               strict=True) if k0 <= k < k1})
+        return sorted({fault.label for fault, (k0, k1) in self._windows if k0 <= k < k1})

@@ -22,6 +22,7 @@ finite sample, as a sensor port that is uncovered would.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -100,73 +101,89 @@ def biquad(bandwidth: float, damping: float, sample_rate: float
 
 
 class Transducer:
-    """One channel's transducer, stateful across chunks (see the module docstring)."""
+    """The transducers of a stream's channels (the columns of the arrays it is given), all
+    with the same settings, stateful across chunks (see the module docstring).
+    """
 
-    def __init__(self, settings: TransducerSettings, sample_rate: float, channel: int) -> None:
+    def __init__(self, settings: TransducerSettings, sample_rate: float) -> None:
         self._sample_rate = float(sample_rate)
-        self._channel = channel
         self._zi: np.ndarray | None = None  # filter state; None = at rest on the next input
         self.settings = settings
 
     @property
     def settings(self) -> TransducerSettings:
-        """The settings in force; setting new ones restarts the filter at rest."""
+        """The settings in force; new bandwidth or damping restarts the filter at rest."""
         return self._settings
 
     @settings.setter
     def settings(self, settings: TransducerSettings) -> None:
+        old = getattr(self, '_settings', None)
         self._settings = settings
-        self._ba = (biquad(settings.bandwidth, settings.damping, self._sample_rate)
-                    if settings.bandwidth > 0 else None)
-        self._zi = None
-
-    def replace_static(self, settings: TransducerSettings) -> None:
-        """New settings with the same bandwidth and damping: the filter keeps its state."""
-        if (settings.bandwidth, settings.damping) != (self._settings.bandwidth,
-                                                      self._settings.damping):
-            raise ValueError('replace_static: bandwidth or damping changed; set settings')
-        self._settings = settings
+        if old is None or (settings.bandwidth, settings.damping) != (old.bandwidth, old.damping):
+            self._ba = (biquad(settings.bandwidth, settings.damping, self._sample_rate)
+                        if settings.bandwidth > 0 else None)
+            self._zi = None
 
     def reset(self) -> None:
         """Forget the filter state (a power cycle)."""
         self._zi = None
 
     def respond(self, ideal: np.ndarray) -> np.ndarray:
-        """Steps 1-2: the sensing element's dynamics, gain and offset, Pa."""
+        """Steps 1-2: the sensing element's dynamics, gain and offset, Pa; ``ideal`` is
+        n samples (x channels); a new array of the same shape.
+        """
         s = self._settings
         out = np.array(ideal, dtype=np.float64, copy=True)
-        if self._ba is not None:
+        if self._ba is not None and len(out):
             finite = np.isfinite(out)
             if finite.all():
-                out = self._filter(out)
-            else:
-                # runs of finite samples; the filter restarts at rest after each gap
-                edges = np.flatnonzero(np.diff(np.concatenate(([0], finite.view(np.int8), [0]))))
-                for begin, end in zip(edges[::2], edges[1::2], strict=True):
-                    if begin > 0:
-                        self._zi = None
-                    out[begin:end] = self._filter(out[begin:end])
-                if not finite[-1]:
-                    self._zi = None
+                out = self._filter(out, slice(None))
+            else:  # runs of finite samples; the filter restarts at rest after each gap
+                columns = out.reshape(len(out), -1)
+                ok = finite.reshape(len(out), -1)
+                if self._zi is None:
+                    self._zi = np.full((2, columns.shape[1]), np.nan)
+                for c in range(columns.shape[1]):
+                    edges = np.flatnonzero(np.diff(np.concatenate(([0], ok[:, c], [0]))))
+                    for begin, end in zip(edges[::2], edges[1::2], strict=True):
+                        if begin > 0:
+                            self._zi[:, c] = np.nan
+                        columns[begin:end, c] = self._filter(columns[begin:end, c], c)
+                    if not ok[-1, c]:
+                        self._zi[:, c] = np.nan
         if s.gain != 1.0:
             out *= s.gain
         if s.offset != 0.0:
             out += s.offset
         return out
 
-    def _filter(self, x: np.ndarray) -> np.ndarray:
+    def _filter(self, x: np.ndarray, column: int | slice) -> np.ndarray:
+        """Filter ``x`` (all columns, or the 1-D ``column``) from the carried state; a state
+        of NaN (or none) starts at rest at the first value.
+        """
         b, a = self._ba
-        if self._zi is None:  # at rest at the first value: the steady state of a step there
-            self._zi = _steady_state(b, a) * x[0]
-        y, self._zi = lfilter(b, a, x, zi=self._zi)
+        if self._zi is None:
+            self._zi = np.full((2,) + x.shape[1:], np.nan)
+        whole = isinstance(column, slice)
+        zi = self._zi if whole else self._zi[:, column]
+        if np.isnan(zi).any():  # at rest at the first value: the steady state of a step
+            zi = np.where(np.isnan(zi), np.multiply.outer(_steady_state(b, a), x[0]), zi)
+        y, zf = lfilter(b, a, x, axis=0, zi=zi)
+        if whole:
+            self._zi = zf
+        else:
+            self._zi[:, column] = zf
         return y
 
-    def noise(self, first: int, n: int) -> np.ndarray:
-        """Step 3's white noise for sample indices ``first ..``, Pa (zeros if off)."""
+    def noise(self, first: int, n: int, channels: int) -> np.ndarray:
+        """Step 3's white noise for sample indices ``first ..`` (n x channels), Pa; None if
+        off. Channel c of sample k is deviate ``k * channels + c`` of the seed's sequence.
+        """
         s = self._settings
         if s.noise == 0.0:
-            return np.zeros(n)
-        return s.noise * standard_normal(s.seed, self._channel, first, n)
+            return None
+        draws = standard_normal(s.seed, 0, first * channels, n * channels)
+        return s.noise * draws.reshape(n, channels)
 
     def digitise(self, reading: np.ndarray) -> np.ndarray:
         """Step 4: quantise and saturate, in place; NaN stays NaN."""
@@ -178,8 +195,13 @@ class Transducer:
         return reading
 
 
-def _steady_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """Filter state (transposed direct form II, as lfilter) at rest for a unit input."""
+@functools.lru_cache(maxsize=16)
+def _steady_state_cached(b: tuple[float, ...], a: tuple[float, ...]) -> np.ndarray:
     from scipy.signal import lfilter_zi
 
-    return lfilter_zi(b, a)
+    return lfilter_zi(np.array(b), np.array(a))
+
+
+def _steady_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Filter state (transposed direct form II, as lfilter) at rest for a unit input."""
+    return _steady_state_cached(tuple(b), tuple(a))

@@ -43,6 +43,7 @@ class BenchInstrument:
         self._log = node.get_logger()
         values = ros_params.declare_parameters(node, INSTRUMENT_PARAMETERS, READ_ONLY)
         settings = TransducerSettings.from_parameters(values)
+        self._settings = settings  # the latest accepted (may not have reached the stream yet)
         self._faults_text: str = values['faults']
         self.instrument = Instrument(settings, runtime.sample_rate,
                                      parse_faults(self._faults_text, 0.0))
@@ -77,7 +78,7 @@ class BenchInstrument:
         start of entries without one); ``ParameterError`` if bad.
         """
         changes = ros_params.validate_changes(parameters, _NAMES)
-        settings = TransducerSettings.from_parameters(changes, self.instrument.settings)
+        settings = TransducerSettings.from_parameters(changes, self._settings)
         faults = None
         if 'faults' in changes:
             faults = parse_faults(changes['faults'], due / self.runtime.sample_rate)
@@ -98,6 +99,7 @@ class BenchInstrument:
         with self._lock:
             if faults is not None:
                 self._faults_text = next(p.value for p in parameters if p.name == 'faults')
+        self._settings = settings
         self.instrument.schedule(due, settings, faults)
         if faults is not None:
             labels = ', '.join(f.label for f in faults) or 'none'
