@@ -35,13 +35,25 @@ READ_ONLY = frozenset(row.name for row in INSTRUMENT_PARAMETERS if not row.live)
 _NAMES = frozenset(row.name for row in INSTRUMENT_PARAMETERS)
 
 
+def declare(node: Node) -> dict[str, Any]:
+    """Declare the instrument's parameters on ``node`` and validate them as a whole (the
+    transducer settings and the fault list); their values. ``ParameterError`` if bad.
+    """
+    values = ros_params.declare_parameters(node, INSTRUMENT_PARAMETERS, READ_ONLY)
+    TransducerSettings.from_parameters(values)
+    parse_faults(values['faults'], 0.0)
+    return values
+
+
 class BenchInstrument:
     """``PumpRuntime``'s message processor for a bench (see the module docstring)."""
 
-    def __init__(self, node: Node, runtime: PumpRuntime) -> None:
+    def __init__(self, node: Node, runtime: PumpRuntime,
+                 values: dict[str, Any] | None = None) -> None:
         self.node, self.runtime = node, runtime
         self._log = node.get_logger()
-        values = ros_params.declare_parameters(node, INSTRUMENT_PARAMETERS, READ_ONLY)
+        if values is None:
+            values = declare(node)
         settings = TransducerSettings.from_parameters(values)
         self._settings = settings  # the latest accepted (may not have reached the stream yet)
         self._faults_text: str = values['faults']

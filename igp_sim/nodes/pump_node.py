@@ -51,9 +51,12 @@ _MODEL_NAMES = frozenset(p.name for p in MODEL_PARAMETERS)
 
 
 def build_runtime(node: Node) -> PumpRuntime:
-    """The pump runtime on ``node`` with the bench instrument as its message processor."""
+    """The pump runtime on ``node`` with the bench instrument as its message processor (the
+    instrument's parameters are checked first: a bad one fails before the model is built).
+    """
+    values = bench_instrument.declare(node)
     runtime = PumpRuntime(node)
-    runtime.processor = BenchInstrument(node, runtime)
+    runtime.processor = BenchInstrument(node, runtime, values)
     return runtime
 
 
