@@ -47,7 +47,7 @@
     # laminar/turbulent transition pressure dp_t; valid [0.001, 1e+06] Pa
     transition_pressure: 1000.0
     # free air volume fraction at p_atm (0 = constant beta); valid [0, 0.5]
-    air_fraction: 0.0
+    air_fraction: 0.005
     # polytropic index n of the free air; valid [1, 1.4]
     polytropic_index: 1.0
     # inlet port pressure (gauge); valid [-90000, 1e+08] Pa
@@ -64,3 +64,25 @@
     allow_reverse: false
     # hardware_id of the /diagnostics status (e.g. the rig or transducer); valid any text
     hardware_id: 'igp_sim'
+    # natural frequency of the transducer second-order response (0 = ideal); valid [0, 1e+06] Hz
+    sensor_bandwidth: 0.0
+    # damping ratio of the transducer second-order response; valid (0, 10]
+    sensor_damping: 0.7071067811865475
+    # white noise on p1 and p2, rms; valid [0, 1e+09] Pa
+    sensor_noise: 0.0
+    # seed of the transducer noise and the random faults; valid [0, 2.14748e+09]
+    sensor_seed: 0
+    # transducer resolution, Pa per count (0 = none); valid [0, 1e+08] Pa
+    sensor_resolution: 0.0
+    # transducer range minimum (gauge); readings saturate; valid [-1e+12, 1e+12] Pa
+    sensor_range_min: -1000000000000.0
+    # transducer range maximum (gauge); readings saturate; valid [-1e+12, 1e+12] Pa
+    sensor_range_max: 1000000000000.0
+    # transducer zero offset; valid [-1e+09, 1e+09] Pa
+    sensor_offset: 0.0
+    # transducer gain (sensitivity error); valid [-100, 100]
+    sensor_gain: 1.0
+    # also publish pressure_true, the ideal p1/p2 on the same sample grid; valid true or false
+    publish_true_pressure: false
+    # sensor faults, a YAML list of {channel, kind, start, duration, value, rate} (see docs/pump_node.md); valid any text
+    faults: '[]'

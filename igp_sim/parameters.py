@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
-    'ParameterSpec', 'ParameterError', 'MODEL_PARAMETERS', 'NODE_PARAMETERS', 'ModelParameters',
+    'ParameterSpec', 'ParameterError', 'MODEL_PARAMETERS', 'NODE_PARAMETERS',
+    'INSTRUMENT_PARAMETERS', 'ModelParameters',
     'spec', 'validate_value', 'load_yaml', 'ATMOSPHERIC_PRESSURE',
 ]
 
@@ -122,7 +123,7 @@ MODEL_PARAMETERS: tuple[ParameterSpec, ...] = (
        low_open=True),
     _p('transition_pressure', 'Pa', 1000.0, 'laminar/turbulent transition pressure dp_t',
        low=1e-3, high=1e6),
-    _p('air_fraction', '-', 0.0, 'free air volume fraction at p_atm (0 = constant beta)',
+    _p('air_fraction', '-', 0.005, 'free air volume fraction at p_atm (0 = constant beta)',
        low=0.0, high=0.5),
     _p('polytropic_index', '-', 1.0, 'polytropic index n of the free air', low=1.0, high=1.4),
     _p('inlet_pressure', 'Pa', 0.0, 'inlet port pressure (gauge)', low=-9e4, high=1e8),
@@ -142,7 +143,34 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
        'transducer)', kind=str),
 )
 
-_ALL = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS}
+#: The bench instrument of pump_node (igp_sim/instrument): the transducer between the ideal
+#: cell pressures and the published ``pressure`` topic (defaults ideal) and the fault list.
+INSTRUMENT_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _p('sensor_bandwidth', 'Hz', 0.0,
+       'natural frequency of the transducer second-order response (0 = ideal)', low=0.0,
+       high=1e6),
+    _p('sensor_damping', '-', 1.0 / math.sqrt(2.0),
+       'damping ratio of the transducer second-order response', low=0.0, high=10.0,
+       low_open=True),
+    _p('sensor_noise', 'Pa', 0.0, 'white noise on p1 and p2, rms', low=0.0, high=1e9),
+    _p('sensor_seed', '-', 0, 'seed of the transducer noise and the random faults', kind=int,
+       low=0, high=2**31 - 1),
+    _p('sensor_resolution', 'Pa', 0.0, 'transducer resolution, Pa per count (0 = none)',
+       low=0.0, high=1e8),
+    _p('sensor_range_min', 'Pa', -1e12, 'transducer range minimum (gauge); readings saturate',
+       low=-1e12, high=1e12),
+    _p('sensor_range_max', 'Pa', 1e12, 'transducer range maximum (gauge); readings saturate',
+       low=-1e12, high=1e12),
+    _p('sensor_offset', 'Pa', 0.0, 'transducer zero offset', low=-1e9, high=1e9),
+    _p('sensor_gain', '-', 1.0, 'transducer gain (sensitivity error)', low=-100.0, high=100.0),
+    _p('publish_true_pressure', '-', False,
+       'also publish pressure_true, the ideal p1/p2 on the same sample grid', kind=bool,
+       live=False),
+    _p('faults', '-', '[]', 'sensor faults, a YAML list of {channel, kind, start, duration, '
+       'value, rate} (see docs/pump_node.md)', kind=str),
+)
+
+_ALL = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS + INSTRUMENT_PARAMETERS}
 
 
 def spec(name: str) -> ParameterSpec:
@@ -228,7 +256,7 @@ class ModelParameters:
     density: float = 870.0
     discharge_coeff: float = 0.62
     transition_pressure: float = 1000.0
-    air_fraction: float = 0.0
+    air_fraction: float = 0.005
     polytropic_index: float = 1.0
     inlet_pressure: float = 0.0
     outlet_pressure: float = 1e7

@@ -112,7 +112,8 @@ def declare_parameters(node: Any, rows: Iterable[ParameterSpec],
                        read_only: Iterable[str] = ()) -> dict[str, Any]:
     """Declare ``rows`` on ``node`` with defaults and descriptors; return validated values.
 
-    Values come from overrides (``-p``, ``--params-file``) where given. Integers and numeric
+    Values come from overrides (``-p``, ``--params-file``) where given; a parameter already
+    declared (a managed node configured again) keeps its current value. Integers and numeric
     strings are accepted for every floating-point row, at start-up and when set at run time (a
     pre-set-parameters callback converts them; the ranges are checked on the converted value).
     Raises ``ParameterError`` listing every override that has the wrong type or is out of
@@ -128,11 +129,24 @@ def declare_parameters(node: Any, rows: Iterable[ParameterSpec],
     if isinstance(overrides, dict):
         for name in doubles & overrides.keys():
             overrides[name] = as_double(overrides[name])
-    node.add_pre_set_parameters_callback(
-        lambda params: [as_double(p) if p.name in doubles else p for p in params])
+    # One pre-set callback per node for every call (rclpy concatenates the lists that several
+    # callbacks return, so a second one would pass each parameter twice, one unconverted).
+    converted = getattr(node, '_igp_sim_doubles', None)
+    if converted is None:
+        converted = node._igp_sim_doubles = set()
+        node.add_pre_set_parameters_callback(
+            lambda params: [as_double(p) if p.name in converted else p for p in params])
+    converted |= doubles
     values: dict[str, Any] = {}
     errors = []
     for row in rows:
+        if node.has_parameter(row.name):  # a managed node configured again: keep the value
+            param = node.get_parameter(row.name)
+            try:
+                values[row.name] = validate_value(row.name, param.value)
+            except ParameterError as exc:
+                errors.append(str(exc))
+            continue
         try:
             param = node.declare_parameter(row.name, default_value(row),
                                            descriptor(row, row.name in read_only))

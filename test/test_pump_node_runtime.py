@@ -18,20 +18,21 @@ N = 100
 
 
 class HoldEveryThird:
-    """Holds messages 1, 4, 7, ... and releases each with the next; adds 1 Pa to p2."""
+    """Holds messages 1, 4, 7, ... (pressure and volume) and releases each with the next;
+    adds 1 Pa to p2."""
 
     def __init__(self) -> None:
         self.held = None
         self.restarts: list[int] = []
         self.seen: list[int] = []
 
-    def process(self, rows, first_index):
+    def process(self, rows, first_index, volume):
         self.seen.append(first_index)
         rows[:, 3] += 1.0
         if (first_index // N) % 3 == 1:
-            self.held = rows.copy()
+            self.held = (rows.copy(), volume.copy())
             return []
-        out = [rows] if self.held is None else [self.held, rows]
+        out = [(rows, volume)] if self.held is None else [self.held, (rows, volume)]
         self.held = None
         return out
 

@@ -6,14 +6,21 @@ import argparse
 import math
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from igp_sim.parameters import MODEL_PARAMETERS, NODE_PARAMETERS, ModelParameters, load_yaml
+from igp_sim.parameters import (
+    INSTRUMENT_PARAMETERS,
+    MODEL_PARAMETERS,
+    NODE_PARAMETERS,
+    ModelParameters,
+    load_yaml,
+)
 
 #: names a ROS 2 params file may carry beside the model parameters
-_NOT_MODEL = {row.name for row in NODE_PARAMETERS} | {'use_sim_time'}
+_NOT_MODEL = ({row.name for row in NODE_PARAMETERS + INSTRUMENT_PARAMETERS}
+              | {'use_sim_time'})
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
@@ -29,9 +36,12 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
                                 f'valid: {row.range_text}')
 
 
-def model_parameters(args: argparse.Namespace) -> ModelParameters:
-    """ModelParameters from defaults, then ``--params`` file, then explicit flags."""
-    values: dict[str, Any] = {}
+def model_parameters(args: argparse.Namespace,
+                     defaults: Mapping[str, Any] | None = None) -> ModelParameters:
+    """ModelParameters from the table defaults, then ``defaults`` (e.g. the paper variant's
+    constant bulk modulus), then the ``--params`` file, then explicit flags.
+    """
+    values: dict[str, Any] = dict(defaults or {})
     if getattr(args, 'params', None):
         values.update((k, v) for k, v in load_yaml(args.params).items() if k not in _NOT_MODEL)
     for row in MODEL_PARAMETERS:

@@ -14,6 +14,7 @@ from igp_sim.cli.options import add_model_options, check_writable, float_in, mod
 from igp_sim.core.cycle import CycleResult, simulate_cycle
 from igp_sim.core.pressure import VARIANTS, PressureModel
 from igp_sim.core.summary import cell_summary, geometry_summary, pressure_summary
+from igp_sim.paper_reference import CONSTANT_BETA
 
 #: Radau's relative tolerance: below ~1e-13 it is under scipy's floor (100 x machine epsilon),
 #: above 0.1 the pressures are meaningless.
@@ -29,8 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     'drive contact is at the pitch point; SI units throughout.')
     add_model_options(p)
     p.add_argument('--variant', choices=VARIANTS, default='consistent',
-                   help="'consistent' (docs/model.md) or 'paper' (the paper's literal eqs. 15-17 "
-                        "and fixed topology) [%(default)s]")
+                   help="'consistent' (docs/model.md) or 'paper' (the paper's literal eqs. 15-17, "
+                        "fixed topology and constant bulk modulus: air_fraction 0 unless "
+                        "given) [%(default)s]")
     p.add_argument('--json', action='store_true', help='print one JSON object (SI units)')
     p.add_argument('--csv', metavar='FILE', help='write phi,p1,p2,V1,V2,V samples as CSV')
     p.add_argument('--plot', metavar='FILE.png', help='write a pressure and volume plot')
@@ -42,7 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the cycle and print its summary."""
-    params = model_parameters(args)
+    # the paper variant is the paper's model: constant bulk modulus unless asked otherwise
+    params = model_parameters(args, CONSTANT_BETA if args.variant == 'paper' else None)
     for flag, path in (('--csv', args.csv), ('--plot', args.plot)):
         if path:
             check_writable(path, flag)

@@ -126,14 +126,17 @@ class ArrayPublisher:
 class MessageProcessor(Protocol):
     """A processing step between the simulated pressures and the ``pressure`` topic.
 
-    ``process(rows, first_index)`` gets the N x 4 rows of one message (t, angle, p1, p2; a
-    view into a reused buffer: copy what you keep) and the stream index of its first sample,
-    and returns the row arrays to publish now: ``[rows]`` (possibly changed in place), ``[]``
-    to drop the message, or several to release held ones. ``restart(first_index)`` is called
-    whenever the stream starts, restarts or skips ahead. Both run on the production thread.
+    ``process(rows, first_index, volume)`` gets the N x 4 rows of one message (t, angle, p1,
+    p2) and its N x 5 ``volume`` rows (both views into reused buffers: copy what you keep) and
+    the stream index of its first sample, and returns the ``(pressure, volume)`` row pairs to
+    publish now: ``[(rows, volume)]`` (possibly changed in place), ``[]`` to drop the message,
+    or several to release held ones. ``restart(first_index)`` is called whenever the stream
+    starts, restarts or skips ahead. Both run on the production thread. An optional
+    ``diagnostics() -> (level, problems, values)`` adds to the node's diagnostic status.
     """
 
-    def process(self, rows: np.ndarray, first_index: int) -> Sequence[np.ndarray]: ...
+    def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
+                ) -> Sequence[tuple[np.ndarray, np.ndarray]]: ...
 
     def restart(self, first_index: int) -> None: ...
 
@@ -141,8 +144,9 @@ class MessageProcessor(Protocol):
 class PassThrough:
     """The default processing step: publish the simulated pressures as they are."""
 
-    def process(self, rows: np.ndarray, first_index: int) -> Sequence[np.ndarray]:
-        return (rows,)
+    def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
+                ) -> Sequence[tuple[np.ndarray, np.ndarray]]:
+        return ((rows, volume),)
 
     def restart(self, first_index: int) -> None:
         pass
@@ -210,18 +214,20 @@ class PumpRuntime:
         self.pressure = ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, self.n, qos)
         self.volume = ArrayPublisher(node, 'volume', VOLUME_CHANNELS, self.n, qos)
         self._pressure_rows = np.zeros_like(self.pressure.rows)
-        # compile the buffer filling for these very arrays now, not at t = 0 (the views into
-        # the serialized messages are not 8-byte aligned: a type of their own for numba)
+        self._volume_rows = np.zeros_like(self.volume.rows)
+        # compile the buffer filling for these very arrays now, not at t = 0 (the processor's
+        # input buffers; the arrays' numba types must be those used in production)
         fill_rows(np.zeros((7, self.n)), 0, 0, self.sample_rate, self._pressure_rows,
-                  self.volume.rows)
-        hold_nonfinite(self._pressure_rows, self.volume.rows, np.full(2, math.nan), 0.0)
+                  self._volume_rows)
+        hold_nonfinite(self._pressure_rows, self._volume_rows, np.full(2, math.nan), 0.0)
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._subs = {
             name: node.create_subscription(
                 Float64, name, lambda msg, name=name: self._on_input(name, msg.data), 10)
             for name in INPUTS}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._diag_timer = node.create_timer(1.0, self.publish_diagnostics, clock=steady)
+        self._diag_timer = node.create_timer(1.0, self.publish_diagnostics, clock=steady,
+                                             autostart=False)  # runs while started
         node.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._stop = threading.Event()
@@ -248,12 +254,14 @@ class PumpRuntime:
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name='pump_stream', daemon=True)
         self._thread.start()
+        self._diag_timer.reset()
 
     def stop(self, timeout: float = 5.0) -> None:
         """Stop producing; the message in production is finished and published first."""
         thread, self._thread = self._thread, None
         if thread is None:
             return
+        self._diag_timer.cancel()
         self._stop.set()
         self._wake.set()
         thread.join(timeout)
@@ -269,6 +277,20 @@ class PumpRuntime:
         if self._jump_handle is not None:
             self._jump_handle.unregister()
             self._jump_handle = None
+
+    def release(self) -> None:
+        """Destroy, and remove from the node everything this runtime created on it
+        (publishers, subscriptions, timer, parameter callback), so that a managed node can be
+        configured again; its parameters stay declared.
+        """
+        self.destroy()
+        node = self.node
+        node.remove_on_set_parameters_callback(self._on_set_parameters)
+        node.destroy_timer(self._diag_timer)
+        for sub in self._subs.values():
+            node.destroy_subscription(sub)
+        for pub in (self.pressure.publisher, self.volume.publisher, self._pub_diag):
+            node.destroy_publisher(pub)
 
     def _warm_up(self) -> PressureModel:
         """Build the model and run the solver once on a throw-away stream, so that the
@@ -349,10 +371,10 @@ class PumpRuntime:
         stream, start, n = self._stream, self._next, self.n
         end = start + n
         self._schedule.commit(end)
-        # the processor's input is a buffer of its own: what it returns is copied into the
-        # message buffer, so it may return held rows as well as these
+        # the processor's input is buffers of its own: what it returns is copied into the
+        # message buffers, so it may return held rows as well as these
         rows = self._pressure_rows
-        volume = self.volume.rows
+        volume = self._volume_rows
         t0 = time.perf_counter()
         k = start if self._resume is None else self._resume  # after a solver failure
         try:
@@ -388,21 +410,22 @@ class PumpRuntime:
             self._log.error('solver gave a non-finite pressure for an existing cell: holding '
                             'the last finite value', throttle_duration_sec=1.0)
         self._last_t = float(rows[-1, 0])
-        for out in self.processor.process(rows, start):
-            self.pressure.publish(out)
-        self.volume.publish()
+        for p_rows, v_rows in self.processor.process(rows, start, volume):
+            self.pressure.publish(p_rows)
+            self.volume.publish(v_rows)
         self.messages += 1
         return True
 
     # --- inputs (executor thread) --------------------------------------------------------
 
-    def _due_now(self) -> int:
+    def due_now(self) -> int:
+        """Stream index of the first sample after the current clock time (0 before start)."""
         grid = self._clock.grid
         return 0 if grid is None else grid.due(self.node.get_clock().now().nanoseconds)
 
     def queue_input(self, name: str, value: float) -> None:
         """Apply input ``name`` from the first sample after the current clock time."""
-        self._schedule.add(self._due_now(), 'input', name, float(value))
+        self._schedule.add(self.due_now(), 'input', name, float(value))
 
     def _check_speed(self, value: Any, allow_reverse: bool) -> float:
         """``value`` as a valid speed, rad/s; the refusal quotes the range that applies."""
@@ -469,7 +492,7 @@ class PumpRuntime:
                     successful=False, reason=f'the pump model cannot be built with '
                     f'{", ".join(f"{k}={v!r}" for k, v in model.items())}: {exc}')
             self._model = built
-            self._schedule.add(self._due_now(), 'model', '', built)
+            self._schedule.add(self.due_now(), 'model', '', built)
         self._allow_reverse = allow_reverse
         self._params = params
         if 'hardware_id' in changes:
@@ -553,6 +576,12 @@ class PumpRuntime:
             'inlet_pressure_pa': inputs['inlet_pressure'],
             'outlet_pressure_pa': inputs['outlet_pressure'],
         }
+        extra = getattr(self.processor, 'diagnostics', None)
+        if extra is not None:
+            extra_level, extra_problems, extra_values = extra()
+            level = max(level, extra_level)
+            problems += extra_problems
+            values.update(extra_values)
         self._window = (wall1, cpu1, produced, self._compute_s, sim_now if started else None)
         self._rejected_window = self._replaced_window = self._solver_errors_window = 0
         self._skipped_window = 0
@@ -579,5 +608,6 @@ def _text(value: Any) -> str:
     return str(value)
 
 
-#: The hook's type, for annotations: rows, first index -> rows to publish.
-ProcessFunction = Callable[[np.ndarray, int], Sequence[np.ndarray]]
+#: The hook's type, for annotations: rows, first index, volume -> row pairs to publish.
+ProcessFunction = Callable[[np.ndarray, int, np.ndarray],
+                           Sequence[tuple[np.ndarray, np.ndarray]]]
