@@ -19,8 +19,11 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-shapely</exec_depend>
   <!-- The Python packages `mcap` (MCAP records) and `numba` (optional: compiled integrator)
-       have no rosdep key everywhere: install them with `pip install -r requirements.txt`. -->
+       have no rosdep key everywhere: install them with `pip install -r requirements.txt`.
+       `shapely` must be version 2 or later (GEOS polygon booleans for the trapped cells); older
+       distributions ship 1.x, so prefer `pip install -r requirements.txt` there too. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -1,5 +1,5 @@
-"""``groove_table`` (outline windows near the mesh) equals the groove areas of the full cell
-polygons of ``CellGeometry.polygon`` to rounding."""
+"""``groove_table`` (outline windows near the mesh) equals the groove areas of the connected
+fluid region cut from the full cell polygons of ``CellGeometry.polygon`` to rounding."""
 
 from __future__ import annotations
 
@@ -8,7 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from igp_sim.core.cell_polygons import anchored_cells, groove_table, half_plane_area, shoelace
+from igp_sim.core.cell_polygons import (
+    SLIVER_AREA,
+    anchored_cells,
+    connected_section,
+    groove_table,
+    half_plane_area,
+    shoelace,
+    tip_reference,
+)
 from igp_sim.core.geometry import GearPair
 from igp_sim.core.profiles import MeshProfiles
 from igp_sim.parameters import ModelParameters
@@ -24,8 +32,10 @@ def full_outline_table(g: GearPair, cells, geo, points: int) -> dict:
             poly = geo.polygon(cell.inlet_end, cell.outlet_end, float(phi))
             if shoelace(poly) < 0:
                 poly = poly[::-1]
-            values[0, i] = half_plane_area(poly, p.groove_outlet_edge, +1)
-            values[1, i] = half_plane_area(poly, -p.groove_inlet_edge, -1)
+            rings, _ = connected_section(poly, tip_reference(g, geo.profiles, name, float(phi)),
+                                         SLIVER_AREA * p.module**2)
+            values[0, i] = sum(half_plane_area(r, p.groove_outlet_edge, +1) for r in rings)
+            values[1, i] = sum(half_plane_area(r, -p.groove_inlet_edge, -1) for r in rings)
         out[name] = values * p.groove_sides
     return out
 

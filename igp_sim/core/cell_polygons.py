@@ -4,6 +4,13 @@ A cell's outline is the pinion outline between its two ends, the ring outline ba
 the straight cuts at the ends (a drive contact closes it; the backlash gap is cut along the
 coast line). Its area checks the kinematic parabolas of ``cells.py``; its part inside a relief
 groove is the groove's flow area (MODEL.md section 4, paper section 2.4).
+
+Where the two outlines overlap (tip interference), that joined outline crosses itself: it bounds
+the cell, plus pockets of fluid sealed off between the overlap and a contact, minus the lens
+where the solids overlap. ``connected_section`` splits it into its faces (GEOS noding and
+polygonising, through shapely) and keeps the one face that holds the tooth tip the cell is named
+after: the connected fluid region. Its cross-section inside a groove is the groove's flow area;
+sealed pockets conduct nothing (docs/cells_under_interference.md).
 """
 
 from __future__ import annotations
@@ -12,6 +19,7 @@ import dataclasses
 import math
 
 import numpy as np
+import shapely
 
 from igp_sim.core.cells import CellEnd, CellSet, LineEnd, build_cells
 from igp_sim.core.geometry import GearPair
@@ -127,50 +135,264 @@ class GrooveTable:
                 np.interp(phi, grid, self.inlet[name], left=0.0, right=0.0))
 
 
-def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 401
-                 ) -> GrooveTable:
-    """Tabulate the groove overlap areas of V1 and V2 over their lives.
+#: Faces of a joined cell outline smaller than this (in m^2 per module^2) are slivers of the
+#: polyline discretisation where two outlines touch at a contact, not sealed pockets.
+SLIVER_AREA = 1e-7
 
-    Each cell polygon is cut from the outlines the way ``CellGeometry.polygon`` cuts it, but
+
+def _faces(ring: np.ndarray) -> list[shapely.Polygon]:
+    """The faces of the plane that a closed, possibly self-crossing, outline bounds."""
+    noded = shapely.node(shapely.linearrings(ring))
+    return list(shapely.polygonize(shapely.get_parts(noded)).geoms)
+
+
+def _rings(face: shapely.Polygon) -> list[np.ndarray]:
+    """Exterior (counter-clockwise) and holes (clockwise) of a face, open vertex arrays."""
+    face = shapely.geometry.polygon.orient(face, 1.0)
+    return [np.asarray(face.exterior.coords)[:-1]] + \
+        [np.asarray(hole.coords)[:-1] for hole in face.interiors]
+
+
+def connected_section(outline: np.ndarray, reference: np.ndarray, sliver: float
+                      ) -> tuple[list[np.ndarray], float]:
+    """The connected fluid region of a joined cell ``outline`` (counter-clockwise, m).
+
+    Returns (rings, dropped): the rings of the face nearest ``reference`` (a point on the tip
+    land the cell is named after; exterior counter-clockwise, holes clockwise) and the area
+    (m^2) of the other faces: sealed pockets and the lens where the solids overlap. If every
+    other face is smaller than ``sliver`` (m^2), the outline itself is returned unchanged.
+    """
+    faces = _faces(outline)
+    if len(faces) <= 1:
+        return [outline], 0.0
+    areas = np.array([f.area for f in faces])
+    dist = shapely.distance(faces, shapely.points(reference))
+    near = np.flatnonzero(dist <= dist.min() + 1e-9 * math.sqrt(areas.max()))
+    keep = int(near[np.argmax(areas[near])])
+    others = np.delete(areas, keep)
+    if others.max() < sliver:
+        return [outline], 0.0
+    return _rings(faces[keep]), float(others.sum())
+
+
+def tip_reference(g: GearPair, profiles: MeshProfiles, name: str, phi: float) -> np.ndarray:
+    """Middle of the tip land a cell is named after, at drive angle phi (pump frame, m).
+
+    V1: pinion tooth 0 (its centre line at the pinion tip circle); V2: the ring tooth between
+    pinion teeth 0 and 1 (at the ring tip circle).
+    """
+    if name == 'V1':
+        angle = (math.pi / 2 - math.pi / g.params.teeth_pinion
+                 + profiles.pinion.flank_theta_at_working_radius + phi)
+        return g.tip_radius_pinion * np.array([math.cos(angle), math.sin(angle)])
+    angle = (math.pi / 2 - math.pi / g.params.teeth_ring
+             - profiles.ring.flank_theta_at_working_radius + phi * g.speed_ratio)
+    return np.array(g.ring_center) + g.tip_radius_ring * np.array([math.cos(angle),
+                                                                    math.sin(angle)])
+
+
+def _segment_parts(x0: np.ndarray, x1: np.ndarray, dy: np.ndarray, edge: np.ndarray
+                   ) -> np.ndarray:
+    """Each segment's share of the integral of max(x - edge, 0) dy (exact; broadcasts)."""
+    g0, g1 = x0 - edge, x1 - edge
+    both = (g0 >= 0) & (g1 >= 0)
+    mixed = (g0 > 0) != (g1 > 0)
+    gpos = np.where(g0 > 0, g0, g1)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        return np.where(both, 0.5 * (g0 + g1) * dy,
+                        np.where(mixed, 0.5 * gpos**2 / (np.abs(g0) + np.abs(g1)) * dy, 0.0))
+
+
+class _MonotoneRuns:
+    """The ring edges of a cell on its whole grid, cut into runs monotone in x, for exact
+    half-plane areas at many edges at once (the sweep's fast path).
+
+    The area of a region at x >= e is the sum over its boundary segments of their share of
+    the integral of max(x - e, 0) dy. Along a run whose x never decreases, the segments wholly
+    right of e form a suffix (their shares, (xm - e) dy, come from suffix sums), at most one
+    segment straddles e (its exact quadratic share), and the rest add nothing; a binary search
+    finds the split in each run. The result equals ``_segment_parts`` summed over all segments
+    (to rounding, about 1e-17 m^2).
+    """
+
+    def __init__(self, rings_per_point: list[list[np.ndarray]], side: int) -> None:
+        vx, dy, run_point, run_first = [], [], [], []
+        total = 0
+        for point, rings in enumerate(rings_per_point):
+            for ring in rings:
+                x = side * ring[:, 0]
+                x_next = np.roll(x, -1)
+                d_y = side * (np.roll(ring[:, 1], -1) - ring[:, 1])
+                sign = np.sign(x_next - x)
+                nonzero = np.flatnonzero(sign)
+                if not len(nonzero):
+                    continue  # degenerate ring: no area
+                # vertical segments join the run before them
+                fill = np.maximum.accumulate(np.where(sign != 0, np.arange(len(x)), -1))
+                sign = np.where(fill >= 0, sign[np.maximum(fill, 0)], sign[nonzero[0]])
+                cuts = np.flatnonzero(np.diff(sign)) + 1
+                for seg in np.split(np.arange(len(x)), cuts):
+                    x0, x1, d = x[seg], x_next[seg], d_y[seg]
+                    if sign[seg[0]] < 0:  # make x ascending; a segment's share is symmetric
+                        x0, x1, d = x1[::-1], x0[::-1], d[::-1]
+                    vx.append(np.append(x0, x1[-1]))
+                    dy.append(np.append(d, 0.0))
+                    run_point.append(point)
+                    run_first.append(total)
+                    total += len(seg) + 1
+        self.vx = np.concatenate(vx)
+        self.dy = np.concatenate(dy)
+        self.first = np.array(run_first, dtype=np.intp)
+        lengths = np.diff(np.append(self.first, total))
+        self.last = self.first + lengths - 1
+        run_id = np.repeat(np.arange(len(self.first)), lengths)
+        xm_dy = np.zeros_like(self.vx)
+        xm_dy[:-1] = 0.5 * (self.vx[:-1] + self.vx[1:]) * self.dy[:-1]
+        xm_dy[self.last] = 0.0
+        # suffix sums within each run: running total at the run's end minus the exclusive
+        # running total at the vertex
+        for name, term in (('s1', xm_dy), ('s0', self.dy)):
+            running = np.cumsum(term)
+            setattr(self, name, running[self.last][run_id] - (running - term))
+        span = float(np.abs(self.vx).max()) * 4 + 1.0
+        self.offset = np.arange(len(self.first)) * span
+        self.key = self.vx + self.offset[run_id]
+        self.point_starts = np.flatnonzero(np.diff(np.concatenate(
+            [[-1], np.array(run_point)]))).astype(np.intp)
+        self.points = len(rings_per_point)
+        self.point_of_run = np.array(run_point, dtype=np.intp)
+
+    def areas(self, edges: np.ndarray, chunk: int = 128) -> np.ndarray:
+        """Area at x >= edge for each edge (already mirrored for the side), (edges, points)."""
+        out = np.zeros((len(edges), self.points))
+        for c0 in range(0, len(edges), chunk):
+            e = edges[c0:c0 + chunk, None]
+            j = np.searchsorted(self.key, self.offset[None] + e, side='left')
+            j = np.minimum(j, self.last[None] + 1)
+            jc = np.minimum(j, self.last[None])
+            lin = self.s1[jc] - e * self.s0[jc]
+            cross = (j > self.first[None]) & (j <= self.last[None])
+            s = np.where(cross, j - 1, self.first[None])
+            part = _segment_parts(self.vx[s], self.vx[s + 1], self.dy[s], e)
+            per_run = lin + np.where(cross, part, 0.0)
+            sums = np.add.reduceat(per_run, self.point_starts, axis=1)
+            out[c0:c0 + chunk, self.point_of_run[self.point_starts]] = sums
+        return out
+
+
+class CellSections:
+    """Connected cross-sections of V1 and V2 on their life grids, built once per geometry.
+
+    ``phi[name]`` is the grid (rad, from birth to death); ``rings[name][i]`` the rings of the
+    connected fluid region at ``phi[name][i]`` (m, exterior counter-clockwise, holes
+    clockwise); ``area[name]`` its area, ``joined_area[name]`` the area the joined outline
+    encloses (what the kinematic parabola integrates), ``dropped[name]`` the sealed pockets and
+    overlap lens left out (all m^2 per m of face width, arrays over the grid).
+    ``groove_areas`` and ``groove_table`` clip these exactly for any groove edges, without
+    rebuilding anything: one edge in a few ms, thousands in well under a second per cell.
+    """
+
+    def __init__(self, phi: dict[str, np.ndarray], rings: dict[str, list[list[np.ndarray]]],
+                 area: dict[str, np.ndarray], joined_area: dict[str, np.ndarray],
+                 dropped: dict[str, np.ndarray]) -> None:
+        self.phi, self.rings, self.area = phi, rings, area
+        self.joined_area, self.dropped = joined_area, dropped
+        self._runs: dict[tuple[str, int], _MonotoneRuns] = {}
+        self._flat: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def _flat_segments(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(x0, x1, dy, start index per grid angle) of every ring edge of cell ``name``."""
+        if name not in self._flat:
+            rings = [r for point in self.rings[name] for r in point]
+            counts = [sum(len(r) for r in point) for point in self.rings[name]]
+            x0 = np.concatenate([r[:, 0] for r in rings])
+            x1 = np.concatenate([np.roll(r[:, 0], -1) for r in rings])
+            dy = np.concatenate([np.roll(r[:, 1], -1) - r[:, 1] for r in rings])
+            starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
+            self._flat[name] = (x0, x1, dy, starts)
+        return self._flat[name]
+
+    def groove_areas(self, name: str, edges: np.ndarray | float, side: int) -> np.ndarray:
+        """Cross-section (m^2 per side plate) of cell ``name`` inside a groove, on its grid,
+        for each groove edge (m): x >= edge for side +1 (outlet), x <= -edge for side -1
+        (inlet); a negative edge means no groove (zero). Shape (len(edges), grid points).
+        """
+        edges = np.atleast_1d(np.asarray(edges, dtype=float))
+        out = np.zeros((len(edges), len(self.phi[name])))
+        grooved = np.flatnonzero(edges >= 0)
+        if len(grooved) <= 4:  # a few edges: straight over all segments
+            x0, x1, dy, starts = self._flat_segments(name)
+            for j in grooved:
+                # x <= -edge is (-x) >= edge: mirror x and the direction of travel
+                part = _segment_parts(side * x0, side * x1, side * dy, edges[j])
+                out[j] = np.add.reduceat(part, starts)
+        else:
+            key = (name, side)
+            if key not in self._runs:
+                self._runs[key] = _MonotoneRuns(self.rings[name], side)
+            out[grooved] = self._runs[key].areas(edges[grooved])
+        return np.maximum(out, 0.0)
+
+    def groove_table(self, outlet_edge: float, inlet_edge: float, sides: int) -> GrooveTable:
+        """Groove flow areas for the given edges (m, negative = no groove) and ``sides``."""
+        outs, ins = {}, {}
+        for name in ('V1', 'V2'):
+            outs[name] = self.groove_areas(name, outlet_edge, +1)[0] * sides
+            ins[name] = self.groove_areas(name, inlet_edge, -1)[0] * sides
+        return GrooveTable(dict(self.phi), outs, ins)
+
+
+def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 401
+                  ) -> CellSections:
+    """Connected cross-sections of V1 and V2 at ``points`` angles over each life.
+
+    Each cell outline is cut from the outlines the way ``CellGeometry.polygon`` cuts it, but
     only the part of each gear outline near the mesh (``_MESH_PITCHES`` pitches either side
     of the pitch point, where the cells and their cut points lie) is placed at each angle,
     by rotating the outline instead of regenerating it: the same polygons to rounding
     (areas equal to ~1e-14 relative) at a fraction of the cost. A cut at the edge of the
-    window falls back to the whole outline.
+    window falls back to the whole outline. The outline is then reduced to its connected
+    fluid region (``connected_section``).
     """
-    p = g.params
     profiles = geo.profiles
     pinion = _Window(profiles.pinion)
     ring = _Window(profiles.ring, np.array(g.ring_center))
-    phis, outs, ins = {}, {}, {}
+    sliver = SLIVER_AREA * g.params.module**2
+    phis, rings, areas, joined, dropped = {}, {}, {}, {}, {}
     for name in ('V1', 'V2'):
         cell = cells[name]
         grid = np.linspace(cell.birth, cell.death, points)
-        out = np.zeros(points)
-        inl = np.zeros(points)
-        if p.groove_outlet_edge >= 0 or p.groove_inlet_edge >= 0:
-            for i, phi in enumerate(grid):
-                phi = float(phi)
-                pin = pinion.place(profiles.pinion.flank_theta_at_working_radius + phi)
-                rng = ring.place(-profiles.ring.flank_theta_at_working_radius
-                                 + phi * g.speed_ratio)
-                try:
-                    pin_chain = pin.chain(geo, cell.outlet_end.pinion, cell.inlet_end.pinion,
-                                          phi)
-                    ring_chain = rng.chain(geo, cell.outlet_end.ring, cell.inlet_end.ring, phi)
-                    poly = np.vstack([pin_chain, ring_chain[::-1]])
-                except _OutsideWindow:
-                    poly = geo.polygon(cell.inlet_end, cell.outlet_end, phi)
-                if shoelace(poly) < 0:
-                    poly = poly[::-1]
-                if p.groove_outlet_edge >= 0:
-                    out[i] = half_plane_area(poly, p.groove_outlet_edge, +1)
-                if p.groove_inlet_edge >= 0:
-                    inl[i] = half_plane_area(poly, -p.groove_inlet_edge, -1)
-        phis[name] = grid
-        outs[name] = out * p.groove_sides
-        ins[name] = inl * p.groove_sides
-    return GrooveTable(phis, outs, ins)
+        per_point, area, whole, lost = [], np.zeros(points), np.zeros(points), np.zeros(points)
+        for i, phi in enumerate(grid):
+            phi = float(phi)
+            pin = pinion.place(profiles.pinion.flank_theta_at_working_radius + phi)
+            rng = ring.place(-profiles.ring.flank_theta_at_working_radius + phi * g.speed_ratio)
+            try:
+                pin_chain = pin.chain(geo, cell.outlet_end.pinion, cell.inlet_end.pinion, phi)
+                ring_chain = rng.chain(geo, cell.outlet_end.ring, cell.inlet_end.ring, phi)
+                poly = np.vstack([pin_chain, ring_chain[::-1]])
+            except _OutsideWindow:
+                poly = geo.polygon(cell.inlet_end, cell.outlet_end, phi)
+            whole[i] = shoelace(poly)
+            if whole[i] < 0:
+                poly, whole[i] = poly[::-1], -whole[i]
+            section, lost[i] = connected_section(poly, tip_reference(g, profiles, name, phi),
+                                                 sliver)
+            per_point.append(section)
+            area[i] = whole[i] if lost[i] == 0.0 else sum(shoelace(r) for r in section)
+        phis[name], rings[name], areas[name] = grid, per_point, area
+        joined[name], dropped[name] = whole, lost
+    return CellSections(phis, rings, areas, joined, dropped)
+
+
+def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 401
+                 ) -> GrooveTable:
+    """Relief-groove flow areas of V1 and V2 over their lives (``cell_sections`` of the pair,
+    clipped by the groove edges of ``g.params``).
+    """
+    p = g.params
+    return cell_sections(g, cells, geo, points).groove_table(
+        p.groove_outlet_edge, p.groove_inlet_edge, p.groove_sides)
 
 
 #: Half-width of the outline window of ``groove_table``, in pitches of the gear.

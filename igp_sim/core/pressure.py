@@ -17,13 +17,17 @@ import math
 import numpy as np
 
 from igp_sim.core import kernel as K
-from igp_sim.core.cell_polygons import GrooveTable, anchored_cells, groove_table
+from igp_sim.core.cell_polygons import CellSections, GrooveTable, anchored_cells, cell_sections
 from igp_sim.core.cells import CellSet
 from igp_sim.core.geometry import GearPair
 from igp_sim.core.profiles import MeshProfiles
 from igp_sim.parameters import ATMOSPHERIC_PRESSURE, MODEL_PARAMETERS, ModelParameters
 
 VARIANTS = ('consistent', 'paper')
+
+#: The parameters of the relief grooves: a model is re-packed for new values of these from its
+#: cells' cross-sections, without generating the gears again.
+GROOVE_PARAMETERS = ('groove_outlet_edge', 'groove_inlet_edge', 'groove_sides')
 
 #: Absolute pressure floor with free air (vapour/cavitation), Pa.
 CAVITATION_FLOOR = 2000.0
@@ -41,6 +45,7 @@ class PressureModel:
     grooves: GrooveTable
     constants: np.ndarray
     tables: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    sections: CellSections
 
     @classmethod
     def build(cls, params: ModelParameters, variant: str = 'consistent',
@@ -51,23 +56,39 @@ class PressureModel:
         g = GearPair.from_parameters(params)
         profiles = MeshProfiles.generate(g)
         cells, geo = anchored_cells(profiles)
-        grooves = groove_table(g, cells, geo, groove_points)
-        return cls._pack(params, variant, g, profiles, cells, grooves)
+        sections = cell_sections(g, cells, geo, groove_points)
+        grooves = sections.groove_table(params.groove_outlet_edge, params.groove_inlet_edge,
+                                        params.groove_sides)
+        return cls._pack(params, variant, g, profiles, cells, grooves, sections)
 
     def with_parameters(self, params: ModelParameters) -> PressureModel:
         """A model for ``params``, reusing this one's geometry when only ``live`` parameters
-        (fluid, leakage, ports, speed) changed, else generated anew.
+        (fluid, leakage, ports, speed) or the relief grooves (edges, sides) changed, else
+        generated anew.
         """
         same_geometry = all(getattr(params, row.name) == getattr(self.params, row.name)
-                            for row in MODEL_PARAMETERS if not row.live)
+                            for row in MODEL_PARAMETERS
+                            if not row.live and row.name not in GROOVE_PARAMETERS)
         if not same_geometry:
             return self.build(params, self.variant, len(self.tables[0]))
+        grooves = self.grooves
+        if any(getattr(params, n) != getattr(self.params, n) for n in GROOVE_PARAMETERS):
+            grooves = self.sections.groove_table(params.groove_outlet_edge,
+                                                 params.groove_inlet_edge, params.groove_sides)
         return self._pack(params, self.variant, self.geometry, self.profiles, self.cells,
-                          self.grooves)
+                          grooves, self.sections)
+
+    def with_grooves(self, outlet_edge: float, inlet_edge: float, sides: int) -> PressureModel:
+        """The model with other relief grooves: edges in m (negative = no groove), ``sides``
+        1 or 2. Reuses the geometry and the cells' cross-sections (a few ms); the values are
+        checked against the parameter table (``ParameterError`` if out of range).
+        """
+        return self.with_parameters(self.params.replace(
+            groove_outlet_edge=outlet_edge, groove_inlet_edge=inlet_edge, groove_sides=sides))
 
     @classmethod
     def _pack(cls, params: ModelParameters, variant: str, g: GearPair, profiles: MeshProfiles,
-              cells: CellSet, grooves: GrooveTable) -> PressureModel:
+              cells: CellSet, grooves: GrooveTable, sections: CellSections) -> PressureModel:
         c = np.zeros(K.C_SIZE)
         c[K.C_FACE_WIDTH] = params.face_width
         c[K.C_BULK_MODULUS] = params.bulk_modulus
@@ -97,7 +118,7 @@ class PressureModel:
         tables = tuple(np.ascontiguousarray(t, dtype=np.float64) for t in (
             grooves.outlet['V1'], grooves.inlet['V1'], grooves.outlet['V2'],
             grooves.inlet['V2']))
-        return cls(params, variant, g, profiles, cells, grooves, c, tables)
+        return cls(params, variant, g, profiles, cells, grooves, c, tables, sections)
 
     # --- lives and volumes ---------------------------------------------------------------------
     @property
