@@ -76,3 +76,15 @@ def test_params_file(tmp_path, capsys):
     f.write_text('/**:\n  ros__parameters:\n    backlash: 0.0\n    sample_rate: 20000.0\n')
     assert main(['simulate', '--json', '--params', str(f)]) == 0
     assert json.loads(capsys.readouterr().out)['parameters']['backlash'] == 0.0
+
+
+def test_json_reports_the_cells_under_interference(report):
+    data, _ = report
+    interference = data['geometry']['interference']
+    assert interference['cell_volumes'] == 'kinematic'
+    for name in ('V1', 'V2'):
+        assert set(interference['cells'][name]) == {'area_difference', 'share_of_minimum',
+                                                    'sealed_area'}
+    v2 = interference['cells']['V2']  # the paper set seals a pocket off V2, about 0.5 %
+    assert 1e-3 < v2['share_of_minimum'] < 1e-2 and v2['sealed_area'] > 0
+    assert interference['cells']['V1']['sealed_area'] == 0.0

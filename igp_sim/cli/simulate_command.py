@@ -12,7 +12,7 @@ import numpy as np
 from igp_sim.cli.options import add_model_options, model_parameters
 from igp_sim.core.cycle import CycleResult, simulate_cycle
 from igp_sim.core.pressure import VARIANTS, PressureModel
-from igp_sim.core.summary import cell_summary, geometry_summary, pressure_summary
+from igp_sim.core.summary import cell_summary, model_geometry_summary, pressure_summary
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     result = simulate_cycle(model, rtol=args.rtol)
     report = {
         'variant': args.variant,
-        'geometry': geometry_summary(model.geometry, model.profiles),
+        'geometry': model_geometry_summary(model),
         'cells': cell_summary(model),
         'pressure': pressure_summary(result),
         'parameters': params.as_dict(),
@@ -99,6 +99,10 @@ def _print_text(report: dict) -> None:
     print(f"interference: ring tip into pinion {i.get('ring_into_pinion', 0) * 1e6:.1f} um, "
           f"pinion tip into ring {i.get('pinion_into_ring', 0) * 1e6:.1f} um, undercut "
           f"{'yes' if i['pinion_undercut'] else 'no'}")
+    for name, c in i.get('cells', {}).items():
+        print(f"  {name}: connected region differs from the kinematic cell by up to "
+              f"{c['area_difference'] * 1e6:.4g} mm^2 ({c['share_of_minimum']:.2%} of its "
+              f"minimum); sealed off up to {c['sealed_area'] * 1e6:.4g} mm^2")
     for name, c in report['cells'].items():
         print(f"{name:>2}: min {c['min'] * 1e9:8.3f} mm^3 at {c['min_angle']:.4f} rad, "
               f"life {c['birth_angle']:.4f} .. {c['death_angle']:.4f} rad")

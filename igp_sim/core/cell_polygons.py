@@ -22,7 +22,7 @@ import numpy as np
 import shapely
 
 from igp_sim.core.cells import CellEnd, CellSet, LineEnd, build_cells
-from igp_sim.core.geometry import GearPair
+from igp_sim.core.geometry import GEAR_PARAMETERS, GearPair, GeometryError
 from igp_sim.core.profiles import GearProfile, MeshProfiles
 
 
@@ -322,16 +322,19 @@ class CellSections:
         grooved = np.flatnonzero(edges >= 0)
         if len(grooved) <= 4:  # a few edges: straight over all segments
             x0, x1, dy, starts = self._flat_segments(name)
+            bounds = np.append(starts, len(x0))
             for j in grooved:
                 # x <= -edge is (-x) >= edge: mirror x and the direction of travel
                 part = _segment_parts(side * x0, side * x1, side * dy, edges[j])
-                out[j] = np.add.reduceat(part, starts)
+                # pairwise sums per angle, as half_plane_area adds up one polygon
+                out[j] = [np.sum(part[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
         else:
             key = (name, side)
             if key not in self._runs:
                 self._runs[key] = _MonotoneRuns(self.rings[name], side)
             out[grooved] = self._runs[key].areas(edges[grooved])
-        return np.maximum(out, 0.0)
+        # rounding (about 1e-16 of the coordinates) must not leave [0, cross-section]
+        return np.clip(out, 0.0, self.area[name][None])
 
     def groove_table(self, outlet_edge: float, inlet_edge: float, sides: int) -> GrooveTable:
         """Groove flow areas for the given edges (m, negative = no groove) and ``sides``."""
@@ -469,3 +472,62 @@ class _Placed:
 
 class _OutsideWindow(Exception):
     """A cut of ``groove_table`` may lie outside the outline window: use the whole outline."""
+
+
+#: Largest share of a cell's minimum by which its connected fluid region may differ from the
+#: kinematic cell (sealed pockets and overlap lens) before the pair is refused.
+MAX_INTERFERENCE_SHARE = 0.1
+
+#: Largest difference between the joined outline's area and the kinematic parabola, as a share
+#: of the cell's largest area (polyline discretisation is about 1e-5).
+MAX_OUTLINE_MISMATCH = 1e-3
+
+
+def interference_figures(cells: CellSet, sections: CellSections) -> dict[str, dict[str, float]]:
+    """Per cell (V1, V2), over its life grid: the largest difference between the kinematic area
+    and the connected fluid region (``area_difference``, m^2 per m of face width, and
+    ``share_of_minimum``), and the largest sealed-off area (``sealed_area``, pockets plus the
+    overlap lens, m^2 per m).
+    """
+    out = {}
+    for name in ('V1', 'V2'):
+        cell = cells[name]
+        diff = float(np.abs(cell.area(sections.phi[name]) - sections.area[name]).max())
+        out[name] = {'area_difference': diff,
+                     'share_of_minimum': diff / cell.min_in_life()[1],
+                     'sealed_area': float(sections.dropped[name].max())}
+    return out
+
+
+def check_cells(g: GearPair, cells: CellSet, sections: CellSections) -> None:
+    """``GeometryError`` for cells the model cannot represent: no volume, an outline that does
+    not follow the kinematic law (a cut that missed its tooth), or overlapping outlines that
+    seal off more than ``MAX_INTERFERENCE_SHARE`` of the cell.
+    """
+    for name in ('V1', 'V2', 'V'):
+        angle, area = cells[name].min_in_life()
+        if not area > 0:
+            raise GeometryError(
+                g.params, GEAR_PARAMETERS,
+                f'cell {name} has no volume (smallest area {area * 1e6:.4g} mm^2 per m of '
+                f'face width at {angle:.4f} rad): the teeth leave no trapped space')
+    figures = interference_figures(cells, sections)
+    for name in ('V1', 'V2'):
+        kinematic = cells[name].area(sections.phi[name])
+        mismatch = np.abs(kinematic - sections.joined_area[name]).max() / kinematic.max()
+        if not mismatch <= MAX_OUTLINE_MISMATCH:
+            raise GeometryError(
+                g.params, GEAR_PARAMETERS,
+                f'the outline of cell {name} does not follow its kinematic law (differs by '
+                f'{mismatch:.3g} of its largest area): its end cuts miss the teeth that bound '
+                'it, or the outlines overlap so far that the cell splits (a tip running on the '
+                'root: raise clearance_coeff)')
+        share = figures[name]['share_of_minimum']
+        if share > MAX_INTERFERENCE_SHARE:
+            raise GeometryError(
+                g.params, tuple(n for n in GEAR_PARAMETERS if n != 'backlash'),
+                f'interference too deep: where the tooth outlines overlap, the fluid region '
+                f'of cell {name} differs from the kinematic cell by {share:.1%} of its minimum '
+                f'(limit {MAX_INTERFERENCE_SHARE:.0%}); the pair cannot turn as modelled. '
+                'Reduce the addenda or change the shifts (or raise clearance_coeff if a tip '
+                'runs on the root)')

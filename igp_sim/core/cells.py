@@ -26,7 +26,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.polynomial import Polynomial
 
-from igp_sim.core.geometry import GearPair
+from igp_sim.core.geometry import GEAR_PARAMETERS, GearPair, GeometryError
 
 CELL_NAMES = ('V1', 'V2', 'V')
 
@@ -159,7 +159,10 @@ def build_cells(g: GearPair, anchor_area: Callable[[CellEnd, CellEnd, float], fl
     cells = {}
     for name, (inlet, outlet, birth, death) in spec.items():
         if not birth < death:
-            raise ValueError(f'cell {name} never forms (birth {birth:.4f} >= death {death:.4f})')
+            raise GeometryError(
+                g.params, GEAR_PARAMETERS,
+                f'cell {name} never forms (birth {birth:.4f} rad >= death {death:.4f} rad): '
+                'the backlash gap and the contacts never close it')
         rate = area_rate(g, inlet, outlet)
         integral = rate.integ()
         ref = min(max(_vertex(rate, birth, death), birth), death)

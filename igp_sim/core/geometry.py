@@ -18,7 +18,7 @@ import math
 
 from scipy.optimize import brentq
 
-from igp_sim.parameters import ModelParameters
+from igp_sim.parameters import ModelParameters, ParameterError
 
 
 def involute(angle: float) -> float:
@@ -34,8 +34,23 @@ def inverse_involute(value: float) -> float:
                   rtol=1e-15, maxiter=200)
 
 
-class GeometryError(ValueError):
-    """Parameters that do not make a working internal gear pair."""
+#: The parameters that shape the gears (all of them enter the generated outlines).
+GEAR_PARAMETERS = ('module', 'pressure_angle', 'teeth_pinion', 'teeth_ring', 'shift_pinion',
+                   'shift_ring', 'addendum_coeff', 'clearance_coeff', 'tool_fillet_coeff',
+                   'tip_convention', 'backlash')
+
+
+class GeometryError(ParameterError):
+    """Parameters, each within its range, that together make no working internal gear pair.
+
+    The message names the parameters involved with their values, then the problem and what to
+    change; ``names`` holds those parameter names.
+    """
+
+    def __init__(self, params: ModelParameters, names: tuple[str, ...], problem: str) -> None:
+        self.names = tuple(names)
+        values = ', '.join(f'{n}={getattr(params, n)!r}' for n in self.names)
+        super().__init__(f'parameters {values}: {problem}')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,6 +95,7 @@ class GearPair:
         inv_w = involute(alpha) + 2 * (x2 - x1) * math.tan(alpha) / (z2 - z1)
         if inv_w <= 0:
             raise GeometryError(
+                p, ('shift_pinion', 'shift_ring', 'pressure_angle', 'teeth_pinion', 'teeth_ring'),
                 f'shift_ring - shift_pinion = {x2 - x1:g} gives no working pressure angle '
                 f'(inv a\' = {inv_w:g} <= 0); increase shift_ring or decrease shift_pinion')
         alpha_w = inverse_involute(inv_w)
@@ -96,21 +112,44 @@ class GearPair:
         ra2 = r2 - (ha - x2 + short) * m
         rf1 = r1 - (ha + c - x1) * m
         rf2 = r2 + (ha + c + x2) * m
+        _check_cutter(p)
         if ra2 <= rb2:
             raise GeometryError(
+                p, ('teeth_ring', 'shift_ring', 'addendum_coeff', 'pressure_angle',
+                    'tip_convention'),
                 f'ring tip radius {ra2 * 1e3:.4f} mm is inside the ring base circle '
-                f'{rb2 * 1e3:.4f} mm: the ring flank has no involute; increase shift_ring')
+                f'{rb2 * 1e3:.4f} mm: the ring flank has no involute; increase shift_ring or '
+                'teeth_ring')
+        if ra1 <= rb1:
+            raise GeometryError(
+                p, ('teeth_pinion', 'shift_pinion', 'addendum_coeff', 'pressure_angle',
+                    'tip_convention'),
+                f'pinion tip radius {ra1 * 1e3:.4f} mm is inside the pinion base circle '
+                f'{rb1 * 1e3:.4f} mm: the pinion flank has no involute; increase shift_pinion')
         if ra1 >= ra2 or rf1 <= 0:
             raise GeometryError(
+                p, ('teeth_pinion', 'teeth_ring', 'shift_pinion', 'shift_ring',
+                    'addendum_coeff', 'clearance_coeff'),
                 f'radii do not nest: pinion tip {ra1 * 1e3:.4f} mm, ring tip {ra2 * 1e3:.4f} '
                 f'mm, pinion root {rf1 * 1e3:.4f} mm')
         approach = rw2 * math.sin(alpha_w) - math.sqrt(ra2**2 - rb2**2)
         recess = math.sqrt(ra1**2 - rb1**2) - rw1 * math.sin(alpha_w)
         eps = (z1 * (math.tan(math.acos(rb1 / ra1)) - math.tan(alpha_w))
                - z2 * (math.tan(math.acos(rb2 / ra2)) - math.tan(alpha_w))) / (2 * math.pi)
-        if eps <= 1.0:
+        if eps <= 1.0 or approach <= 0 or recess <= 0:
             raise GeometryError(
-                f'contact ratio {eps:.4f} <= 1: the pair cannot seal a trapped cell')
+                p, ('teeth_pinion', 'teeth_ring', 'shift_pinion', 'shift_ring',
+                    'addendum_coeff', 'pressure_angle', 'tip_convention'),
+                f'contact ratio {eps:.4f} (approach {approach * 1e3:.4f} mm, recess '
+                f'{recess * 1e3:.4f} mm): a contact ratio <= 1, or a path of contact that does '
+                'not pass the pitch point, cannot seal a trapped cell; raise addendum_coeff or '
+                'change the shifts')
+        thickness = m * (math.pi / 2 + 2 * x1 * math.tan(alpha)) - p.backlash / math.cos(alpha)
+        if thickness <= 0:
+            raise GeometryError(
+                p, ('backlash', 'module', 'shift_pinion', 'pressure_angle'),
+                f'the backlash thins the pinion tooth to nothing at its reference circle '
+                f'(thickness {thickness * 1e3:.4f} mm); reduce backlash')
         s1 = m * (math.pi / 2 + 2 * x1 * math.tan(alpha))
         u0 = rb1 * (s1 / r1 + 2 * involute(alpha) - 2 * involute(alpha_w))
         return cls(p, a_ref, a_w, alpha_w, y, dy, r1, r2, rb1, rb2, rw1, rw2, pb, ra1, ra2,
@@ -193,3 +232,16 @@ class GearPair:
         s_form = n1 - math.sqrt(max(rform**2 - self.base_radius_pinion**2, 0.0))
         return {'pinion_form': self.approach_length - s_form,
                 'pinion_base': self.approach_length - n1}
+
+
+def _check_cutter(p: ModelParameters) -> None:
+    """``GeometryError`` if the rack cutter's tip fillet does not fit on its tooth tip."""
+    m, alpha = p.module, p.pressure_angle
+    fillet = p.tool_fillet_coeff * m
+    h_c = (p.addendum_coeff + p.clearance_coeff) * m - fillet
+    room = math.pi * m / 4 - h_c * math.tan(alpha) - fillet / math.cos(alpha)
+    if room < 0:
+        raise GeometryError(
+            p, ('tool_fillet_coeff', 'pressure_angle', 'addendum_coeff', 'clearance_coeff'),
+            f'the rack cutter\'s tip fillet (radius {fillet * 1e3:.4g} mm) does not fit on its '
+            'tooth tip at this pressure angle and tooth depth; reduce tool_fillet_coeff')

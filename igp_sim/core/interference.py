@@ -8,11 +8,17 @@ they turn through a mesh period: the deepest point of either gear inside the oth
 from __future__ import annotations
 
 import numpy as np
+from matplotlib.path import Path
 
 from igp_sim.core.profiles import MeshProfiles
 
 
 def _inside(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Even-odd point-in-polygon test for each point (matplotlib's compiled crossing test)."""
+    return Path(poly, closed=False).contains_points(points)
+
+
+def _inside_even_odd(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Even-odd point-in-polygon test for each point (vectorised crossing number)."""
     x, y = points[:, 0:1], points[:, 1:2]
     x0, y0 = poly[None, :, 0], poly[None, :, 1]

@@ -15,13 +15,25 @@ import dataclasses
 import math
 
 import numpy as np
+import shapely
 
 from igp_sim.core import kernel as K
-from igp_sim.core.cell_polygons import CellSections, GrooveTable, anchored_cells, cell_sections
+from igp_sim.core.cell_polygons import (
+    CellSections,
+    GrooveTable,
+    anchored_cells,
+    cell_sections,
+    check_cells,
+)
 from igp_sim.core.cells import CellSet
-from igp_sim.core.geometry import GearPair
+from igp_sim.core.geometry import GEAR_PARAMETERS, GearPair, GeometryError
 from igp_sim.core.profiles import MeshProfiles
-from igp_sim.parameters import ATMOSPHERIC_PRESSURE, MODEL_PARAMETERS, ModelParameters
+from igp_sim.parameters import (
+    ATMOSPHERIC_PRESSURE,
+    MODEL_PARAMETERS,
+    ModelParameters,
+    ParameterError,
+)
 
 VARIANTS = ('consistent', 'paper')
 
@@ -53,10 +65,7 @@ class PressureModel:
         """Generate the pair and pack the model of ``variant`` ('consistent' or 'paper')."""
         if variant not in VARIANTS:
             raise ValueError(f'variant {variant!r} is not one of {", ".join(VARIANTS)}')
-        g = GearPair.from_parameters(params)
-        profiles = MeshProfiles.generate(g)
-        cells, geo = anchored_cells(profiles)
-        sections = cell_sections(g, cells, geo, groove_points)
+        g, profiles, cells, sections = _generate(params, groove_points)
         grooves = sections.groove_table(params.groove_outlet_edge, params.groove_inlet_edge,
                                         params.groove_sides)
         return cls._pack(params, variant, g, profiles, cells, grooves, sections)
@@ -165,6 +174,25 @@ class PressureModel:
         f1, f2, j11, j12, j21, j22 = K.pressure_rates(
             self.constants, phi, p1, p2, omega, p_in, p_out, alive1, alive2, *self.tables)
         return np.array([f1, f2]), np.array([[j11, j12], [j21, j22]])
+
+
+def _generate(params: ModelParameters, groove_points: int
+              ) -> tuple[GearPair, MeshProfiles, CellSet, CellSections]:
+    """Pair, profiles, cells and their sections, checked (``check_cells``); any failure of
+    the generation becomes a ``GeometryError`` naming the gear parameters.
+    """
+    try:
+        g = GearPair.from_parameters(params)
+        profiles = MeshProfiles.generate(g)
+        cells, geo = anchored_cells(profiles)
+        sections = cell_sections(g, cells, geo, groove_points)
+        check_cells(g, cells, sections)
+    except ParameterError:
+        raise
+    except (ValueError, ArithmeticError, IndexError, shapely.errors.GEOSException) as exc:
+        raise GeometryError(params, GEAR_PARAMETERS,
+                            f'this gear pair cannot be generated ({exc})') from exc
+    return g, profiles, cells, sections
 
 
 def _padded(coef: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from igp_sim.core.geometry import GearPair
+from igp_sim.core.geometry import GearPair, GeometryError
 
 #: points on each piece of the cutter half-profile
 _FLANK_POINTS = 700
@@ -157,8 +157,9 @@ class GearProfile:
     """One generated gear: half a pitch in polar form and the flank crossing of ``rw``.
 
     ``half`` runs (r, theta) from the tooth-space centre (theta = 0) to the tooth centre
-    (theta = pi/z), theta clockwise from the gear's +y axis. ``pointed`` reports a tooth (or,
-    for the ring, a tooth space) that closes before the tip (root) circle.
+    (theta = pi/z), theta clockwise from the gear's +y axis. ``pointed`` reports, for the
+    ring, a tooth space that closes before the root circle (pointed teeth are refused with a
+    ``GeometryError``, so it is always False for the pinion).
     """
 
     teeth: int
@@ -200,8 +201,15 @@ def generate_pinion(g: GearPair) -> GearProfile:
     polar = _clip_radius(polar, g.tip_radius_pinion, keep_below=True)
     tooth_centre = math.pi / p.teeth_pinion
     polar, pointed = _clip_theta(polar, tooth_centre)
-    if not pointed:
-        polar = np.vstack([polar, _arc(g.tip_radius_pinion, polar[-1, 1], tooth_centre)[1:]])
+    if pointed:
+        raise GeometryError(
+            p, ('backlash', 'module', 'shift_pinion', 'addendum_coeff', 'pressure_angle',
+                'tip_convention'),
+            f'the pinion teeth come to a point at radius {polar[-1, 0] * 1e3:.4f} mm, below '
+            f'their tip circle {g.tip_radius_pinion * 1e3:.4f} mm (the backlash thins them, '
+            'a large shift sharpens them): no tip land to seal the cells; reduce backlash or '
+            'shift_pinion')
+    polar = np.vstack([polar, _arc(g.tip_radius_pinion, polar[-1, 1], tooth_centre)[1:]])
     theta_w = _theta_at_radius(polar, g.working_radius_pinion)
     return GearProfile(p.teeth_pinion, polar, theta_w, pointed, internal=False)
 
@@ -226,7 +234,14 @@ def generate_ring(g: GearPair) -> GearProfile:
         pointed = True
     polar = _clip_radius(polar, g.tip_radius_ring, keep_below=False)
     tooth_centre = math.pi / p.teeth_ring
-    polar, _ = _clip_theta(polar, tooth_centre)
+    polar, tooth_pointed = _clip_theta(polar, tooth_centre)
+    if tooth_pointed:
+        raise GeometryError(
+            p, ('module', 'shift_ring', 'addendum_coeff', 'pressure_angle', 'teeth_ring',
+                'tip_convention'),
+            f'the ring teeth come to a point at radius {polar[-1, 0] * 1e3:.4f} mm, short of '
+            f'their tip circle {g.tip_radius_ring * 1e3:.4f} mm: no tip land to seal the '
+            'cells; reduce shift_ring')
     polar = np.vstack([polar, _arc(g.tip_radius_ring, polar[-1, 1], tooth_centre)[1:]])
     theta_w = _theta_at_radius(polar, g.working_radius_ring)
     return GearProfile(p.teeth_ring, polar, theta_w, pointed, internal=True)

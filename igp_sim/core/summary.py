@@ -6,6 +6,7 @@ import math
 from typing import Any
 
 from igp_sim.core import kernel as K
+from igp_sim.core.cell_polygons import interference_figures
 from igp_sim.core.cycle import CycleResult
 from igp_sim.core.geometry import GearPair
 from igp_sim.core.interference import outline_overlap
@@ -47,6 +48,33 @@ def geometry_summary(g: GearPair, profiles: MeshProfiles | None = None) -> dict[
         'mesh_period': g.mesh_period,
         'interference': interference,
     }
+
+
+def model_geometry_summary(model: PressureModel) -> dict[str, Any]:
+    """``geometry_summary`` of the model's pair, its ``interference`` with the cells' figures:
+    ``cells`` maps V1 and V2 to the largest difference between the kinematic area and the
+    connected fluid region over the life (``area_difference``, m^2 per m of face width, and
+    ``share_of_minimum``) and the largest sealed-off area (``sealed_area``, m^2 per m);
+    ``cell_volumes`` names the definition used for V1/V2 ('kinematic').
+    """
+    out = geometry_summary(model.geometry, model.profiles)
+    out['interference']['cells'] = interference_figures(model.cells, model.sections)
+    out['interference']['cell_volumes'] = 'kinematic'
+    return out
+
+
+def interference_note(model: PressureModel) -> str | None:
+    """One line on how far the outlines overlap in the cells, or None if they do not."""
+    figures = interference_figures(model.cells, model.sections)
+    sealed = {n: f for n, f in figures.items() if f['sealed_area'] > 0}
+    if not sealed:
+        return None
+    parts = ', '.join(
+        f"{n} up to {f['sealed_area'] * 1e6:.4g} mm^2 of cross-section "
+        f"({f['share_of_minimum']:.2%} of its minimum)" for n, f in sealed.items())
+    return (f'the tooth outlines overlap in the trapped cells (tip interference): {parts} '
+            'is sealed off and conducts nothing to the grooves; volumes follow the kinematic '
+            'law (igp-sim simulate reports the depth)')
 
 
 def cell_summary(model: PressureModel) -> dict[str, dict[str, float]]:

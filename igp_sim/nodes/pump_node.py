@@ -46,6 +46,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiA
 from igp_sim import ros_params
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
+from igp_sim.core.summary import interference_note
 from igp_sim.parameters import (
     MODEL_PARAMETERS,
     NODE_PARAMETERS,
@@ -136,6 +137,7 @@ class PumpNode(Node):
         self._window = (time.monotonic(), time.process_time(), 0, 0.0, None)
 
         self._model = self._warm_up()
+        if note := interference_note(self._model): self.get_logger().warning(note)  # noqa: E701
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self._pub_pressure = self.create_publisher(Float64MultiArray, 'pressure', qos)
         self._pub_volume = self.create_publisher(Float64MultiArray, 'volume', qos)
