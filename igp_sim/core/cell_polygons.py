@@ -479,8 +479,9 @@ class _OutsideWindow(Exception):
 MAX_INTERFERENCE_SHARE = 0.1
 
 #: Largest difference between the joined outline's area and the kinematic parabola, as a share
-#: of the cell's largest area (polyline discretisation is about 1e-5).
-MAX_OUTLINE_MISMATCH = 1e-3
+#: of the cell's largest area. Polyline discretisation gives about 1e-5, ends cut on the fillets
+#: near birth or death a few 1e-3; a cut that missed its tooth gives order 1.
+MAX_OUTLINE_MISMATCH = 0.02
 
 
 def interference_figures(cells: CellSet, sections: CellSections) -> dict[str, dict[str, float]]:
