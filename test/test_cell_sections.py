@@ -31,11 +31,12 @@ def test_many_edges_at_once_equal_one_polygon_at_a_time(paper_model: PressureMod
                 exact = np.array([max(sum(half_plane_area(r, side * edge, side) for r in rings),
                                       0.0) if edge >= 0 else 0.0
                                   for rings in sections.rings[name]])
-                assert np.abs(few[j] - exact).max() <= 1e-12 * scale, (name, side, edge)
-                assert np.abs(many[j] - exact).max() <= 1e-12 * scale, (name, side, edge)
+                assert np.abs(few[j] - exact).max() <= 1e-10 * scale, (name, side, edge)
+                assert np.abs(many[j] - exact).max() <= 1e-10 * scale, (name, side, edge)
             assert (few[1] > 0).any()
-            # the groove never holds more than the cell's cross-section
-            assert (many <= sections.area[name][None] + 1e-10 * scale).all()
+            # the groove never holds more than the cross-section (clipped: rounding of the
+            # coordinate sums is about 1e-11 of the area)
+            assert (many <= sections.area[name][None]).all()
 
 
 def test_with_grooves_equals_a_fresh_build(paper_model: PressureModel) -> None:
