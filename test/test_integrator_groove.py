@@ -56,5 +56,7 @@ def test_groove_table_equals_the_full_outline_computation(changes: dict) -> None
                                       np.linspace(cells[name].birth, cells[name].death, 101))
         for row, table in enumerate((fast.outlet[name], fast.inlet[name])):
             scale = max(np.abs(full[name]).max(), 1e-30)
-            assert np.abs(table - full[name][row]).max() <= 1e-12 * scale
+            # 1e-10: groove areas are clipped to the cross-section, whose rounding (of the
+            # coordinate sums) is about 1e-11 of it
+            assert np.abs(table - full[name][row]).max() <= 1e-10 * scale
             assert (table > 0).any()
