@@ -44,6 +44,11 @@ def _joined_outline(geo: CellGeometry, cells, name: str, phi: float) -> np.ndarr
 
 
 @pytest.fixture(scope='module')
+def paper_model() -> PressureModel:
+    return PressureModel.build(ModelParameters())
+
+
+@pytest.fixture(scope='module')
 def paper():
     g, cells, geo = _pair()
     return g, cells, geo, cell_sections(g, cells, geo, 101)
@@ -130,15 +135,16 @@ def test_results_without_interference_are_unchanged():
     assert interference_note(model) is None
 
 
-def test_paper_case_iii_peak_moves_to_the_independent_figure():
-    """Issue 8: an independent implementation gives 58.0 MPa for the default case (iii)."""
-    result = simulate_cycle(PressureModel.build(ModelParameters()), rtol=1e-8)
+def test_paper_case_iii_peak_moves_to_the_independent_figure(paper_model):
+    """Issue 8: an independent implementation gives 58.0 MPa for the default case (iii)
+    (57.6/57.7 MPa before the sealed pocket was excluded)."""
+    result = simulate_cycle(paper_model, rtol=1e-8)
     assert result.peak('p2')[0] == pytest.approx(58.0e6, rel=3e-3)
     assert result.peak('p1')[0] == pytest.approx(58.0e6, rel=3e-3)
 
 
-def test_interference_is_reported_and_noted():
-    model = PressureModel.build(ModelParameters(), groove_points=101)
+def test_interference_is_reported_and_noted(paper_model):
+    model = paper_model
     cells = model_geometry_summary(model)['interference']['cells']
     assert set(cells) == {'V1', 'V2'}
     assert cells['V1']['sealed_area'] == 0.0
