@@ -130,7 +130,8 @@ class BenchClient:
         while not (self.speed.get_subscription_count() and self.sub.get_publisher_count()
                    and self.chunks):
             if proc is not None and proc.poll() is not None:
-                raise RuntimeError(f'pump_node exited with {proc.returncode} at start')
+                raise ValueError(f'pump_node exited with {proc.returncode} at start '
+                                 '(its message is above)')
             if time.monotonic() > deadline:
                 raise RuntimeError(f'no pump_node answered on {self.speed.topic_name} and '
                                    f'{self.sub.topic_name} within {timeout:g} s')
