@@ -34,3 +34,13 @@ def test_bench_rejects_a_bad_profile(ros_env):
     out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
     assert 'bad speed' in out.stderr and 'rpm' in out.stderr
+
+
+def test_bench_refuses_a_pair_that_cannot_be_built(ros_env):
+    """Issue 13 item 7: in-range parameters whose geometry cannot be built."""
+    cmd = [sys.executable, '-m', 'igp_sim.cli.main', 'bench', '--duration', '1', '-p',
+           'teeth_ring:=15']
+    out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert 'teeth_ring=15' in out.stderr and 'ring base circle' in out.stderr
+    assert 'Traceback' not in out.stderr
