@@ -80,6 +80,30 @@ def test_groove_beyond_the_fluid_region_carries_nothing(paper):
     assert max(joined_area) > 1e-10  # the wedge the old outline let conduct
 
 
+def test_pocket_at_the_outlet_groove_edge_no_longer_vents_v2():
+    """Outlet groove edge at 4.0 mm, where the paper set's V2 leaves the groove while its
+    sealed pocket is still inside: the joined outline kept V2 vented too long and its peak
+    came out about 4 % low (issue 8: 4.5 % for such a set).
+    """
+    params = ModelParameters(groove_outlet_edge=4.0e-3)
+    model = PressureModel.build(params, groove_points=201)
+    g, cells, geo = model.geometry, model.cells, CellGeometry(model.profiles)
+    joined = {}
+    for name, edge, side in (('V1', 4.0e-3, +1), ('V2', 4.0e-3, +1)):
+        joined[name] = np.array([max(half_plane_area(_joined_outline(geo, cells, name, float(p)),
+                                                     edge, side), 0.0)
+                                 for p in model.grooves.phi[name]])
+    inlet = model.grooves.inlet
+    old = PressureModel._pack(params, 'consistent', g, model.profiles, cells,
+                              GrooveTable(model.grooves.phi, joined, inlet), model.sections)
+    # the joined outline counted the pocket (and subtracted the lens): it vented V2 longer
+    last = {n: t.grooves.phi['V2'][np.flatnonzero(t.grooves.outlet['V2'] > 0)[-1]]
+            for n, t in (('ours', model), ('theirs', old))}
+    assert last['theirs'] > last['ours'] + 0.005
+    ours, theirs = simulate_cycle(model, rtol=1e-7), simulate_cycle(old, rtol=1e-7)
+    assert ours.peak('p2')[0] > 1.03 * theirs.peak('p2')[0]
+
+
 def test_groove_areas_never_exceed_the_cross_section(paper):
     _, _, _, sections = paper
     edges = np.linspace(-0.001, 0.012, 40)
