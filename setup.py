@@ -16,7 +16,7 @@ setup(
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
-                      'lz4'],
+                      'lz4', 'shapely>=2'],
     extras_require={'fast': ['numba']},
     zip_safe=True,
     maintainer='igp_sim developers',

@@ -124,3 +124,15 @@ def test_unwritable_outputs_are_refused_before_the_run(tmp_path, capsys, monkeyp
     for word in words:
         assert word in err
     assert list(tmp_path.iterdir()) == []  # the write probe leaves nothing behind
+
+
+def test_json_reports_the_cells_under_interference(report):
+    data, _ = report
+    interference = data['geometry']['interference']
+    assert interference['cell_volumes'] == 'kinematic'
+    for name in ('V1', 'V2'):
+        assert set(interference['cells'][name]) == {'area_difference', 'share_of_minimum',
+                                                    'sealed_area'}
+    v2 = interference['cells']['V2']  # the paper set seals a pocket off V2, about 0.5 %
+    assert 1e-3 < v2['share_of_minimum'] < 1e-2 and v2['sealed_area'] > 0
+    assert interference['cells']['V1']['sealed_area'] == 0.0

@@ -38,6 +38,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiA
 from igp_sim import ros_params
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
+from igp_sim.core.summary import interference_note
 from igp_sim.nodes.frames import fill_rows, hold_nonfinite
 from igp_sim.nodes.schedule import InputSchedule, StreamClock
 from igp_sim.parameters import (
@@ -205,6 +206,9 @@ class PumpRuntime:
         self._window = (time.monotonic(), time.process_time(), 0, 0.0, None)
 
         self._model = self._warm_up()
+        note = interference_note(self._model)
+        if note:  # the pair interferes: say how much of the cells it seals off
+            node.get_logger().warning(note)
         # HISTORY_S of messages (at least 100): after a stall of the node, its catch-up burst
         # (at most MAX_BACKLOG_S of messages) is not overwritten before a reliable subscriber,
         # itself stalled for up to a second, has taken it
