@@ -21,6 +21,8 @@
   <exec_depend>python3-lz4</exec_depend>
   <!-- The Python packages `mcap` (MCAP records) and `numba` (optional: compiled integrator)
        have no rosdep key everywhere: install them with `pip install -r requirements.txt`. -->
+  <!-- Design studies (igp-sim sweep/optimize): `pyarrow` (Parquet) and `dask[distributed]`
+       (clusters) from pip, also in requirements.txt. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -15,7 +15,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
-                      'lz4'],
+                      'lz4', 'pyarrow', 'dask[distributed]'],
     extras_require={'fast': ['numba']},
     zip_safe=True,
     maintainer='igp_sim developers',

@@ -1,0 +1,77 @@
+"""One tooth pair over its whole life with the compiled integrator, at constant inputs.
+
+At constant speed and port pressures every tooth pair repeats pair 0 turned by k mesh periods
+(its cells are born at the outlet pressure, whatever the pairs before them did), so the
+pump's steady state is one pair's life: the per-cycle peaks of ``PressureStream`` are those of
+this life from the first cycle on (checked in ``test/test_study_metrics.py``). Unlike the
+stream, which reports only the most recently born cell of each kind, this gives each cell over
+its whole life (as ``igp-sim simulate`` does), including the part after the next pair's cell
+of the same kind is born: needed for the losses of all passages and for the minimum.
+
+The steps are ``stepping.advance_pair``'s, the same TR-BDF2 steps the stream takes (same
+tolerance), read on a uniform grid of drive angle by their cubic Hermite interpolant.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from igp_sim.core import stepping as S
+from igp_sim.core.jit import jit
+from igp_sim.core.pressure import PressureModel
+from igp_sim.core.stream import MAX_STEP_ANGLE, P_REF_MIN, RTOL
+
+__all__ = ['pair_life', 'LIFE_POINTS']
+
+#: Samples of drive angle over a pair's life (first birth to last death).
+LIFE_POINTS = 2001
+
+
+@jit
+def _life(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
+          g_in2: np.ndarray, kinks: np.ndarray, phi: np.ndarray, omega: float, p_in: float,
+          p_out: float, rtol: float, p_ref: float, max_step_angle: float, st: np.ndarray,
+          out: np.ndarray) -> int:
+    """p1, p2 (Pa; NaN where the cell does not exist) at the local drive angles ``phi``
+    (increasing, phi[0] = the pair's first birth) into out (2 x n), with ``st`` (length
+    ``stepping.S_SIZE``, overwritten) as the pair's state; returns the number of steps
+    accepted without Newton convergence.
+    """
+    st[:] = 0.0
+    st[S.S_P1] = st[S.S_P2] = st[S.S_Q1] = st[S.S_Q2] = math.nan
+    failures = 0
+    for j in range(phi.shape[0]):
+        if j > 0:
+            S.shift_pair(st, (phi[j] - phi[j - 1]) / omega)
+        _, fail = S.advance_pair(c, g_out1, g_in1, g_out2, g_in2, kinks, st, phi[j], omega,
+                                 p_in, p_out, rtol, p_ref, max_step_angle)
+        failures += fail
+        q1, q2 = S.sample_pair(st)
+        out[0, j] = q1
+        out[1, j] = q2
+    return failures
+
+
+def pair_life(model: PressureModel, points: int = LIFE_POINTS
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(phi rad, p1 Pa, p2 Pa, failed steps) of one pair over its life at the model's speed
+    and port pressures (speed must be > 0). A cell outside its life is NaN.
+    """
+    prm = model.params
+    omega = float(prm.speed)
+    if not omega > 0.0:
+        raise ValueError(f'speed must be positive for a steady-state cycle, got {omega!r} rad/s')
+    lo, hi = model.span
+    phi = np.linspace(lo, hi, points)
+    kinks = S.area_kinks(model.constants, *model.tables)
+    out = np.empty((2, points))
+    p_ref = max(abs(prm.inlet_pressure), abs(prm.outlet_pressure), P_REF_MIN)
+    failures = _life(model.constants, *model.tables, kinks, phi, omega,
+                     float(prm.inlet_pressure), float(prm.outlet_pressure), RTOL, p_ref,
+                     MAX_STEP_ANGLE, np.zeros(S.S_SIZE), out)
+    (b1, d1), (b2, d2) = model.life1, model.life2
+    p1 = np.where((phi >= b1) & (phi <= d1), out[0], np.nan)
+    p2 = np.where((phi >= b2) & (phi <= d2), out[1], np.nan)
+    return phi, p1, p2, int(failures)

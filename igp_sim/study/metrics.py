@@ -1,0 +1,180 @@
+"""One design point's steady-state metrics, and the row a study stores for it.
+
+Metrics (SI; pressures gauge), from one tooth pair's life at constant inputs (``life``):
+
+- ``p1_peak``, ``p2_peak`` (Pa) and ``p1_peak_angle``, ``p2_peak_angle`` (rad, drive angle of
+  the pair as in ``igp-sim simulate``);
+- ``p_min`` (Pa): the lowest pressure of either cell;
+- ``cavitation_span`` (rad): how much of a mesh cycle (2 pi/z1) has a cell at or below the
+  cavitation floor (absolute ``pressure.CAVITATION_FLOOR``; with constant beta the pressure
+  may fall below it, which counts too): the pair's cavitating angles folded onto one cycle,
+  so overlapping pairs count once;
+- ``loss_power`` (W): hydraulic power dissipated in the passages (groove, backlash and
+  leakage orifices: sum of q dp over the five flow paths of ``kernel.flow_areas``), averaged
+  over time; at constant speed the pairs in a cycle add up to one pair's life, so it is
+  (1/T) * integral over the life of sum(q dp) d(phi), T the mesh period in rad.
+- ``status``: ``ok``; ``invalid: <reason>`` for a parameter set the table or the geometry
+  rejects; ``failed: <reason>`` if the integration did not converge.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from igp_sim.core import kernel as K
+from igp_sim.core.pressure import CAVITATION_FLOOR, PressureModel
+from igp_sim.parameters import ATMOSPHERIC_PRESSURE, MODEL_PARAMETERS, ModelParameters
+from igp_sim.study.grooves import ModelCache
+from igp_sim.study.life import LIFE_POINTS, pair_life
+from igp_sim.study.space import full_values, point_id
+
+__all__ = ['METRICS', 'evaluate', 'evaluate_many', 'passage_flows', 'steady_metrics',
+           'row_columns']
+
+#: Metric columns of a row, with units.
+METRICS = {
+    'p1_peak': 'Pa', 'p1_peak_angle': 'rad', 'p2_peak': 'Pa', 'p2_peak_angle': 'rad',
+    'p_min': 'Pa', 'cavitation_span': 'rad', 'loss_power': 'W',
+}
+#: Bins of the mesh cycle on which the cavitating angles are folded.
+_FOLD_BINS = 2000
+
+
+def row_columns() -> list[str]:
+    """Column order of a row: id, every model parameter, the metrics, status."""
+    return ['point_id'] + [row.name for row in MODEL_PARAMETERS] + list(METRICS) + ['status']
+
+
+def passage_flows(model: PressureModel, phi: np.ndarray, p1: np.ndarray, p2: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Flow (m^3/s, 5 x n) and pressure drop (Pa, 5 x n) of the passages V1-outlet,
+    V1-inlet, V1-V2, V2-outlet, V2-inlet at the pair's drive angles ``phi`` (rad) for the
+    cell pressures p1, p2 (Pa; NaN where a cell does not exist): ``kernel.flow_areas`` and
+    ``kernel.orifice_flow`` vectorised (a passage of a cell that does not exist carries no
+    flow, the V1-V2 gap only while both exist, as in ``kernel.cell_geometry``).
+    """
+    c = model.constants
+    prm = model.params
+    alive1, alive2 = ~np.isnan(p1), ~np.isnan(p2)
+    g_o1, g_i1, g_o2, g_i2 = model.tables
+    grid1 = c[K.C_GROOVE1] + c[K.C_GROOVE1 + 1] * np.arange(len(g_o1))
+    grid2 = c[K.C_GROOVE2] + c[K.C_GROOVE2 + 1] * np.arange(len(g_o2))
+    go1 = np.interp(phi, grid1, g_o1, left=0.0, right=0.0)
+    gi1 = np.interp(phi, grid1, g_i1, left=0.0, right=0.0)
+    go2 = np.interp(phi, grid2, g_o2, left=0.0, right=0.0)
+    gi2 = np.interp(phi, grid2, g_i2, left=0.0, right=0.0)
+    ah, leak_o, leak_i = c[K.C_BACKLASH_AREA], c[K.C_LEAK_OUTLET], c[K.C_LEAK_INLET]
+    if c[K.C_VARIANT] == K.VARIANT_PAPER:
+        areas = [go1 + leak_o, np.full_like(phi, leak_i), np.full_like(phi, ah),
+                 np.full_like(phi, leak_o), gi2 + leak_i]
+    else:
+        b2, d1 = c[K.C_BIRTH2], c[K.C_DEATH1]
+        areas = [go1 + leak_o + np.where(phi < b2, ah, 0.0), gi1 + leak_i,
+                 np.where((phi >= b2) & (phi <= d1), ah, 0.0), go2 + leak_o,
+                 gi2 + leak_i + np.where(phi > d1, ah, 0.0)]
+    a = np.vstack(areas)
+    live = np.vstack([alive1, alive1, alive1 & alive2, alive2, alive2])
+    q1, q2 = np.where(alive1, p1, 0.0), np.where(alive2, p2, 0.0)
+    p_in, p_out = prm.inlet_pressure, prm.outlet_pressure
+    dp = np.vstack([q1 - p_out, q1 - p_in, q1 - q2, q2 - p_out, q2 - p_in])
+    k, dpt = c[K.C_FLOW_COEFF], c[K.C_TRANSITION]
+    flow = np.where(live & (a > 0), k * a * dp / (dp * dp + dpt * dpt) ** 0.25, 0.0)
+    return flow, np.where(live, dp, 0.0)
+
+
+def steady_metrics(model: PressureModel, points: int = LIFE_POINTS) -> dict[str, Any]:
+    """The metrics of one design point (module docstring), status included."""
+    phi, p1, p2, failures = pair_life(model, points)
+    out: dict[str, Any] = {}
+    for name, p in (('p1', p1), ('p2', p2)):
+        i = int(np.nanargmax(p))
+        out[f'{name}_peak'] = float(p[i])
+        out[f'{name}_peak_angle'] = float(phi[i])
+    out['p_min'] = float(min(np.nanmin(p1), np.nanmin(p2)))
+    period = model.geometry.mesh_period
+    step = phi[1] - phi[0]
+    floor = CAVITATION_FLOOR - ATMOSPHERIC_PRESSURE + 1e-6 * CAVITATION_FLOOR
+    with np.errstate(invalid='ignore'):
+        cavitating = (p1 <= floor) | (p2 <= floor)
+    if cavitating.any():
+        # each sample stands for its share of the grid (half at the ends), folded on a cycle
+        lo = phi[cavitating] - 0.5 * step
+        hi = phi[cavitating] + 0.5 * step
+        edges = np.linspace(0.0, period, _FOLD_BINS + 1)
+        covered = np.zeros(_FOLD_BINS, dtype=bool)
+        centres = 0.5 * (edges[:-1] + edges[1:])
+        for a, b in _merge(np.maximum(lo, phi[0]), np.minimum(hi, phi[-1])):
+            rel = np.mod(centres - a, period)
+            covered |= rel < (b - a) if b - a < period else True
+        out['cavitation_span'] = float(covered.sum() * period / _FOLD_BINS)
+    else:
+        out['cavitation_span'] = 0.0
+    flow, dp = passage_flows(model, phi, p1, p2)
+    power = (flow * dp).sum(axis=0)
+    out['loss_power'] = float(np.trapezoid(power, phi) / period)
+    out['status'] = 'ok' if failures == 0 else \
+        f'failed: Newton did not converge in {failures} steps'
+    return out
+
+
+def _merge(lo: np.ndarray, hi: np.ndarray) -> list[tuple[float, float]]:
+    """Union of the intervals [lo_i, hi_i] (sorted by lo) as disjoint intervals."""
+    merged: list[list[float]] = []
+    for a, b in zip(lo, hi):
+        if merged and a <= merged[-1][1] + 1e-15:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([float(a), float(b)])
+    return [(a, b) for a, b in merged]
+
+
+def _base_row(point: Mapping[str, Any]) -> dict[str, Any]:
+    row: dict[str, Any] = {'point_id': point_id(point)}
+    row.update((k, v.item() if isinstance(v, np.generic) else v)
+               for k, v in full_values(point).items())
+    row.update({name: math.nan for name in METRICS})
+    return row
+
+
+def evaluate(point: Mapping[str, Any], cache: ModelCache | None = None) -> dict[str, Any]:
+    """The row of one design point (``row_columns`` order). Never raises for a bad design:
+    a ``ValueError`` of the table or the geometry becomes status ``invalid: <reason>``.
+    """
+    row = _base_row(point)
+    cache = cache or ModelCache()
+    try:
+        params = ModelParameters.from_mapping(dict(point))
+        if not params.speed > 0:
+            raise ValueError(f'speed {params.speed!r} rad/s: a steady-state cycle needs '
+                             'speed > 0')
+        model = cache.model(params)
+    except (ValueError, ArithmeticError) as exc:  # ParameterError is a ValueError
+        row['status'] = f'invalid: {exc}'
+        return row
+    try:
+        row.update(steady_metrics(model))
+    except (ValueError, ArithmeticError, RuntimeError) as exc:
+        row['status'] = f'failed: {exc}'
+    return row
+
+
+_WORKER_CACHES: dict[bool, ModelCache] = {}
+
+
+def evaluate_many(points: list[Mapping[str, Any]], clip: bool = False
+                  ) -> tuple[list[dict[str, Any]], float]:
+    """Rows of several design points in this process and the CPU seconds they took. The
+    process keeps one ``ModelCache`` per mode across calls (a worker reuses geometry between
+    batches); ``clip`` as in ``ModelCache``.
+    """
+    cache = _WORKER_CACHES.get(clip)
+    if cache is None:
+        cache = _WORKER_CACHES[clip] = ModelCache(clip=clip)
+    start = time.process_time()
+    rows = [evaluate(p, cache) for p in points]
+    return rows, time.process_time() - start

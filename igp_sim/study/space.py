@@ -1,0 +1,211 @@
+"""The design space of a study: varied and fixed parameters, and the design points sampled in it.
+
+``--vary NAME=START:STOP:N`` spans N values of a parameter of the one table
+(``igp_sim.parameters``) evenly from START to STOP; ``--vary NAME=A,B,C`` lists them.
+``--set NAME=VALUE`` fixes one. ``speed`` values may carry the suffix ``rpm`` (else rad/s).
+A design point is a plain mapping name -> value of the parameters that differ from the
+defaults (fixed and varied); its id is a hash of its complete parameter set, so a point is
+recognised again (resume) whatever order it was produced in.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from igp_sim.parameters import MODEL_PARAMETERS, ParameterError, spec
+
+__all__ = ['Dimension', 'DesignSpace', 'parse_vary', 'parse_set', 'point_id', 'full_values']
+
+RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
+SAMPLINGS = ('grid', 'lhs')
+_MODEL_NAMES = tuple(row.name for row in MODEL_PARAMETERS)
+
+
+def _model_spec(name: str):
+    row = spec(name)  # names the known parameters if unknown
+    if name not in _MODEL_NAMES:
+        raise ParameterError(f'{name!r} is not a model parameter; a study varies the model '
+                             f'parameters: {", ".join(_MODEL_NAMES)}')
+    return row
+
+
+def _number(name: str, text: str) -> float | int | str:
+    """One value of parameter ``name`` from the command line (``rpm`` allowed for speed)."""
+    row = _model_spec(name)
+    text = text.strip()
+    if row.kind is str:
+        return text
+    scale = 1.0
+    if text.lower().endswith('rpm'):
+        if name != 'speed':
+            raise ParameterError(f'parameter {name!r}: the unit rpm applies to speed only '
+                                 f'(unit of {name}: {row.unit})')
+        text, scale = text[:-3].strip(), RPM
+    try:
+        value = float(text) * scale
+    except ValueError:
+        raise ParameterError(f'parameter {name!r}: {text!r} is not a number '
+                             f'({row.unit}{", or rpm" if name == "speed" else ""})') from None
+    if not math.isfinite(value):
+        raise ParameterError(f'parameter {name!r}: {text!r} is not finite')
+    if row.kind is int:
+        if value != round(value):
+            raise ParameterError(f'parameter {name!r}: {text!r} is not an integer')
+        return int(round(value))
+    return value
+
+
+def _split_assignment(text: str, option: str) -> tuple[str, str]:
+    name, sep, rest = text.partition('=')
+    if not sep or not name.strip() or not rest.strip():
+        raise ParameterError(f'{option} {text!r}: expected NAME=VALUE'
+                             + (' or NAME=START:STOP:N' if option == '--vary' else ''))
+    return name.strip().replace('-', '_'), rest.strip()
+
+
+@dataclasses.dataclass(frozen=True)
+class Dimension:
+    """One varied parameter: its values in SI units (``values``) and its range for sampling."""
+
+    name: str
+    values: tuple[Any, ...]
+    low: float | None = None
+    high: float | None = None
+
+    @property
+    def is_range(self) -> bool:
+        """Whether the dimension is a continuous range (START:STOP:N), not a list."""
+        return self.low is not None
+
+    @property
+    def unit(self) -> str:
+        return spec(self.name).unit
+
+    def sample(self, u: np.ndarray) -> list[Any]:
+        """Values at unit-interval positions ``u`` (Latin hypercube): a range is scaled
+        (integers rounded), a list indexed.
+        """
+        if self.is_range:
+            values = self.low + u * (self.high - self.low)
+            if spec(self.name).kind is int:
+                return [int(round(v)) for v in values]
+            return [float(v) for v in values]
+        index = np.minimum((u * len(self.values)).astype(int), len(self.values) - 1)
+        return [self.values[i] for i in index]
+
+
+def parse_vary(text: str) -> Dimension:
+    """``NAME=START:STOP:N`` or ``NAME=A,B,...`` -> Dimension (values unvalidated beyond type:
+    an out-of-range value is a design point with status ``invalid``, not an error here).
+    """
+    name, rest = _split_assignment(text, '--vary')
+    row = _model_spec(name)
+    if ':' in rest:
+        parts = rest.split(':')
+        if len(parts) != 3:
+            raise ParameterError(f'--vary {text!r}: expected NAME=START:STOP:N')
+        if row.kind is str:
+            raise ParameterError(f'--vary {text!r}: {name} takes names '
+                                 f'({row.range_text}): list them as {name}=A,B')
+        start, stop = (float(_number(name, p)) for p in parts[:2])
+        try:
+            count = int(parts[2])
+        except ValueError:
+            count = 0
+        if count < 1 or str(count) != parts[2].strip():
+            raise ParameterError(f'--vary {text!r}: N must be a positive integer, '
+                                 f'got {parts[2]!r}')
+        values: list[Any] = list(np.linspace(start, stop, count)) if count > 1 else [start]
+        if row.kind is int:
+            values = list(dict.fromkeys(int(round(v)) for v in values))
+        else:
+            values = [float(v) for v in values]
+        return Dimension(name, tuple(values), min(start, stop), max(start, stop))
+    values = [_number(name, p) for p in rest.split(',') if p.strip()]
+    if not values:
+        raise ParameterError(f'--vary {text!r}: no values')
+    return Dimension(name, tuple(dict.fromkeys(values)))
+
+
+def parse_set(text: str) -> tuple[str, Any]:
+    """``NAME=VALUE`` -> (name, value)."""
+    name, rest = _split_assignment(text, '--set')
+    return name, _number(name, rest)
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignSpace:
+    """Varied dimensions over fixed values (``fixed``: name -> value, over the defaults)."""
+
+    dimensions: tuple[Dimension, ...]
+    fixed: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        names = [d.name for d in self.dimensions]
+        if not names:
+            raise ParameterError('nothing to vary: give at least one --vary NAME=START:STOP:N')
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ParameterError(f'--vary given twice for {", ".join(twice)}')
+        both = sorted(set(names) & set(self.fixed))
+        if both:
+            raise ParameterError(f'{", ".join(both)}: given with both --vary and --set')
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(d.name for d in self.dimensions)
+
+    def grid(self) -> list[dict[str, Any]]:
+        """Every combination of the dimensions' values (the last dimension varies fastest)."""
+        return [self._point(combo) for combo in
+                itertools.product(*(d.values for d in self.dimensions))]
+
+    def lhs(self, points: int, seed: int = 0) -> list[dict[str, Any]]:
+        """``points`` Latin hypercube samples (scipy.stats.qmc, reproducible by ``seed``)."""
+        from scipy.stats import qmc
+
+        if points < 1:
+            raise ParameterError(f'--points must be a positive integer, got {points}')
+        u = qmc.LatinHypercube(d=len(self.dimensions), seed=seed).random(points)
+        columns = [d.sample(u[:, i]) for i, d in enumerate(self.dimensions)]
+        unique = dict.fromkeys(tuple(col[j] for col in columns) for j in range(points))
+        return [self._point(combo) for combo in unique]
+
+    def sample(self, method: str = 'grid', points: int | None = None, seed: int = 0
+               ) -> list[dict[str, Any]]:
+        """Design points by ``method``: 'grid' or 'lhs' (``points`` required)."""
+        if method == 'grid':
+            return self.grid()
+        if method == 'lhs':
+            if points is None:
+                raise ParameterError('--sample lhs needs --points N')
+            return self.lhs(points, seed)
+        raise ParameterError(f'--sample {method!r}: valid: {", ".join(SAMPLINGS)}')
+
+    def _point(self, combo: Sequence[Any]) -> dict[str, Any]:
+        point = dict(self.fixed)
+        point.update(zip(self.names, combo))
+        return point
+
+
+def full_values(point: Mapping[str, Any]) -> dict[str, Any]:
+    """Defaults of every model parameter, overridden by ``point`` (values not validated)."""
+    values = {row.name: row.default for row in MODEL_PARAMETERS}
+    values.update(point)
+    return values
+
+
+def point_id(point: Mapping[str, Any]) -> str:
+    """Stable id of a design point: hash of its complete parameter set (16 hex digits)."""
+    values = full_values(point)
+    text = json.dumps({k: (repr(float(v)) if isinstance(v, float) else v)
+                       for k, v in sorted(values.items())}, sort_keys=True)
+    return hashlib.sha1(text.encode()).hexdigest()[:16]

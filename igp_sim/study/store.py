@@ -1,0 +1,171 @@
+"""The resumable Parquet store of a study's rows.
+
+Rows are written as they complete: every ``flush_rows`` rows or ``flush_seconds`` seconds a
+small Parquet part file lands in ``<out>.parts/`` (written to a temporary name, then renamed,
+so a part is whole or absent). ``close`` (also on Ctrl-C, from a ``finally``) merges the
+existing ``<out>`` and all parts into a new ``<out>`` (temporary file, ``os.replace``) and
+removes the parts: the file is always a valid Parquet file with everything finished. After a
+hard kill the parts survive; the next run with the same ``--out`` reads them too. A point
+whose ``point_id`` is in the file or a part is finished and skipped.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from igp_sim.parameters import MODEL_PARAMETERS
+from igp_sim.study.metrics import METRICS
+
+__all__ = ['ResultStore', 'read_rows', 'SCHEMA']
+
+
+def _schema() -> pa.Schema:
+    kinds = {int: pa.int64(), float: pa.float64(), str: pa.string(), bool: pa.bool_()}
+    fields = [pa.field('point_id', pa.string())]
+    fields += [pa.field(row.name, kinds[row.kind]) for row in MODEL_PARAMETERS]
+    fields += [pa.field(name, pa.float64()) for name in METRICS]
+    fields.append(pa.field('status', pa.string()))
+    units = {row.name: row.unit for row in MODEL_PARAMETERS} | METRICS
+    metadata = {b'igp_sim.units': repr(units).encode()}
+    return pa.schema(fields, metadata=metadata)
+
+
+#: Arrow schema of a study file: point_id, every model parameter, the metrics, status.
+SCHEMA = _schema()
+
+
+def _coerce(row: Mapping[str, Any]) -> dict[str, Any]:
+    """A row in the schema's types (an invalid parameter value that does not fit its column's
+    type, e.g. 13.5 teeth, is stored as null: the reason is in ``status``).
+    """
+    out: dict[str, Any] = {}
+    for field in SCHEMA:
+        value = row.get(field.name)
+        if value is None:
+            out[field.name] = None
+            continue
+        try:
+            if pa.types.is_integer(field.type):
+                number = float(value)
+                value = int(number) if number == int(number) else None
+            elif pa.types.is_floating(field.type):
+                value = float(value)
+            elif pa.types.is_string(field.type):
+                value = str(value)
+        except (TypeError, ValueError, OverflowError):
+            value = None
+        out[field.name] = value
+    return out
+
+
+def _table(rows: Iterable[Mapping[str, Any]]) -> pa.Table:
+    return pa.Table.from_pylist([_coerce(r) for r in rows], schema=SCHEMA)
+
+
+def _read(path: Path) -> pa.Table | None:
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowInvalid):
+        return None  # a part cut short by a hard kill before its rename never exists; ignore
+    return table.select([f.name for f in SCHEMA]).cast(SCHEMA)
+
+
+def read_rows(path: str | Path) -> list[dict[str, Any]]:
+    """All rows of a study file (and of any parts a killed run left), NaN metrics as NaN."""
+    store = ResultStore(path)
+    return store.finished_rows()
+
+
+class ResultStore:
+    """Appends rows to ``path`` (a ``.parquet`` file) as they complete; see the module doc."""
+
+    def __init__(self, path: str | Path, flush_rows: int = 64, flush_seconds: float = 2.0
+                 ) -> None:
+        self.path = Path(path)
+        self.parts = self.path.with_name(self.path.name + '.parts')
+        self.flush_rows = flush_rows
+        self.flush_seconds = flush_seconds
+        self._pending: list[dict[str, Any]] = []
+        self._last_flush = time.monotonic()
+        self._part_count = 0
+        if self.path.exists() and _read(self.path) is None:
+            raise ValueError(f'{self.path}: exists but is not a Parquet file of a study; '
+                             'choose another --out')
+
+    # --- reading -----------------------------------------------------------------------------
+    def _tables(self) -> list[pa.Table]:
+        tables = []
+        if self.path.exists():
+            table = _read(self.path)
+            if table is not None:
+                tables.append(table)
+        if self.parts.is_dir():
+            for part in sorted(self.parts.glob('*.parquet')):
+                table = _read(part)
+                if table is not None:
+                    tables.append(table)
+        return tables
+
+    def finished_rows(self) -> list[dict[str, Any]]:
+        """Rows already stored (file and parts; the first of a repeated id), plus pending."""
+        seen: dict[str, dict[str, Any]] = {}
+        for table in self._tables():
+            for row in table.to_pylist():
+                seen.setdefault(row['point_id'], row)
+        for row in self._pending:
+            seen.setdefault(row['point_id'], _coerce(row))
+        rows = list(seen.values())
+        for row in rows:
+            for name in METRICS:
+                if row[name] is None:
+                    row[name] = math.nan
+        return rows
+
+    def finished_ids(self) -> set[str]:
+        """Ids of the points already stored."""
+        return {r['point_id'] for r in self.finished_rows()}
+
+    # --- writing -----------------------------------------------------------------------------
+    def add(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        """Queue finished rows; a part file is written when enough are queued or time passed."""
+        self._pending.extend(dict(r) for r in rows)
+        if len(self._pending) >= self.flush_rows or \
+                time.monotonic() - self._last_flush >= self.flush_seconds:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the queued rows as one part file (atomically)."""
+        self._last_flush = time.monotonic()
+        if not self._pending:
+            return
+        self.parts.mkdir(parents=True, exist_ok=True)
+        self._part_count += 1
+        name = f'{time.time_ns():020d}-{os.getpid()}-{self._part_count:06d}.parquet'
+        tmp = self.parts / (name + '.tmp')
+        pq.write_table(_table(self._pending), tmp)
+        os.replace(tmp, self.parts / name)
+        self._pending = []
+
+    def close(self) -> int:
+        """Merge file and parts into ``path`` (atomically) and remove the parts; returns the
+        number of rows in the file.
+        """
+        self.flush()
+        rows = self.finished_rows()
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + '.tmp')
+        pq.write_table(_table(rows), tmp)
+        os.replace(tmp, self.path)
+        if self.parts.is_dir():
+            for part in self.parts.iterdir():
+                part.unlink()
+            self.parts.rmdir()
+        return len(rows)

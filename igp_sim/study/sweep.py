@@ -1,0 +1,105 @@
+"""Run a sweep: evaluate the unfinished design points on an executor, store rows as they come.
+
+``run_sweep`` skips the points whose id the store already holds (resume), sends the rest in
+batches, adds each batch's rows to the store as it completes, and always closes the store
+(also on Ctrl-C), so ``--out`` is a valid file with every finished row. ``summary`` is what
+``igp-sim sweep --json`` prints.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from igp_sim.study.executors import batches
+from igp_sim.study.grooves import GROOVE_NAMES
+from igp_sim.study.metrics import METRICS
+from igp_sim.study.progress import Progress
+from igp_sim.study.space import point_id
+from igp_sim.study.store import ResultStore
+
+__all__ = ['run_sweep', 'SweepResult', 'best_rows', 'clip_mode']
+
+#: Metrics for which less is better (``best`` reports the row minimising each).
+MINIMISED = ('p1_peak', 'p2_peak', 'cavitation_span', 'loss_power')
+
+
+def clip_mode(names: Sequence[str]) -> bool:
+    """Whether a study varying ``names`` reuses each geometry's polygons for its grooves."""
+    return any(name in GROOVE_NAMES for name in names)
+
+
+class SweepResult:
+    """What a sweep did: the rows of this study (all of them, finished before or now), the
+    number evaluated now, wall seconds and CPU seconds of the evaluations.
+    """
+
+    def __init__(self, rows: list[dict[str, Any]], evaluated: int, seconds: float,
+                 cpu_seconds: float, interrupted: bool = False) -> None:
+        self.rows = rows
+        self.evaluated = evaluated
+        self.seconds = seconds
+        self.cpu_seconds = cpu_seconds
+        self.interrupted = interrupted
+
+    def summary(self) -> dict[str, Any]:
+        """``{"points", "failed", "seconds", "points_per_second", "best": {metric: row}}``:
+        points of the study, those whose status is not ok, wall seconds of this run, points
+        evaluated per wall second in this run, and per metric the ok row that minimises it
+        (``p_min``: maximises it, the least suction).
+        """
+        failed = sum(1 for r in self.rows if r['status'] != 'ok')
+        return {
+            'points': len(self.rows), 'failed': failed, 'seconds': self.seconds,
+            'points_per_second': self.evaluated / self.seconds if self.seconds > 0 else 0.0,
+            'best': best_rows(self.rows),
+        }
+
+
+def best_rows(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per metric, the ok row with the lowest value (highest for ``p_min``)."""
+    ok = [r for r in rows if r['status'] == 'ok']
+    best: dict[str, dict[str, Any]] = {}
+    for name in METRICS:
+        if name.endswith('_angle'):
+            continue
+        values = [r for r in ok if isinstance(r[name], float) and math.isfinite(r[name])]
+        if not values:
+            continue
+        sign = -1.0 if name == 'p_min' else 1.0
+        best[name] = dict(min(values, key=lambda r: sign * r[name]))
+    return best
+
+
+def run_sweep(points: Sequence[Mapping[str, Any]], executor: Any, store: ResultStore,
+              clip: bool, progress: bool = True) -> SweepResult:
+    """Evaluate the points not yet in ``store`` on ``executor``; see the module docstring."""
+    ids = [point_id(p) for p in points]
+    wanted = dict(zip(ids, points))
+    finished = store.finished_ids()
+    todo = [p for i, p in wanted.items() if i not in finished]
+    bar = Progress(len(todo), enabled=progress)
+    start = time.monotonic()
+    cpu = 0.0
+    evaluated = 0
+    interrupted = False
+    try:
+        for rows, seconds in executor.run(batches(todo, executor.workers), clip):
+            store.add(rows)
+            evaluated += len(rows)
+            cpu += seconds
+            bar.update(len(rows))
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        bar.close()
+        store.close()
+        elapsed = time.monotonic() - start
+        order = {i: k for k, i in enumerate(wanted)}
+        rows = sorted((r for r in store.finished_rows() if r['point_id'] in order),
+                      key=lambda r: order[r['point_id']])
+        result = SweepResult(rows, evaluated, elapsed, cpu, interrupted)
+    return result
