@@ -112,7 +112,7 @@ class DaskExecutor:
             self.description = f'Dask LocalCluster, {text} worker processes on 127.0.0.1'
         else:
             try:
-                self._client = Client(address, timeout=10)
+                self._client = Client(address, timeout=5)
             except (OSError, TimeoutError) as exc:
                 raise ValueError(f'--dask {address!r}: cannot reach the scheduler: {exc}'
                                  ) from None

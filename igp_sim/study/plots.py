@@ -97,8 +97,8 @@ def _heatmaps(rows: Sequence[Mapping[str, Any]], names: Sequence[str], out: Path
                 bad.append((xs[j], ys[i]))
         scale, unit = _display(metric)
         fig, ax = plt.subplots(figsize=(6.4, 5.0))
-        cmap = plt.get_cmap('viridis' if _LOWER_IS_BETTER[metric] else 'viridis_r').copy()
-        cmap.set_bad('#dddddd')
+        cmap = plt.get_cmap('viridis' if _LOWER_IS_BETTER[metric] else 'viridis_r')
+        cmap = cmap.with_extremes(bad='#dddddd')
         mesh = ax.pcolormesh(xs * sx, ys * sy, np.ma.masked_invalid(grid * scale),
                              shading='nearest', cmap=cmap)
         bar = fig.colorbar(mesh, ax=ax)

@@ -1,0 +1,216 @@
+"""``igp-sim sweep`` / ``optimize``: design space, resumable store, executors (local processes,
+a Dask LocalCluster, a scheduler started here on 127.0.0.1), JSON, plots, the optimiser."""
+
+import json
+import subprocess
+import sys
+
+import pyarrow.parquet as pq
+import pytest
+
+from igp_sim.cli.main import main
+from igp_sim.parameters import ParameterError
+from igp_sim.study.executors import LocalExecutor, batches
+from igp_sim.study.space import RPM, DesignSpace, parse_set, parse_vary, point_id
+from igp_sim.study.store import ResultStore, read_rows
+from igp_sim.study.sweep import run_sweep
+
+GROOVES = ['--vary', 'groove_outlet_edge=0.002:0.006:2', '--vary',
+           'groove_inlet_edge=0.003:0.005:2']
+
+
+# --- design space --------------------------------------------------------------------------------
+def test_vary_ranges_lists_and_rpm():
+    d = parse_vary('groove_outlet_edge=0.002:0.006:3')
+    assert d.values == (0.002, 0.004, 0.006) and d.is_range
+    s = parse_vary('speed=1000rpm:3000rpm:2')
+    assert s.values == pytest.approx((1000 * RPM, 3000 * RPM))
+    assert parse_vary('teeth_ring=18,19,19').values == (18, 19)
+    assert parse_vary('tip_convention=paper,iso').values == ('paper', 'iso')
+    assert parse_set('speed=1500rpm') == ('speed', pytest.approx(1500 * RPM))
+
+
+@pytest.mark.parametrize('text, words', [
+    ('nonsense=1:2:3', 'unknown parameter'), ('sample_rate=1:2:2', 'not a model parameter'),
+    ('backlash=1rpm:2rpm:2', 'rpm applies to speed only'), ('speed=1:2:0', 'positive integer'),
+    ('speed=a:2:2', 'not a number'), ('speed', 'NAME=VALUE'),
+])
+def test_vary_errors_name_the_problem(text, words):
+    with pytest.raises(ParameterError, match=words):
+        parse_vary(text)
+
+
+def test_grid_lhs_and_ids():
+    space = DesignSpace((parse_vary('backlash=4e-5:6e-5:2'),
+                         parse_vary('speed=100:300:3')), {'outlet_pressure': 5e6})
+    grid = space.grid()
+    assert len(grid) == 6 and grid[1] == {'outlet_pressure': 5e6, 'backlash': 4e-5,
+                                          'speed': 200.0}
+    lhs = space.lhs(10, seed=3)
+    assert lhs == space.lhs(10, seed=3) and len(lhs) == 10
+    assert all(4e-5 <= p['backlash'] <= 6e-5 and 100 <= p['speed'] <= 300 for p in lhs)
+    # the id is of the complete parameter set: a default given explicitly is the same point
+    assert point_id({'speed': 157.08}) == point_id({})
+    assert point_id({'speed': 157.0}) != point_id({})
+    with pytest.raises(ParameterError, match='both --vary and --set'):
+        DesignSpace((parse_vary('speed=1:2:2'),), {'speed': 3.0})
+
+
+def test_batches_keep_one_geometry_each():
+    points = [{'backlash': b, 'speed': s} for b in (4e-5, 6e-5) for s in range(100, 110)]
+    work = batches(points, workers=2)
+    assert sum(len(b) for b in work) == 20
+    assert all(len({p['backlash'] for p in b}) == 1 for b in work)
+
+
+# --- store and resume ------------------------------------------------------------------------
+class _Interrupting(LocalExecutor):
+    """Runs in this process and raises KeyboardInterrupt (Ctrl-C) after ``after`` batches."""
+
+    def __init__(self, after):
+        super().__init__(1)
+        self.after = after
+
+    def run(self, work, clip):
+        for i, result in enumerate(super().run(work, clip)):
+            if i == self.after:
+                raise KeyboardInterrupt
+            yield result
+
+
+def test_resume_after_an_interrupted_run(tmp_path):
+    out = tmp_path / 'study.parquet'
+    space = DesignSpace((parse_vary('groove_outlet_edge=0.002:0.006:3'),
+                         parse_vary('groove_inlet_edge=0.003:0.005:2')))
+    points = space.grid()
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(points, _Interrupting(after=2), ResultStore(out, flush_rows=1), clip=True,
+                  progress=False)
+    partial = pq.read_table(out)  # a valid file with what was done
+    done = set(partial.column('point_id').to_pylist())
+    assert 0 < len(done) < len(points)
+    assert not (tmp_path / 'study.parquet.parts').exists()
+    evaluated = []
+
+    class Counting(LocalExecutor):
+        def run(self, work, clip):
+            for rows, cpu in super().run(work, clip):
+                evaluated.extend(r['point_id'] for r in rows)
+                yield rows, cpu
+
+    result = run_sweep(points, Counting(1), ResultStore(out), clip=True, progress=False)
+    assert set(evaluated) == {point_id(p) for p in points} - done  # finished ones skipped
+    assert [r['point_id'] for r in result.rows] == [point_id(p) for p in points]
+    assert len(pq.read_table(out)) == len(points)
+    again = run_sweep(points, Counting(1), ResultStore(out), clip=True, progress=False)
+    assert again.evaluated == 0 and len(again.rows) == len(points)
+
+
+def test_parts_of_a_killed_run_are_read_back(tmp_path):
+    out = tmp_path / 's.parquet'
+    store = ResultStore(out, flush_rows=1)
+    store.add([{'point_id': 'abc', 'status': 'ok', 'p1_peak': 1.0, 'teeth_pinion': 13}])
+    (store.parts / 'cut.parquet.tmp').write_bytes(b'PAR1 half a file')  # died mid-write
+    # no close(): as after SIGKILL
+    rows = read_rows(out)
+    assert [r['point_id'] for r in rows] == ['abc'] and rows[0]['p1_peak'] == 1.0
+    assert ResultStore(out).close() == 1 and len(pq.read_table(out)) == 1
+
+
+def test_a_file_that_is_not_a_study_is_refused(tmp_path):
+    bad = tmp_path / 'x.parquet'
+    bad.write_text('hello')
+    assert main(['sweep', '--vary', 'speed=100:200:2', '--out', str(bad)]) == 2
+
+
+# --- executors ----------------------------------------------------------------------------------
+def _sweep_json(tmp_path, name, *extra):
+    out = tmp_path / f'{name}.parquet'
+    proc = subprocess.run([sys.executable, '-m', 'igp_sim', 'sweep', *GROOVES, '--vary',
+                           'teeth_ring=14,19', '--out', str(out), '--json', '--no-progress',
+                           *extra], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1  # exactly one JSON object
+    return json.loads(lines[0]), pq.read_table(out).to_pylist()
+
+
+def _by_id(rows):
+    return {r['point_id']: r for r in rows}
+
+
+def test_local_processes_and_a_local_cluster_give_identical_rows(tmp_path):
+    local, rows_local = _sweep_json(tmp_path, 'local', '--workers', '2')
+    dask, rows_dask = _sweep_json(tmp_path, 'dask', '--dask', 'local:2')
+    one, rows_one = _sweep_json(tmp_path, 'one', '--workers', '1')
+    assert set(local) == {'points', 'failed', 'seconds', 'points_per_second', 'best'}
+    assert local['points'] == 8 and local['failed'] == 4  # teeth_ring 14 is no internal pair
+    a, b, c = _by_id(rows_local), _by_id(rows_dask), _by_id(rows_one)
+    assert a.keys() == b.keys() == c.keys()
+    for key in a:  # NaN == NaN for the invalid rows' metrics: compare as strings
+        assert repr(a[key]) == repr(b[key]) == repr(c[key])
+    invalid = [r for r in rows_local if r['teeth_ring'] == 14]
+    assert all('teeth_ring >= teeth_pinion + 2' in r['status'] for r in invalid)
+    assert local['best']['p1_peak']['status'] == 'ok'
+    assert local['points_per_second'] > 0 and dask['seconds'] > 0
+
+
+def test_a_scheduler_started_on_loopback(tmp_path):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host='127.0.0.1',
+                      dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith('tcp://127.0.0.1:')
+        out = tmp_path / 'remote.parquet'
+        code = main(['sweep', '--vary', 'groove_outlet_edge=0.003,0.004', '--out', str(out),
+                     '--dask', cluster.scheduler_address, '--no-progress', '--json'])
+    assert code == 0
+    rows = pq.read_table(out).to_pylist()
+    assert [r['status'] for r in rows] == ['ok', 'ok']
+
+
+def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
+    code = main(['sweep', '--vary', 'speed=100,200', '--out', str(tmp_path / 'x.parquet'),
+                 '--dask', 'tcp://127.0.0.1:9', '--no-progress'])
+    assert code == 2
+    assert 'cannot reach the scheduler' in capsys.readouterr().err
+
+
+# --- the issue's check: rows against simulate, plots ---------------------------------------
+def test_sweep_rows_equal_simulate_and_plots(tmp_path):
+    out, plots = tmp_path / 'g.parquet', tmp_path / 'plots'
+    assert main(['sweep', *GROOVES, '--out', str(out), '--plot', str(plots), '--workers', '1',
+                 '--no-progress']) == 0
+    rows = pq.read_table(out).to_pylist()
+    assert len(rows) == 4 and all(r['status'] == 'ok' for r in rows)
+    for row in rows[::3]:  # two of the four points, against `igp-sim simulate --json`
+        proc = subprocess.run(
+            [sys.executable, '-m', 'igp_sim', 'simulate', '--json', '--groove-outlet-edge',
+             repr(row['groove_outlet_edge']), '--groove-inlet-edge',
+             repr(row['groove_inlet_edge'])], capture_output=True, text=True, check=True)
+        ref = json.loads(proc.stdout)['pressure']
+        for name in ('p1', 'p2'):
+            assert row[f'{name}_peak'] == pytest.approx(ref[name]['peak'], rel=5e-3)
+    names = {p.name for p in plots.iterdir()}
+    assert {'p1_peak.png', 'p2_peak.png', 'p_min.png', 'cavitation_span.png',
+            'loss_power.png', 'pareto.png', 'report.md'} <= names
+    report = (plots / 'report.md').read_text()
+    assert '![p1_peak](p1_peak.png)' in report and 'groove_outlet_edge' in report
+
+
+def test_optimize_finds_the_best_feasible_point(tmp_path, capsys):
+    out = tmp_path / 'opt.parquet'
+    code = main(['optimize', '--vary', 'groove_outlet_edge=0.0015:0.005', '--minimize',
+                 'p1_peak', '--subject-to', 'loss_power<=40', '--maxiter', '2',
+                 '--popsize', '4', '--workers', '1', '--out', str(out), '--json',
+                 '--no-progress'])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    best = report['best']
+    assert best['loss_power'] <= 40 and report['value'] == best['p1_peak']
+    rows = pq.read_table(out).to_pylist()
+    assert len(rows) == report['evaluations'] >= 4
+    feasible = [r for r in rows if r['status'] == 'ok' and r['loss_power'] <= 40]
+    assert len(feasible) < len(rows)  # the constraint binds
+    assert best['p1_peak'] == min(r['p1_peak'] for r in feasible)
+    assert 'differential_evolution' in report['method']
