@@ -11,23 +11,27 @@ from igp_sim.core.cycle import simulate_cycle
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PressureStream
 from igp_sim.parameters import ModelParameters
-from igp_sim.study.grooves import CellPolygons, ModelCache
+from igp_sim.study.grooves import ModelCache
 from igp_sim.study.life import pair_life
 from igp_sim.study.metrics import evaluate, passage_flows, steady_metrics
 
 
 @pytest.fixture(scope='module')
-def polygons():
-    return CellPolygons(PressureModel.build(ModelParameters()))
+def clipping():
+    cache = ModelCache(clip=True)
+    cache.model(ModelParameters())
+    return cache
 
 
 @pytest.mark.parametrize('outlet, inlet, sides', [(0.002, 0.006, 1), (0.0, 0.0047, 2),
                                                   (-1.0, 0.003, 1), (0.008, -0.5, 2)])
-def test_clipped_groove_tables_equal_a_fresh_build(polygons, outlet, inlet, sides):
+def test_clipped_groove_tables_equal_a_fresh_build(clipping, outlet, inlet, sides):
     params = ModelParameters(groove_outlet_edge=outlet, groove_inlet_edge=inlet,
                              groove_sides=sides)
     fresh = PressureModel.build(params)
-    clipped = polygons.model_for(params)
+    built = clipping.stats['built']
+    clipped = clipping.model(params)
+    assert clipping.stats['built'] == built  # the geometry was not generated again
     for a, b in zip(clipped.tables, fresh.tables):
         assert np.abs(a - b).max() <= 1e-9 * max(np.abs(b).max(), 1e-12)
     np.testing.assert_array_equal(clipped.constants, fresh.constants)

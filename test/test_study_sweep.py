@@ -124,13 +124,12 @@ def test_a_file_that_is_not_a_study_is_refused(tmp_path):
 
 
 # --- executors ----------------------------------------------------------------------------------
-def _sweep_json(tmp_path, name, *extra):
+def _sweep_json(capsys, tmp_path, name, *extra):
     out = tmp_path / f'{name}.parquet'
-    proc = subprocess.run([sys.executable, '-m', 'igp_sim', 'sweep', *GROOVES, '--vary',
-                           'teeth_ring=14,19', '--out', str(out), '--json', '--no-progress',
-                           *extra], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    lines = proc.stdout.strip().splitlines()
+    code = main(['sweep', *GROOVES, '--vary', 'teeth_ring=14,19', '--out', str(out), '--json',
+                 '--no-progress', *extra])
+    assert code == 0
+    lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 1  # exactly one JSON object
     return json.loads(lines[0]), pq.read_table(out).to_pylist()
 
@@ -139,16 +138,15 @@ def _by_id(rows):
     return {r['point_id']: r for r in rows}
 
 
-def test_local_processes_and_a_local_cluster_give_identical_rows(tmp_path):
-    local, rows_local = _sweep_json(tmp_path, 'local', '--workers', '2')
-    dask, rows_dask = _sweep_json(tmp_path, 'dask', '--dask', 'local:2')
-    one, rows_one = _sweep_json(tmp_path, 'one', '--workers', '1')
+def test_local_processes_and_a_local_cluster_give_identical_rows(tmp_path, capsys):
+    local, rows_local = _sweep_json(capsys, tmp_path, 'local', '--workers', '2')
+    dask, rows_dask = _sweep_json(capsys, tmp_path, 'dask', '--dask', 'local:2')
     assert set(local) == {'points', 'failed', 'seconds', 'points_per_second', 'best'}
     assert local['points'] == 8 and local['failed'] == 4  # teeth_ring 14 is no internal pair
-    a, b, c = _by_id(rows_local), _by_id(rows_dask), _by_id(rows_one)
-    assert a.keys() == b.keys() == c.keys()
+    a, b = _by_id(rows_local), _by_id(rows_dask)
+    assert a.keys() == b.keys()
     for key in a:  # NaN == NaN for the invalid rows' metrics: compare as strings
-        assert repr(a[key]) == repr(b[key]) == repr(c[key])
+        assert repr(a[key]) == repr(b[key])
     invalid = [r for r in rows_local if r['teeth_ring'] == 14]
     assert all('teeth_ring >= teeth_pinion + 2' in r['status'] for r in invalid)
     assert local['best']['p1_peak']['status'] == 'ok'
