@@ -155,3 +155,18 @@ def test_invalid_points_are_recorded_with_their_reason():
     row = evaluate({'backlash': 5.0}, cache)
     assert 'backlash' in row['status'] and '[0, 0.001]' in row['status']
     assert evaluate({'speed': -10.0}, cache)['status'].startswith('invalid: speed')
+
+
+def test_cavitating_angles_fold_onto_one_cycle():
+    from igp_sim.study.metrics import _folded_span
+
+    phi = np.linspace(-0.1, 0.7, 801)  # step 0.001 rad, a life longer than the period
+    period = 0.5
+    none = np.zeros_like(phi, dtype=bool)
+    assert _folded_span(phi, none, period) == 0.0
+    one = (phi >= 0.0995) & (phi <= 0.2005)  # 0.100 .. 0.200: 101 samples = 0.101 rad
+    assert _folded_span(phi, one, period) == pytest.approx(0.101, abs=1e-3)
+    # the same angles one period later (the next pair's cell) count once
+    again = one | ((phi >= 0.5995) & (phi <= 0.7))
+    assert _folded_span(phi, again, period) == pytest.approx(0.101, abs=1e-3)
+    assert _folded_span(phi, ~none, period) == period

@@ -97,23 +97,10 @@ def steady_metrics(model: PressureModel, points: int = LIFE_POINTS) -> dict[str,
         out[f'{name}_peak_angle'] = float(phi[i])
     out['p_min'] = float(min(np.nanmin(p1), np.nanmin(p2)))
     period = model.geometry.mesh_period
-    step = phi[1] - phi[0]
     floor = CAVITATION_FLOOR - ATMOSPHERIC_PRESSURE + 1e-6 * CAVITATION_FLOOR
     with np.errstate(invalid='ignore'):
         cavitating = (p1 <= floor) | (p2 <= floor)
-    if cavitating.any():
-        # each sample stands for its share of the grid (half at the ends), folded on a cycle
-        lo = phi[cavitating] - 0.5 * step
-        hi = phi[cavitating] + 0.5 * step
-        edges = np.linspace(0.0, period, _FOLD_BINS + 1)
-        covered = np.zeros(_FOLD_BINS, dtype=bool)
-        centres = 0.5 * (edges[:-1] + edges[1:])
-        for a, b in _merge(np.maximum(lo, phi[0]), np.minimum(hi, phi[-1])):
-            rel = np.mod(centres - a, period)
-            covered |= rel < (b - a) if b - a < period else True
-        out['cavitation_span'] = float(covered.sum() * period / _FOLD_BINS)
-    else:
-        out['cavitation_span'] = 0.0
+    out['cavitation_span'] = _folded_span(phi, cavitating, period)
     flow, dp = passage_flows(model, phi, p1, p2)
     power = (flow * dp).sum(axis=0)
     out['loss_power'] = float(np.trapezoid(power, phi) / period)
@@ -122,15 +109,23 @@ def steady_metrics(model: PressureModel, points: int = LIFE_POINTS) -> dict[str,
     return out
 
 
-def _merge(lo: np.ndarray, hi: np.ndarray) -> list[tuple[float, float]]:
-    """Union of the intervals [lo_i, hi_i] (sorted by lo) as disjoint intervals."""
-    merged: list[list[float]] = []
-    for a, b in zip(lo, hi):
-        if merged and a <= merged[-1][1] + 1e-15:
-            merged[-1][1] = max(merged[-1][1], b)
-        else:
-            merged.append([float(a), float(b)])
-    return [(a, b) for a, b in merged]
+def _folded_span(phi: np.ndarray, mask: np.ndarray, period: float) -> float:
+    """Measure (rad) of the angles where ``mask`` holds (each sample standing for the half
+    steps either side of it, on the uniform grid ``phi``), folded onto one period.
+    """
+    if not mask.any():
+        return 0.0
+    half = 0.5 * (phi[1] - phi[0])
+    edges = np.diff(np.concatenate(([0], mask.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    centres = (np.arange(_FOLD_BINS) + 0.5) * (period / _FOLD_BINS)
+    covered = np.zeros(_FOLD_BINS, dtype=bool)
+    for i, j in zip(starts, ends):
+        lo, hi = max(phi[i] - half, phi[0]), min(phi[j] + half, phi[-1])
+        if hi - lo >= period:
+            return period
+        covered |= np.mod(centres - lo, period) < hi - lo
+    return float(covered.sum() * period / _FOLD_BINS)
 
 
 def _base_row(point: Mapping[str, Any]) -> dict[str, Any]:
@@ -143,7 +138,8 @@ def _base_row(point: Mapping[str, Any]) -> dict[str, Any]:
 
 def evaluate(point: Mapping[str, Any], cache: ModelCache | None = None) -> dict[str, Any]:
     """The row of one design point (``row_columns`` order). Never raises for a bad design:
-    a ``ValueError`` of the table or the geometry becomes status ``invalid: <reason>``.
+    a ``ValueError`` of the table or the geometry becomes status ``invalid: <reason>``, any
+    other error ``failed: <reason>``.
     """
     row = _base_row(point)
     cache = cache or ModelCache()
@@ -153,13 +149,16 @@ def evaluate(point: Mapping[str, Any], cache: ModelCache | None = None) -> dict[
             raise ValueError(f'speed {params.speed!r} rad/s: a steady-state cycle needs '
                              'speed > 0')
         model = cache.model(params)
-    except (ValueError, ArithmeticError) as exc:  # ParameterError is a ValueError
+    except ValueError as exc:  # ParameterError, or a geometry the generator rejects
         row['status'] = f'invalid: {exc}'
+        return row
+    except Exception as exc:  # noqa: BLE001 - one design must not end the study
+        row['status'] = f'failed: building the model: {type(exc).__name__}: {exc}'
         return row
     try:
         row.update(steady_metrics(model))
-    except (ValueError, ArithmeticError, RuntimeError) as exc:
-        row['status'] = f'failed: {exc}'
+    except Exception as exc:  # noqa: BLE001
+        row['status'] = f'failed: {type(exc).__name__}: {exc}'
     return row
 
 
