@@ -10,9 +10,11 @@
 - ``geometry``: points per core-second when the gear geometry changes at every point
   (backlash and shift of the pinion: the gears, cells and groove tables generated anew);
 - ``parallel``: a groove sweep on 1 and on 2 local worker processes (wall time of the whole
-  ``run_sweep``, pool start-up and each worker's one-time polygons included) and on a Dask
+  ``run_sweep``, pool start-up and each worker's first geometry included) and on a Dask
   ``LocalCluster`` of 2 workers on 127.0.0.1 (cluster start-up not included); efficiency =
-  speed-up / 2;
+  speed-up / 2. On a shared machine the wall time also measures the other jobs: ``cpu_ratio``
+  (the workers' CPU seconds with 2 workers over those with 1: 1.0 = no parallel overhead)
+  and ``workers_2_core_share`` (how much of two cores the two workers got) tell them apart;
 - ``accuracy``: the largest relative difference of p1/p2 peaks from ``igp-sim simulate``
   (scipy Radau, rtol 1e-8) over a few sampled points of each kind.
 
@@ -95,8 +97,12 @@ def parallel(points: Sequence[dict[str, Any]], dask: bool) -> dict[str, float]:
                 executor.close()
             out[f'{name}_seconds'] = result.seconds
             out[f'{name}_points_per_second'] = result.evaluated / result.seconds
+            out[f'{name}_cpu_seconds'] = result.cpu_seconds
     out['speedup'] = out['workers_1_seconds'] / out['workers_2_seconds']
     out['efficiency'] = out['speedup'] / 2.0
+    # the share of two cores the two workers got (the rest went to other jobs on the machine)
+    out['workers_2_core_share'] = out['workers_2_cpu_seconds'] / (2 * out['workers_2_seconds'])
+    out['cpu_ratio'] = out['workers_2_cpu_seconds'] / out['workers_1_cpu_seconds']
     out['points'] = len(points)
     return out
 
@@ -151,6 +157,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if 'dask_local_2_points_per_second' in p:
         line += f', LocalCluster(2) {p["dask_local_2_points_per_second"]:.1f}/s'
     print(line)
+    print(f'    CPU seconds 2 workers / 1 worker: {p["cpu_ratio"]:.2f}; share of 2 cores the 2 '
+          f'workers got: {p["workers_2_core_share"] * 100:.0f} %')
     print(f'  largest peak difference from igp-sim simulate over '
           f'{results["accuracy"]["points"]} points: '
           f'{results["accuracy"]["peak_error"] * 100:.3f} %')
