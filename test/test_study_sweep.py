@@ -212,3 +212,32 @@ def test_optimize_finds_the_best_feasible_point(tmp_path, capsys):
     assert len(feasible) < len(rows)  # the constraint binds
     assert best['p1_peak'] == min(r['p1_peak'] for r in feasible)
     assert 'differential_evolution' in report['method']
+
+
+def test_ctrl_c_leaves_a_valid_file(tmp_path):
+    """SIGINT to the process group (a terminal's Ctrl-C) mid-sweep: exit 130, no traceback,
+    the file valid with the finished rows."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / 'c.parquet'
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'igp_sim', 'sweep', '--vary', 'groove_outlet_edge=0.001:0.006:8',
+         '--vary', 'groove_inlet_edge=0.001:0.006:8', '--out', str(out), '--workers', '2'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    parts = tmp_path / 'c.parquet.parts'
+    deadline = time.monotonic() + 120
+    while not (parts.is_dir() and any(parts.glob('*.parquet'))) and proc.poll() is None:
+        assert time.monotonic() < deadline, 'no rows written in 120 s'
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    rows = pq.read_table(out).to_pylist()
+    if proc.returncode == 0:  # finished before the signal arrived
+        assert len(rows) == 64
+        return
+    assert proc.returncode == 130
+    assert 'Traceback' not in err
+    assert 0 < len(rows) <= 64 and all(r['status'] == 'ok' for r in rows)
+    assert not parts.exists()

@@ -22,17 +22,16 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from igp_sim.parameters import MODEL_PARAMETERS
-from igp_sim.study.metrics import METRICS
+from igp_sim.study.metrics import METRICS, row_columns
 
 __all__ = ['ResultStore', 'read_rows', 'SCHEMA']
 
 
 def _schema() -> pa.Schema:
     kinds = {int: pa.int64(), float: pa.float64(), str: pa.string(), bool: pa.bool_()}
-    fields = [pa.field('point_id', pa.string())]
-    fields += [pa.field(row.name, kinds[row.kind]) for row in MODEL_PARAMETERS]
-    fields += [pa.field(name, pa.float64()) for name in METRICS]
-    fields.append(pa.field('status', pa.string()))
+    types = {row.name: kinds[row.kind] for row in MODEL_PARAMETERS}
+    types.update({name: pa.float64() for name in METRICS})
+    fields = [pa.field(name, types.get(name, pa.string())) for name in row_columns()]
     units = {row.name: row.unit for row in MODEL_PARAMETERS} | METRICS
     metadata = {b'igp_sim.units': repr(units).encode()}
     return pa.schema(fields, metadata=metadata)

@@ -37,12 +37,11 @@ class SweepResult:
     """
 
     def __init__(self, rows: list[dict[str, Any]], evaluated: int, seconds: float,
-                 cpu_seconds: float, interrupted: bool = False) -> None:
+                 cpu_seconds: float) -> None:
         self.rows = rows
         self.evaluated = evaluated
         self.seconds = seconds
         self.cpu_seconds = cpu_seconds
-        self.interrupted = interrupted
 
     def summary(self) -> dict[str, Any]:
         """``{"points", "failed", "seconds", "points_per_second", "best": {metric: row}}``:
@@ -84,22 +83,17 @@ def run_sweep(points: Sequence[Mapping[str, Any]], executor: Any, store: ResultS
     start = time.monotonic()
     cpu = 0.0
     evaluated = 0
-    interrupted = False
     try:
         for rows, seconds in executor.run(batches(todo, executor.workers), clip):
             store.add(rows)
             evaluated += len(rows)
             cpu += seconds
             bar.update(len(rows))
-    except KeyboardInterrupt:
-        interrupted = True
-        raise
-    finally:
+    finally:  # also on Ctrl-C: the file holds every finished row
         bar.close()
         store.close()
-        elapsed = time.monotonic() - start
-        order = {i: k for k, i in enumerate(wanted)}
-        rows = sorted((r for r in store.finished_rows() if r['point_id'] in order),
-                      key=lambda r: order[r['point_id']])
-        result = SweepResult(rows, evaluated, elapsed, cpu, interrupted)
-    return result
+    elapsed = time.monotonic() - start
+    order = {i: k for k, i in enumerate(wanted)}
+    rows = sorted((r for r in store.finished_rows() if r['point_id'] in order),
+                  key=lambda r: order[r['point_id']])
+    return SweepResult(rows, evaluated, elapsed, cpu)
