@@ -9,11 +9,13 @@
 - ``ports_speed``: the same when only port pressures and speed change (``with_parameters``);
 - ``geometry``: points per core-second when the gear geometry changes at every point
   (backlash and shift of the pinion: the gears, cells and groove tables generated anew);
-- ``parallel``: a groove sweep on 1 and on 2 local worker processes (wall time of the whole
-  ``run_sweep``, pool start-up and each worker's first geometry included) and on a Dask
+- ``parallel``: a groove sweep on a pool of 1 and of 2 local worker processes (wall time of
+  the whole ``run_sweep``, pool start-up and each worker's first geometry included, best of
+  ``--repeats``) and on a Dask
   ``LocalCluster`` of 2 workers on 127.0.0.1 (cluster start-up not included); efficiency =
   speed-up / 2. On a shared machine the wall time also measures the other jobs: ``cpu_ratio``
-  (the workers' CPU seconds with 2 workers over those with 1: 1.0 = no parallel overhead)
+  (the workers' CPU seconds with 2 workers over those with 1: 1.0 = no parallel overhead;
+  ``cpu_efficiency`` = 1 / cpu_ratio, the efficiency if each worker had a core of its own)
   and ``workers_2_core_share`` (how much of two cores the two workers got) tell them apart;
 - ``accuracy``: the largest relative difference of p1/p2 peaks from ``igp-sim simulate``
   (scipy Radau, rtol 1e-8) over a few sampled points of each kind.
@@ -81,28 +83,37 @@ def rate(points: Sequence[dict[str, Any]], clip: bool) -> dict[str, float]:
             'first_point_seconds': setup, 'not_ok': len(bad)}
 
 
-def parallel(points: Sequence[dict[str, Any]], dask: bool) -> dict[str, float]:
-    """Wall time of the same clip-mode sweep on 1 and 2 local processes (and a LocalCluster)."""
+def parallel(points: Sequence[dict[str, Any]], dask: bool, repeats: int) -> dict[str, float]:
+    """Wall time of the same clip-mode sweep on a pool of 1 and of 2 local processes (and a
+    LocalCluster of 2), best of ``repeats`` (alternating, so that a burst of load elsewhere
+    hits both)."""
     out: dict[str, float] = {}
-    runs = [('workers_1', lambda: LocalExecutor(1)), ('workers_2', lambda: LocalExecutor(2))]
+    runs = [('workers_1', lambda: LocalExecutor(1, pool=True)),
+            ('workers_2', lambda: LocalExecutor(2))]
     if dask:
         runs.append(('dask_local_2', lambda: DaskExecutor('local:2')))
     with tempfile.TemporaryDirectory() as tmp:
-        for name, make in runs:
-            executor = make()
-            try:
-                result = run_sweep(points, executor, ResultStore(Path(tmp) / f'{name}.parquet'),
-                                   clip=True, progress=False)
-            finally:
-                executor.close()
-            out[f'{name}_seconds'] = result.seconds
-            out[f'{name}_points_per_second'] = result.evaluated / result.seconds
-            out[f'{name}_cpu_seconds'] = result.cpu_seconds
+        for repeat in range(repeats):
+            for name, make in runs:
+                executor = make()
+                try:
+                    result = run_sweep(points, executor,
+                                       ResultStore(Path(tmp) / f'{name}-{repeat}.parquet'),
+                                       clip=True, progress=False)
+                finally:
+                    executor.close()
+                if result.seconds < out.get(f'{name}_seconds', float('inf')):
+                    out[f'{name}_seconds'] = result.seconds
+                    out[f'{name}_points_per_second'] = result.evaluated / result.seconds
+                    out[f'{name}_cpu_seconds'] = result.cpu_seconds
     out['speedup'] = out['workers_1_seconds'] / out['workers_2_seconds']
     out['efficiency'] = out['speedup'] / 2.0
     # the share of two cores the two workers got (the rest went to other jobs on the machine)
     out['workers_2_core_share'] = out['workers_2_cpu_seconds'] / (2 * out['workers_2_seconds'])
     out['cpu_ratio'] = out['workers_2_cpu_seconds'] / out['workers_1_cpu_seconds']
+    # the efficiency the CPU seconds imply if each worker had a core of its own (balanced
+    # batches): wall time ~ CPU seconds / workers
+    out['cpu_efficiency'] = 1.0 / out['cpu_ratio']
     out['points'] = len(points)
     return out
 
@@ -126,16 +137,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--grid', type=int, default=20,
                         help='n of the n x n groove and port grids [20]')
     parser.add_argument('--geometries', type=int, default=8, help='geometries [8]')
-    parser.add_argument('--parallel-grid', type=int, default=24,
-                        help='n of the n x n groove grid of the parallel runs [24]')
+    parser.add_argument('--parallel-grid', type=int, default=40,
+                        help='n of the n x n groove grid of the parallel runs [40]')
     parser.add_argument('--no-dask', action='store_true', help='skip the LocalCluster run')
+    parser.add_argument('--repeats', type=int, default=2,
+                        help='repeats of the parallel runs, best taken [2]')
     args = parser.parse_args(argv)
     evaluate({}, ModelCache())  # load the compiled code
     results: dict[str, Any] = {
         'grooves': rate(groove_points(args.grid), clip=True),
         'ports_speed': rate(port_points(args.grid), clip=False),
         'geometry': rate(geometry_points(args.geometries), clip=False),
-        'parallel': parallel(groove_points(args.parallel_grid), dask=not args.no_dask),
+        'parallel': parallel(groove_points(args.parallel_grid), dask=not args.no_dask,
+                             repeats=args.repeats),
     }
     results['geometry']['steady'] = results['geometry']['with_setup']  # every point is new
     sampled = [groove_points(4)[5], groove_points(4)[10], port_points(3)[7],
@@ -157,8 +171,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if 'dask_local_2_points_per_second' in p:
         line += f', LocalCluster(2) {p["dask_local_2_points_per_second"]:.1f}/s'
     print(line)
-    print(f'    CPU seconds 2 workers / 1 worker: {p["cpu_ratio"]:.2f}; share of 2 cores the 2 '
-          f'workers got: {p["workers_2_core_share"] * 100:.0f} %')
+    print(f'    CPU seconds 2 workers / 1 worker: {p["cpu_ratio"]:.2f} (efficiency with a core '
+          f'per worker: {p["cpu_efficiency"] * 100:.0f} %); share of 2 cores the 2 workers '
+          f'got: {p["workers_2_core_share"] * 100:.0f} %')
     print(f'  largest peak difference from igp-sim simulate over '
           f'{results["accuracy"]["points"]} points: '
           f'{results["accuracy"]["peak_error"] * 100:.3f} %')

@@ -55,17 +55,18 @@ def default_workers() -> int:
 
 
 class LocalExecutor:
-    """Batches on ``workers`` local processes (1: in this process, no pool)."""
+    """Batches on ``workers`` local processes (1: in this process, unless ``pool``)."""
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(self, workers: int | None = None, pool: bool | None = None) -> None:
         self.workers = default_workers() if workers is None else int(workers)
         if self.workers < 1:
             raise ValueError(f'--workers must be >= 1, got {self.workers}')
+        self.in_process = self.workers == 1 if pool is None else not pool
         self.description = f'{self.workers} local process{"es" if self.workers > 1 else ""}'
         self._pool: ProcessPoolExecutor | None = None
 
     def run(self, work: Sequence[Batch], clip: bool) -> Iterator[Result]:
-        if self.workers == 1:
+        if self.in_process:
             for batch in work:
                 yield evaluate_many(list(batch), clip)
             return
