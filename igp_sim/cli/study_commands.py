@@ -18,7 +18,7 @@ _EXECUTION = ('execution: --workers N local processes (default: all cores), --da
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument('--set', dest='fixed', action='append', default=[], metavar='NAME=VALUE',
                    help='fix a parameter for every point (speed may be given in rpm)')
-    run = p.add_argument_group(_EXECUTION)
+    run = p.add_argument_group('execution', _EXECUTION)
     run.add_argument('--workers', type=int, default=None, metavar='N',
                      help='local worker processes [all cores]')
     run.add_argument('--dask', metavar='ADDRESS',
