@@ -26,6 +26,8 @@
        have no rosdep key everywhere: install them with `pip install -r requirements.txt`.
        `shapely` must be version 2 or later (GEOS polygon booleans for the trapped cells); older
        distributions ship 1.x, so prefer `pip install -r requirements.txt` there too. -->
+  <!-- Design studies (igp-sim sweep/optimize): `pyarrow` (Parquet) and `dask[distributed]`
+       (clusters) from pip, also in requirements.txt. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>
