@@ -22,8 +22,13 @@ cells' births and deaths (the topology switches there; stage angles are kept str
 the current topology interval) and on the kinks of the groove areas (``area_kinks``). A
 sample inside the last step is read from its cubic Hermite interpolant (``sample_pair``); the
 step may reach past the sample, and is cut back to it (``truncate_pair``) only if the inputs
-change there. The step suggestion is part of the pair's state, so at constant inputs the
-result does not depend on how the caller groups samples.
+change there, after which a backward Euler layer step crosses the fast transient that the
+new inputs start. The step suggestion is part of the pair's state, so at constant inputs the
+result does not depend on how the caller groups samples. A step whose Newton solve does not
+converge is never accepted as it is: it is retried shorter (see ``advance_pair``).
+
+At speed 0 nothing moves: the pressures relax to equilibrium, and the steps (then chosen in
+seconds, ``S_STEP_TIME``) grow to MAX_REST_STEP_TIME, reaching past many samples.
 """
 
 from __future__ import annotations
@@ -60,9 +65,10 @@ S_START = 8  # start of the step, s (relative)
 S_END = 9  # end of the step, s (relative)
 S_STEP = 10  # suggested step, rad of drive angle
 S_KIND = 11  # interpolant of the step: 0 none (a point), 1 linear, 2 cubic Hermite
-S_TOPOLOGY = 12  # alive1 + 2 alive2 of the step (-1: a cell was just born)
+S_TOPOLOGY = 12  # alive1 + 2 alive2 of the step (-1: a cell was just born, -2: new inputs)
 S_FVALID = 13  # 1.0 if S_F1, S_F2 belong to the current inputs
-S_SIZE = 14
+S_STEP_TIME = 14  # suggested step at rest (speed 0), s
+S_SIZE = 15
 
 KIND_POINT = 0.0
 KIND_LINEAR = 1.0
@@ -71,8 +77,13 @@ KIND_CUBIC = 2.0
 
 #: Newton iterations before a stage counts as failed (the step is then retried shorter).
 NEWTON_ITERATIONS = 12
-#: Halvings of a Newton correction that increased the residual, per stage.
+#: Halvings of a Newton correction that did not reduce the residual enough, per stage.
 NEWTON_HALVINGS = 4
+#: A correction is halved unless the residual falls below this fraction of the last one:
+#: across a port pressure the orifice law q ~ sqrt(dp) makes Newton jump from dp to about
+#: -dp, with a residual that hardly falls (this stalled the stream at rest), while a
+#: converging iteration cuts it by far more.
+NEWTON_DECREASE = 0.9
 #: The same for the backward Euler layer step (one per birth or switch; it must not fail).
 LAYER_ITERATIONS = 60
 LAYER_HALVINGS = 40
@@ -85,12 +96,24 @@ NEWTON_FRACTION = 0.3
 EVENT_GUARD = 1e-12
 #: The backward Euler step across the fast layer after a birth or a topology switch, rad.
 LAYER_STEP_ANGLE = 3e-3
+#: The same after a change of the inputs (speed, port pressures), s: a far shorter step, as
+#: the state is near its slow solution but for the pressure shift the new inputs cause
+#: within microseconds (its first-order error grows with its length; the steps after it are
+#: error-controlled).
+INPUT_LAYER_TIME = 2e-6
 #: First TR-BDF2 step after the layer step, rad of drive angle (the controller grows it).
 FIRST_STEP_ANGLE = 1e-3
 #: Smallest step suggestion, rad.
 MIN_STEP_ANGLE = 1e-9
-#: Shortest step the controller may take, s; below it a step is accepted as it is.
+#: Shortest step the controller may take, s. A step that fails there is retried once with the
+#: robust (layer) Newton solver; only if that fails too is it accepted and counted as a failure.
 MIN_STEP_TIME = 1e-10
+#: Longest step at rest (speed 0), s: the pressures relax to equilibrium, then nothing moves.
+MAX_REST_STEP_TIME = 10.0
+#: An event (birth, death, kink) this close to the current angle counts as reached, rad. At
+#: near-zero speeds the relative times are huge (1e11 s at 1e-12 rad/s), and an event a
+#: rounding error away would otherwise start a piece shorter than the resolution of t.
+EVENT_REACHED = 1e-14
 _GROW = 4.0
 _SHRINK = 0.2
 _SAFETY = 0.8
@@ -154,7 +177,7 @@ def _solve_stage(c: np.ndarray, geo: tuple[float, float, float, float, float, fl
         g1 = y1 - r1 - a * f1
         g2 = y2 - r2 - a * f2
         residual = abs(g1) * tol2 + abs(g2) * tol1  # |g1|/tol1 + |g2|/tol2, times tol1 tol2
-        if residual > last and halvings > 0:
+        if residual > NEWTON_DECREASE * last and halvings > 0:
             d1 *= 0.5  # back to the middle of the last correction
             d2 *= 0.5
             y1 += d1
@@ -279,17 +302,6 @@ def _trbdf2(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2: fl
     return z1, z2, e1, e2, err, True
 
 
-@jit
-def trbdf2_step(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2: float,
-                f1: float, f2: float, alive1: bool, alive2: bool, p_in: float, p_out: float,
-                lo: float, hi: float, tol1: float, tol2: float, g_out1: np.ndarray,
-                g_in1: np.ndarray, g_out2: np.ndarray, g_in2: np.ndarray
-                ) -> tuple[float, float, float, float, float, bool]:
-    """``_trbdf2`` as a function of its own (inlined only where it is hot: advance_pair)."""
-    return _trbdf2(c, phi, h, omega, y1, y2, f1, f2, alive1, alive2, p_in, p_out, lo, hi, tol1,
-                   tol2, g_out1, g_in1, g_out2, g_in2)
-
-
 def area_kinks(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
                g_in2: np.ndarray) -> np.ndarray:
     """Angles (rad) where a groove flow area starts or stops being zero (sorted).
@@ -372,8 +384,8 @@ def _accept(st: np.ndarray, h: float, z1: float, z2: float, e1: float, e2: float
 def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
                  g_in2: np.ndarray, kinks: np.ndarray, st: np.ndarray, local: float,
                  omega: float, p_in: float,
-                 p_out: float, rtol: float, p_ref: float, max_step_angle: float
-                 ) -> tuple[int, int]:
+                 p_out: float, rtol: float, p_ref: float, max_step_angle: float,
+                 land: bool = False) -> tuple[int, int]:
     """Step one tooth pair (state ``st``, layout S_*) until its last step ends at or after the
     current sample (relative time 0), where its local drive angle is ``local`` (rad); speed
     omega (rad/s), port pressures p_in, p_out (Pa).
@@ -381,9 +393,11 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
     A cell that comes into existence is born at the outlet pressure turning forward (at the
     inlet pressure turning backward); a cell outside its life is NaN. Steps end on the angles
     ``kinks`` (rad, see ``area_kinks``). Local error per step <= rtol (|p| + p_ref) (Pa);
-    steps <= max_step_angle (rad); at omega = 0 steps end on the sample. Returns (births,
-    failures): bit 0/1 of births set if V1/V2 was born, and the number of steps accepted
-    without Newton convergence.
+    steps <= max_step_angle (rad), at omega = 0 <= MAX_REST_STEP_TIME (s); with ``land`` no
+    step reaches past the sample. A step whose Newton solve does not converge is rejected and
+    retried shorter, like one whose error is too large. Returns (births, failures): bit 0/1
+    of births set if V1/V2 was born, and the number of steps accepted without Newton
+    convergence (only possible at the shortest step, MIN_STEP_TIME, after the robust retry).
     """
     b1 = c[K.C_BIRTH1]
     d1 = c[K.C_DEATH1]
@@ -400,13 +414,15 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
         t = st[S_END]
         phi = local + omega * t
         # time to the next event in the direction of travel; the topology up to there
-        to_event = -t if omega == 0.0 else math.inf
+        to_event = math.inf
         if omega != 0.0:
             inv = 1.0 / omega
             for e in (b1, d1, b2, d2):
                 te = (e - phi) * inv
-                if te > 1e-15 and te < to_event:
+                if te > 1e-15 and te < to_event and abs(e - phi) > EVENT_REACHED:
                     to_event = te
+        if land and -t < to_event:
+            to_event = -t
         mid = phi + 0.5 * omega * min(to_event, 1.0)
         alive1 = b1 <= mid <= d1
         alive2 = b2 <= mid <= d2
@@ -439,7 +455,10 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
             # a birth or a switch of flow paths: a fast layer, crossed by one backward Euler
             # step, then TR-BDF2 steps for the controller to grow
             # (ending on the sample if that comes first: no interpolation across the layer)
-            h = min(to_event, LAYER_STEP_ANGLE * inv_speed) if speed > 0.0 else to_event
+            if st[S_TOPOLOGY] == -2.0:
+                h = min(to_event, INPUT_LAYER_TIME)
+            else:
+                h = min(to_event, LAYER_STEP_ANGLE * inv_speed) if speed > 0.0 else -t
             if 0.0 < -t < h:
                 h = -t
             while True:
@@ -453,6 +472,7 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
                 failures += 1
             _accept(st, h, _floor(c, z1), _floor(c, z2), e1, e2, KIND_LINEAR)
             st[S_STEP] = min(FIRST_STEP_ANGLE, max_step_angle)
+            st[S_STEP_TIME] = h
             st[S_TOPOLOGY] = topology
             st[S_FVALID] = 1.0
             continue
@@ -472,14 +492,18 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
         if omega != 0.0:
             for e in kinks:
                 te = (e - phi) * inv
-                if te > 1e-15 and te < to_end:
+                if te > 1e-15 and te < to_end and abs(e - phi) > EVENT_REACHED:
                     to_end = te
         piece_end = t + to_end
         while True:
             left = piece_end - t
             # the suggestion, spread evenly over the rest of the way to an event
-            suggest = max(st[S_STEP], MIN_STEP_ANGLE) * inv_speed if speed > 0.0 else left
-            h = min(suggest, h_try, max_step) if speed > 0.0 else min(left, h_try)
+            if speed > 0.0:
+                suggest = max(st[S_STEP], MIN_STEP_ANGLE) * inv_speed
+                h = min(suggest, h_try, max_step)
+            else:
+                suggest = max(st[S_STEP_TIME], MIN_STEP_TIME)
+                h = min(suggest, h_try, MAX_REST_STEP_TIME)
             if h >= left:
                 h = left
             elif left < 4.0 * h:  # the last few steps to the end of the piece: equal ones
@@ -489,19 +513,34 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
                                               g_out1, g_in1, g_out2, g_in2)
             if (not ok or err > 1.0) and h > MIN_STEP_TIME:
                 h_try = h * (_SHRINK if not ok else max(_SHRINK, _SAFETY / _root(err)))
-                st[S_STEP] = h_try * speed
+                if speed > 0.0:
+                    st[S_STEP] = h_try * speed
+                else:
+                    st[S_STEP_TIME] = h_try
                 continue
             if not ok:
-                failures += 1
+                # the shortest step still fails: once more with the robust solver of the
+                # layer step (backward Euler, more iterations and halvings)
+                z1, z2, e1, e2, ok = euler_step(c, local + omega * t, h, omega, y1, y2,
+                                                alive1, alive2, p_in, p_out, lo, hi, tol1,
+                                                tol2, g_out1, g_in1, g_out2, g_in2)
+                err = 1.0
+                if not ok:
+                    failures += 1
             fac = _GROW if err <= 0.0 else min(_GROW, max(_SHRINK, _SAFETY / _root(err)))
             if h_try < math.inf:  # just rejected: no growth (fewer rejections in a row)
                 fac = min(fac, 1.0)
+            # a step shortened to land on an event says nothing against the suggestion
             if speed > 0.0:
-                # a step shortened to land on an event says nothing against the suggestion
                 grown = h * fac * speed
                 if fac >= 1.0 and h < suggest:
                     grown = max(grown, st[S_STEP])
                 st[S_STEP] = min(grown, max_step_angle)
+            else:
+                grown = h * fac
+                if fac >= 1.0 and h < suggest:
+                    grown = max(grown, st[S_STEP_TIME])
+                st[S_STEP_TIME] = min(grown, MAX_REST_STEP_TIME)
             h_try = math.inf
             y1 = _floor(c, z1)
             y2 = _floor(c, z2)
@@ -551,41 +590,36 @@ def sample_pair(st: np.ndarray) -> tuple[float, float]:
 
 @jit
 def truncate_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
-                  g_in2: np.ndarray, st: np.ndarray, local: float, omega: float,
-                  p_in: float, p_out: float, rtol: float, p_ref: float) -> int:
+                  g_in2: np.ndarray, kinks: np.ndarray, st: np.ndarray, local: float,
+                  omega: float, p_in: float, p_out: float, rtol: float, p_ref: float,
+                  max_step_angle: float) -> int:
     """Cut the last step back to the current sample (relative time 0, local drive angle
-    ``local``): redo it from its start with the same inputs (omega, p_in, p_out: the old
-    ones) and the new, shorter length. Used when the inputs change at this sample. Returns 1
-    if Newton did not converge, else 0.
+    ``local``), because the inputs change there: redo it from its start with the inputs it
+    was taken with (omega, p_in, p_out: the old ones), error-controlled and landing on the
+    sample (``advance_pair`` with ``land``), so a redo whose Newton solve fails is retried
+    shorter rather than accepted. Then mark the pair for a layer step: new inputs put the
+    state off its slow solution (a new speed or port pressure moves the quasi-static
+    pressure within microseconds), which the cubic interpolant of a long TR-BDF2 step from
+    there would overshoot. Returns the number of steps accepted without Newton convergence.
     """
+    failures = 0
+    if st[S_END] > 0.0:
+        if st[S_KIND] == KIND_POINT or st[S_START] >= 0.0:
+            # no cell to integrate up to an event computed with the old speed: recompute
+            st[S_START] = min(st[S_START], 0.0)
+            st[S_END] = 0.0
+        else:
+            st[S_P1] = st[S_Q1]
+            st[S_P2] = st[S_Q2]
+            st[S_F1] = st[S_G1]
+            st[S_F2] = st[S_G2]
+            st[S_END] = st[S_START]
+            st[S_FVALID] = 1.0
+            if st[S_KIND] == KIND_LINEAR:  # it was the layer step: redo that
+                st[S_TOPOLOGY] = -1.0
+            st[S_KIND] = KIND_POINT
+            _, failures = advance_pair(c, g_out1, g_in1, g_out2, g_in2, kinks, st, local,
+                                       omega, p_in, p_out, rtol, p_ref, max_step_angle, True)
+    st[S_TOPOLOGY] = -2.0
     st[S_FVALID] = 0.0
-    a = st[S_START]
-    if st[S_END] <= 0.0 or st[S_KIND] == KIND_POINT or a >= 0.0:
-        return 0
-    h = -a
-    phi = local + omega * a
-    b1 = c[K.C_BIRTH1]
-    d1 = c[K.C_DEATH1]
-    b2 = c[K.C_BIRTH2]
-    d2 = c[K.C_DEATH2]
-    alive1 = not math.isnan(st[S_Q1])
-    alive2 = not math.isnan(st[S_Q2])
-    mid = phi + 0.5 * omega * h
-    lo, hi = _topology_interval(mid, b1, d1, b2, d2)
-    y1 = st[S_Q1] if alive1 else 0.0
-    y2 = st[S_Q2] if alive2 else 0.0
-    tol1 = rtol * (abs(y1) + p_ref)
-    tol2 = rtol * (abs(y2) + p_ref)
-    if st[S_KIND] == KIND_LINEAR:
-        z1, z2, e1, e2, ok = euler_step(c, phi, h, omega, y1, y2, alive1, alive2, p_in, p_out,
-                                        lo, hi, tol1, tol2, g_out1, g_in1, g_out2, g_in2)
-    else:
-        z1, z2, e1, e2, _, ok = trbdf2_step(c, phi, h, omega, y1, y2, st[S_G1], st[S_G2],
-                                            alive1, alive2, p_in, p_out, lo, hi, tol1, tol2,
-                                            g_out1, g_in1, g_out2, g_in2)
-    st[S_P1] = _floor(c, z1) if alive1 else math.nan
-    st[S_P2] = _floor(c, z2) if alive2 else math.nan
-    st[S_F1] = e1
-    st[S_F2] = e2
-    st[S_END] = 0.0
-    return 0 if ok else 1
+    return failures

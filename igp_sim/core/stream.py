@@ -56,6 +56,9 @@ MAX_STEP_ANGLE = 0.05
 TWO_PI = 2.0 * math.pi
 #: Smallest pressure scale of the error tolerance, Pa.
 P_REF_MIN = 1e6
+#: Speeds below this (rad/s) are taken as 0: the pump would turn less than 1e-80 rad in
+#: the age of the universe, and the integrator divides by the speed.
+REST_SPEED = 1e-100
 
 # --- layout of a slot's integer row ------------------------------------------------------------
 I_ACTIVE = 0  # 1 while the slot holds a pair
@@ -252,14 +255,16 @@ def _thaw(s: int, phi: float, p_in: float, p_out: float, period: float, ints: np
     n2 = lengths[m, 1]
     counters[N_FAILURES] += S.truncate_pair(
         consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
-        tables[m, 3, :n2], st, local, mean, p_in, p_out, rtol, p_ref)
+        tables[m, 3, :n2], kinks[m, :lengths[m, 2]], st, local, mean, p_in, p_out, rtol,
+        p_ref, max_step_angle)
     ints[s, I_FROZEN] = 0
 
 
 @jit
 def _truncate(phi: float, omega: float, p_in: float, p_out: float, period: float,
               ints: np.ndarray, state: np.ndarray, counters: np.ndarray, consts: np.ndarray,
-              tables: np.ndarray, lengths: np.ndarray, rtol: float, p_ref: float) -> None:
+              tables: np.ndarray, lengths: np.ndarray, kinks: np.ndarray, rtol: float,
+              p_ref: float, max_step_angle: float) -> None:
     """Cut every pair's last step back to the current sample (drive angle phi), with the
     inputs it was taken with: the inputs change here.
     """
@@ -271,8 +276,8 @@ def _truncate(phi: float, omega: float, p_in: float, p_out: float, period: float
         n2 = lengths[m, 1]
         counters[N_FAILURES] += S.truncate_pair(
             consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
-            tables[m, 3, :n2], state[s], phi - ints[s, I_PAIR] * period, omega, p_in, p_out,
-            rtol, p_ref)
+            tables[m, 3, :n2], kinks[m, :lengths[m, 2]], state[s],
+            phi - ints[s, I_PAIR] * period, omega, p_in, p_out, rtol, p_ref, max_step_angle)
 
 
 @jit
@@ -407,7 +412,7 @@ class PressureStream:
         self.sample_rate = float(sample_rate)
         self.start_time = float(start_time)
         self.samples_produced = 0
-        self.status = 'ok'
+        self._failures_reported = 0
         self._period = model.geometry.mesh_period
         self._angle = np.array([float(start_angle)])  # unwrapped drive angle, rad
         self._counters = np.zeros(N_SIZE, dtype=np.int64)
@@ -433,6 +438,27 @@ class PressureStream:
     def model(self) -> PressureModel:
         """The model that new tooth pairs are born with."""
         return self._model
+
+    @property
+    def failures(self) -> int:
+        """Steps accepted without Newton convergence since the start (normally 0: such a step
+        is retried shorter; only one that fails at the shortest step, MIN_STEP_TIME, is kept).
+        """
+        return int(self._counters[N_FAILURES])
+
+    @property
+    def status(self) -> str:
+        """'ok', or how many steps were accepted without Newton convergence since the last
+        read of ``status`` (so a status polled once a second reflects that second and
+        recovers); the lifetime count is ``failures``.
+        """
+        total = self.failures
+        recent = total - self._failures_reported
+        self._failures_reported = total
+        if recent == 0:
+            return 'ok'
+        return (f'Newton did not converge in {recent} steps since the last status read '
+                f'({total} since the start)')
 
     @property
     def next_time(self) -> float:
@@ -521,6 +547,8 @@ class PressureStream:
         if n < 0:
             raise ValueError(f'sample count must be >= 0, got {n}')
         omega, p_in, p_out = float(speed), float(inlet_pressure), float(outlet_pressure)
+        if abs(omega) < REST_SPEED:
+            omega = 0.0  # (1 / omega would overflow; the angle it would turn is nil)
         if not self._warm:
             self._warm_start(omega, p_in, p_out)
         inputs = (omega, p_in, p_out)
@@ -529,7 +557,8 @@ class PressureStream:
             old_omega, old_p_in, old_p_out = self._inputs
             _truncate(self.angle, old_omega, old_p_in, old_p_out, self._period, self._ints,
                       self._state, self._counters, self._consts, self._tables,
-                      self._lengths, RTOL, _p_ref(old_p_in, old_p_out))
+                      self._lengths, self._kinks, RTOL, _p_ref(old_p_in, old_p_out),
+                      MAX_STEP_ANGLE)
             self._inputs = inputs
         out = np.empty((7, n))
         done = 0
@@ -549,9 +578,6 @@ class PressureStream:
             # a pair found no free slot: more slots, and go on from there
             self._counters[N_FULL] = 0
             self._fit_slots(extra=self._ints.shape[0])
-        failures = int(self._counters[N_FAILURES])
-        if failures:
-            self.status = f'Newton did not converge in {failures} steps'
         return StreamChunk(*out)
 
     def _warm_start(self, speed: float, p_in: float, p_out: float) -> None:
