@@ -19,8 +19,10 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
-  <!-- The Python packages `mcap` (MCAP records) and `numba` (optional: compiled integrator)
-       have no rosdep key everywhere: install them with `pip install -r requirements.txt`. -->
+  <!-- The Python packages `mcap` (MCAP records) and `numba` (required: the compiled
+       integrator; without it the stream keeps real time only at low speed, and pump_node
+       warns at start with the speed it still keeps) have no rosdep key everywhere: install
+       them with `pip install -r requirements.txt`. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -18,12 +18,7 @@ quiet .venv/bin/python -m pip install -q --no-deps -e .
 # The pip path: register the package in the ament index of .venv and put the node
 # executables where `ros2 run igp_sim <node>` looks (<prefix>/lib/igp_sim/).
 .venv/bin/igp-sim ros-install --prefix "$PWD/.venv" >/dev/null
-# Compile the integrator once (numba caches it), so the first node start takes ~1 s, not ~20 s.
-.venv/bin/python - <<'PY'
-from igp_sim.core.stream import PressureStream
-from igp_sim.parameters import ModelParameters
-stream = PressureStream(ModelParameters(), 20000.0)
-stream.advance(400, 157.08, 0.0, 1e7)
-stream.advance(400, -157.08, 0.0, 1e7)
-PY
+# Compile the integrator once, so the first node start takes ~1 s, not ~20 s: the cache is
+# keyed by the source's content, so it also serves a colcon install of this tree.
+.venv/bin/igp-sim precompile
 echo "igp_sim ready in $PWD/.venv (export AMENT_PREFIX_PATH=$PWD/.venv for ros2 run)"

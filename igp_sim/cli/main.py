@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     'igp_sim.cli.bench_command',
     'igp_sim.cli.recording_commands',
     'igp_sim.cli.ros_install_command',
+    'igp_sim.cli.precompile_command',
 )
 
 

@@ -189,10 +189,13 @@ class PumpNode(Node):
     def _warm_up(self) -> PressureModel:
         """Build the model and run the solver once on a throw-away stream, so that the
         geometry and any JIT compilation are done before the clock starts; the model.
+        Logs at once when it compiles and how long that took, and warns with the speed it
+        still keeps in real time when the compiled integrator is unavailable.
         """
-        s = PressureStream(self._params, self._sample_rate)
-        s.advance(self._n, *(self._inputs[name] for name in INPUTS))
-        return s.model
+        from igp_sim.core.startup import warm_up
+        log = self.get_logger()
+        return warm_up(self._params, self._sample_rate, self._n,
+                       [self._inputs[name] for name in INPUTS], log.info, log.warning)
 
     # --- inputs ------------------------------------------------------------------------
 
