@@ -1,7 +1,8 @@
 """Real-time factor and accuracy of the stream integrator against a scipy Radau reference.
 
     python benchmarks/integrator.py          # a readable table
-    python benchmarks/integrator.py --json   # one JSON object: "3000", "6000" (rpm), "ramp"
+    python benchmarks/integrator.py --json   # one JSON object: "3000", "6000" (rpm), "ramp",
+                                             # "rest" (speeds near 0, rad/s), "alternating"
 
 For each speed (paper case iii, the default parameters: backlash 0.06 mm, grooves at 0.5 pi m;
 20 kHz, every sample produced, chunks of 200 samples as pump_node asks for them):
@@ -18,8 +19,14 @@ scipy's ``solve_ivp`` Radau, rtol 1e-10, analytic Jacobian, for every tooth pair
 life, restarted at every speed change and every birth or death, and read at the sample times
 (dense output); it follows the stream's conventions (cells born at the outlet pressure, each
 channel from the most recently born cell, warm start at the first speed). ``ramp`` is the
-same comparison over a speed ramp 500 -> 6000 rpm (speed stepped every 20 samples). The
-table also gives the start-up time of a fresh process (compiled code already cached).
+same comparison over a speed ramp 500 -> 6000 rpm (speed stepped every 20 samples).
+``alternating`` is the fault case of issue 13: the speed alternating 100/200 rad/s every 2
+samples and the outlet pressure stepping 10/20 MPa every 40, against Radau (rtol 1e-8), with
+``max_error``, the largest difference at any sample relative to the peak.
+
+``rest``: the real-time factor at speed 0 and near it (1e-12, 1e-9, -1e-9 rad/s), beside
+1500 rpm: a standing pump must be the cheapest case. The table also gives the start-up time
+of a fresh process (compiled code already cached).
 """
 
 from __future__ import annotations
@@ -241,6 +248,42 @@ def best_rtf(model: PressureModel, segments: Sequence[Segment], repeats: int) ->
     return max(seconds / stream_run(model, segments)[1] for _ in range(repeats))
 
 
+#: Speeds of the rest case, rad/s (1500 rpm for comparison).
+REST_SPEEDS = (0.0, 1e-12, 1e-9, -1e-9, 1500 * RPM)
+
+
+def rest_rtf(model: PressureModel, seconds: float, repeats: int) -> dict[str, float]:
+    """Real-time factor at each of REST_SPEEDS (keys: the speed in rad/s, as %g)."""
+    out = {}
+    for w in REST_SPEEDS:
+        segments = [(n, w, p_in, p_out) for n, _, p_in, p_out in constant(0.0, seconds)]
+        out[f'{w:g}'] = best_rtf(model, segments, repeats)
+    return out
+
+
+def alternating(samples: int) -> list[Segment]:
+    """Speed 100/200 rad/s alternating every 2 samples, outlet 10/20 MPa every 40 samples."""
+    segments = [(1, 100.0, 0.0, 1e7)]
+    for i in range(samples // 2):
+        segments.append((2, 100.0 if i % 2 == 0 else 200.0, 0.0,
+                         1e7 if (i // 20) % 2 == 0 else 2e7))
+    return segments
+
+
+def alternating_errors(model: PressureModel, samples: int) -> dict[str, float]:
+    """peak_error and max_error (largest error at any sample / peak) of ``alternating``
+    against Radau (rtol 1e-8)."""
+    segments = alternating(samples)
+    fast, _ = stream_run(model, segments)
+    ref, _ = reference_run(model, segments, rtol=1e-8)
+    worst = 0.0
+    for name in ('p1', 'p2'):
+        ok = np.isfinite(ref[name]) & np.isfinite(fast[name])
+        peak = np.nanmax(np.abs(ref[name]))
+        worst = max(worst, float(np.max(np.abs(fast[name][ok] - ref[name][ok])) / peak))
+    return {'peak_error': peak_error(model, fast, ref), 'max_error': worst}
+
+
 def measure(model: PressureModel, rtf_segments: Sequence[Segment],
             ref_segments: Sequence[Segment], repeats: int) -> dict[str, float]:
     """rtf, baseline_rtf, ratio and peak_error of one speed profile."""
@@ -286,6 +329,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='simulated seconds of the reference comparison (default 0.01)')
     parser.add_argument('--ramp-seconds', type=float, default=0.04,
                         help='duration of the 500 -> 6000 rpm ramp (default 0.04 s)')
+    parser.add_argument('--alternating-samples', type=int, default=400,
+                        help='samples of the alternating-input case (default 400; 0: skip)')
     args = parser.parse_args(argv)
     model = PressureModel.build(ModelParameters())
     results: dict[str, dict[str, float]] = {}
@@ -295,8 +340,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.ramp_seconds > 0:
         profile = ramp(500, 6000, args.ramp_seconds)
         results['ramp'] = measure(model, profile, profile, args.repeats)
+    rest = rest_rtf(model, args.seconds, args.repeats)
+    alternating_case = alternating_errors(model, args.alternating_samples) \
+        if args.alternating_samples > 0 else None
     if args.json:
-        print(json.dumps(results))
+        print(json.dumps({**results, 'rest': rest, 'alternating': alternating_case}))
         return 0
     print(f'igp_sim stream integrator vs scipy Radau (rtol 1e-10), paper case iii, '
           f'{SAMPLE_RATE / 1e3:g} kHz, CPU time, best of {args.repeats}')
@@ -305,6 +353,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         label = f'{key} rpm' if key != 'ramp' else '500->6000 rpm'
         print(f'{label:>16} {r["rtf"]:10.1f} {r["baseline_rtf"]:13.2e} {r["ratio"]:10.3g} '
               f'{r["peak_error"] * 100:10.3f}%')
+    print('at rest and near it (rtf, same conditions): ' + ', '.join(
+        f'{key} rad/s {value:.0f}' for key, value in rest.items()))
+    if alternating_case:
+        print(f'speed 100/200 rad/s every 2 samples, outlet 10/20 MPa every 40 '
+              f'({args.alternating_samples} samples) vs Radau rtol 1e-8: peak error '
+              f'{alternating_case["peak_error"] * 100:.3f}%, largest error at a sample '
+              f'{alternating_case["max_error"] * 100:.2f}% of the peak')
     print(f'start-up (new process: import, model build, cached compiled code, first sample): '
           f'{startup_seconds():.2f} s wall')
     return 0
