@@ -104,7 +104,7 @@ def warm_up(params: ModelParameters, sample_rate: float, samples: int,
     Says what it does through ``info`` and ``warning`` (a node's logger): at once that it
     compiles, when it must, and afterwards how long that took; and, without the compiled
     integrator, a warning with the speed the pure-Python one still keeps in real time
-    (measured here, about a quarter of a second).
+    (measured here, about 0.1 s).
     """
     compiling = needs_compiling()
     if compiling:
