@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     'Exit 1 if numba cannot be imported.')
     p.add_argument('--json', action='store_true',
                    help='print one JSON object: compiled, needed, seconds, cache_dir, '
-                        'reason (SI units)')
+                        'reason (and without numba realtime_speed_limit, rad/s)')
     p.set_defaults(func=run)
 
 
@@ -38,7 +38,8 @@ def run(args: argparse.Namespace) -> int:
     if not jit.ENABLED:
         limit = startup.realtime_speed_limit(model, 20_000.0)
         report = {'compiled': False, 'needed': False, 'seconds': 0.0, 'cache_dir': '',
-                  'reason': jit.DISABLED_REASON, 'realtime_speed_limit': limit}
+                  'reason': jit.DISABLED_REASON,
+                  'realtime_speed_limit': limit if limit < float('inf') else None}
         text = (f'not compiled: {jit.DISABLED_REASON}; the pure-Python integrator keeps '
                 f'real time up to about {startup.speed_text(limit)} at 20 kHz on this machine')
     else:
