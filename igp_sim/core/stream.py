@@ -584,6 +584,8 @@ class PressureStream:
         """Put the cells that already exist at the start on their solution."""
         self._warm = True
         omega = speed if speed != 0.0 else self._model.params.speed
+        if abs(omega) < REST_SPEED:
+            omega = 0.0
         self._inputs = (omega, p_in, p_out)
         while not _warm_start(self.angle, omega, p_in, p_out, self._period, self._ints,
                               self._state, self._counters, self._consts, self._tables,
