@@ -22,8 +22,10 @@
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <exec_depend>python3-shapely</exec_depend>
-  <!-- The Python packages `mcap` (MCAP records) and `numba` (optional: compiled integrator)
-       have no rosdep key everywhere: install them with `pip install -r requirements.txt`.
+  <!-- The Python packages `mcap` (MCAP records) and `numba` (required: the compiled
+       integrator; without it the stream keeps real time only at low speed, and pump_node
+       warns at start with the speed it still keeps) have no rosdep key everywhere: install
+       them with `pip install -r requirements.txt`.
        `shapely` must be version 2 or later (GEOS polygon booleans for the trapped cells); older
        distributions ship 1.x, so prefer `pip install -r requirements.txt` there too. -->
   <!-- Design studies (igp-sim sweep/optimize): `pyarrow` (Parquet) and `dask[distributed]`

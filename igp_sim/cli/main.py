@@ -16,6 +16,7 @@ COMMAND_MODULES = (
     'igp_sim.cli.recording_commands',
     'igp_sim.cli.ros_install_command',
     'igp_sim.cli.study_commands',
+    'igp_sim.cli.precompile_command',
 )
 
 

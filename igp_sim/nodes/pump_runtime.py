@@ -37,6 +37,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiA
 
 from igp_sim import ros_params
 from igp_sim.core.pressure import PressureModel
+from igp_sim.core.startup import warm_up
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
 from igp_sim.core.summary import interference_note
 from igp_sim.nodes.frames import fill_rows, hold_nonfinite
@@ -299,10 +300,12 @@ class PumpRuntime:
     def _warm_up(self) -> PressureModel:
         """Build the model and run the solver once on a throw-away stream, so that the
         geometry and any JIT compilation are done before the clock starts; the model.
+        Logs at once when it compiles and how long that took, and warns with the speed it
+        still keeps in real time when the compiled integrator is unavailable.
         """
-        s = PressureStream(self._params, self.sample_rate)
-        s.advance(self.n, *(self._schedule.inputs[name] for name in INPUTS))
-        return s.model
+        log = self.node.get_logger()
+        return warm_up(self._params, self.sample_rate, self.n,
+                       [self._schedule.inputs[name] for name in INPUTS], log.info, log.warning)
 
     # --- production thread ---------------------------------------------------------------
 
