@@ -1,6 +1,6 @@
 """The paper's three simulation cases and the numbers it reports (Guo & Guan 2021, section 4).
 
-Cases (MODEL.md section 7): inlet 0, outlet 10 MPa; (i) no backlash, no groove; (ii) backlash
+Cases (docs/model.md section 7): inlet 0, outlet 10 MPa; (i) no backlash, no groove; (ii) backlash
 0.06 mm ("0.06 m" in the paper is a typo), no groove; (iii) backlash 0.06 mm and grooves with
 edges at 0.5 pi m. Face width, speed, bulk modulus and density are not given in the paper: the
 table defaults apply. The paper's oil has a constant bulk modulus, so every case sets

@@ -2,7 +2,7 @@
 
 Everything that takes a parameter reads this module: the physics core (``ModelParameters``),
 YAML loading, the ``igp-sim`` command line (``--<name-with-dashes>``) and the ROS nodes
-(parameter descriptors). Names follow ``MODEL.md`` section 6; all values are SI.
+(parameter descriptors). Names follow ``docs/model.md`` section 6; all values are SI.
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ def _p(name: str, unit: str, default: Any, description: str, **kw: Any) -> Param
 
 _DEG = math.pi / 180.0
 
-#: Model parameters (MODEL.md section 6), in table order.
+#: Model parameters (docs/model.md section 6), in table order.
 MODEL_PARAMETERS: tuple[ParameterSpec, ...] = (
     _p('module', 'm', 0.003, 'gear module m', low=1e-4, high=0.05, live=False),
     _p('pressure_angle', 'rad', 20 * _DEG, 'reference pressure angle alpha', low=10 * _DEG,
@@ -233,7 +233,7 @@ def _shown(row: ParameterSpec, value: Any) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class ModelParameters:
-    """A validated, immutable set of model parameters (MODEL.md section 6), SI units."""
+    """A validated, immutable set of model parameters (docs/model.md section 6), SI units."""
 
     module: float = 0.003
     pressure_angle: float = 20 * _DEG

@@ -1,4 +1,4 @@
-"""Trapped cells: kinematic laws, polygon areas, displacement (MODEL.md section 3)."""
+"""Trapped cells: kinematic laws, polygon areas, displacement (docs/model.md section 3)."""
 
 import math
 

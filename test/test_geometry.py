@@ -1,4 +1,4 @@
-"""Geometry of the internal pair: MODEL.md check values and the generated outlines."""
+"""Geometry of the internal pair: docs/model.md check values and the generated outlines."""
 
 import math
 

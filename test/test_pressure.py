@@ -1,4 +1,4 @@
-"""Pressure model and the Radau cycle (MODEL.md sections 4-5)."""
+"""Pressure model and the Radau cycle (docs/model.md sections 4-5)."""
 
 import numpy as np
 import pytest

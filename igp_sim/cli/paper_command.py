@@ -76,7 +76,7 @@ def comparison_table(runs: dict[tuple[str, str], CycleResult]) -> str:
         f'from the parameter table: face width {width * 1e3:g} mm, speed '
         f'{cons.params.speed * 30 / math.pi:.0f} rpm, bulk modulus '
         f'{cons.params.bulk_modulus / 1e9:g} GPa, density {cons.params.density:g} kg/m^3. '
-        '"consistent" is the model of MODEL.md; "paper variant" keeps the paper\'s eqs. 15-17 '
+        '"consistent" is the model of docs/model.md; "paper variant" keeps the paper\'s eqs. 15-17 '
         'and its fixed topology (V1 -> outlet, V2 -> inlet over [0, 2 pi/z1]).',
         '',
         '| quantity | paper | consistent | paper variant | why they differ |',
@@ -135,7 +135,7 @@ def _peak_reason(case: str, name: str) -> str:
                 '1.5 GPa that reaches GPa. The paper\'s 35-40 MPa would need beta of a few '
                 'tens of MPa (not an oil) or leakage it does not state')
     if case == 'ii':
-        return ('with backlash alone V = V1 + V2 stays sealed (MODEL.md section 8): p1 and p2 '
+        return ('with backlash alone V = V1 + V2 stays sealed (docs/model.md section 8): p1 and p2 '
                 'equalise through the backlash and peak together at the V minimum, pi/z1. The '
                 'paper\'s V1 -> outlet / V2 -> inlet paths do not exist while V is closed')
     return ('grooves at 0.5 pi m reach the cells only near birth and death (the cells lie '

@@ -3,7 +3,7 @@
 A cell's outline is the pinion outline between its two ends, the ring outline back again, and
 the straight cuts at the ends (a drive contact closes it; the backlash gap is cut along the
 coast line). Its area checks the kinematic parabolas of ``cells.py``; its part inside a relief
-groove is the groove's flow area (MODEL.md section 4, paper section 2.4).
+groove is the groove's flow area (docs/model.md section 4, paper section 2.4).
 
 Where the two outlines overlap (tip interference), that joined outline crosses itself: it bounds
 the cell, plus pockets of fluid sealed off between the overlap and a contact, minus the lens

@@ -1,4 +1,4 @@
-"""Trapped cells V1, V2 and V: exact kinematic parabolas and their lives (MODEL.md section 3).
+"""Trapped cells V1, V2 and V: exact kinematic parabolas and their lives (docs/model.md section 3).
 
 The area of a cell bounded by the pinion and the ring between two ends changes at
 

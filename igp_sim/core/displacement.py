@@ -1,4 +1,4 @@
-"""Theoretical instantaneous flow and displacement of the internal pair (MODEL.md section 3).
+"""Theoretical instantaneous flow and displacement of the internal pair (docs/model.md section 3).
 
     Q = (B w1 / 2) [ra1^2 - rw1^2 + (z1/z2)(rw2^2 - ra2^2) - (1 - z1/z2) s^2]
 

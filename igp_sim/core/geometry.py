@@ -1,6 +1,6 @@
-"""Analytic geometry of the involute internal gear pair (MODEL.md sections 1-2).
+"""Analytic geometry of the involute internal gear pair (docs/model.md sections 1-2).
 
-Frame (MODEL.md section 1): pinion centre O1 at the origin, ring centre O2 at (0, -a'), pitch
+Frame (docs/model.md section 1): pinion centre O1 at the origin, ring centre O2 at (0, -a'), pitch
 point P at (0, rw1). x is measured from the centre line; the outlet side is x > 0, where teeth
 enter mesh. The pinion turns counter-clockwise (drive angle phi > 0), the ring with it at
 z1/z2 of its speed.

@@ -1,4 +1,4 @@
-"""The pressure equations of one tooth pair's cells, as scalar functions (MODEL.md sections 4-5).
+"""The pressure equations of a tooth pair's cells as scalar functions (docs/model.md sections 4-5).
 
     dP_i/dt = beta_eff(P_i) / V_i * (-dV_i/dt - sum_j q_ij)
     q = k A dP / (dP^2 + dp_t^2)^(1/4),   k = Cd sqrt(2 / rho)

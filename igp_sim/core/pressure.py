@@ -2,7 +2,7 @@
 
 ``PressureModel.build(params, variant)`` runs the geometry once (profiles, cells, groove
 tables) and packs what the equations in ``kernel.py`` need. ``variant='consistent'`` is the
-model of MODEL.md; ``variant='paper'`` uses the paper's literal parabolas (eqs. 15-17: external
+model of docs/model.md; ``variant='paper'`` uses the paper's literal parabolas (eqs. 15-17: external
 pair curvature, minima at pi/(2 z1) (1 - 2 hj/pb) and 3 pi/(2 z1)) with its fixed topology
 (V1 -> outlet, V2 -> inlet, V1 - V2 through the backlash for the whole period [0, 2 pi/z1]);
 its minimum volumes V10, V20 are the geometric minima of the consistent cells (the paper's

@@ -1,4 +1,4 @@
-"""Tooth profiles by the generating method (paper eqs. 1-5, MODEL.md section 2).
+"""Tooth profiles by the generating method (paper eqs. 1-5, docs/model.md section 2).
 
 A rack cutter (tip line, tip fillet of radius rho_f, straight flank at the pressure angle) rolls
 on the reference circle of each gear; the gear profile is the envelope of the cutter positions,
