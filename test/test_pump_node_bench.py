@@ -116,7 +116,9 @@ def test_stuck_fault_set_at_run_time_holds_p1_while_p2_moves(listener):
 
 
 def test_dropout_leaves_a_gap_between_messages(listener):
-    count = len(listener.streams['pressure'])
+    # from the last message before the fault is set: the fault starts at the node's "now",
+    # which may come before the listener receives any further message
+    count = len(listener.streams['pressure']) - 1
     result = set_faults(listener, '[{kind: dropout, duration: 1.0}]')
     assert result.successful, result.reason
     t_set = newest_t(listener)
