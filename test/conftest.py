@@ -17,6 +17,7 @@ import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -158,6 +159,17 @@ class Listener:
                 self.diagnostics.extend(s for s in msg.status if s.name.startswith(diag_prefix))
             self.subs.append(self.node.create_subscription(DiagnosticArray, '/diagnostics',
                                                            on_diag, 10))
+
+    def call(self, srv_type: Any, service: str, request: Any, timeout: float = 10.0) -> Any:
+        """Call ``service`` (its full name) and return the response; fail on a time-out."""
+        client = self.node.create_client(srv_type, service)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout), f'no {service} in {timeout} s'
+            future = client.call_async(request)
+            assert self.spin_until(future.done, timeout), f'{service}: no answer in {timeout} s'
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
 
     def rows(self, topic: str = 'pressure'):
         """All samples received on ``topic`` so far, concatenated (M x K)."""

@@ -40,7 +40,9 @@ RATE = 20_000.0
 
 @pytest.fixture(scope='module')
 def model() -> PressureModel:
-    return PressureModel.build(ModelParameters())
+    # constant beta (the paper's model): the rest and settling figures below are its own; with
+    # free air a cavitated cell refills more slowly (its bulk modulus is small near vacuum)
+    return PressureModel.build(ModelParameters(air_fraction=0.0))
 
 
 def alternating(samples: int) -> list[bench.Segment]:

@@ -30,14 +30,7 @@ def listener(rclpy_context, node):
 
 
 def call(listener, srv_type, name, request, timeout=30.0):
-    client = listener.node.create_client(srv_type, f'/pump_node/{name}')
-    try:
-        assert client.wait_for_service(timeout_sec=timeout)
-        future = client.call_async(request)
-        assert listener.spin_until(future.done, timeout)
-        return future.result()
-    finally:
-        listener.node.destroy_client(client)
+    return listener.call(srv_type, f'/pump_node/{name}', request, timeout)
 
 
 def transition(listener, transition_id):

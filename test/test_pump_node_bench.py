@@ -38,14 +38,7 @@ def listener(rclpy_context, node):
 
 
 def call(listener, srv_type, name, request, timeout=10.0):
-    client = listener.node.create_client(srv_type, f'/pump_node/{name}')
-    try:
-        assert client.wait_for_service(timeout_sec=timeout)
-        future = client.call_async(request)
-        assert listener.spin_until(future.done, timeout)
-        return future.result()
-    finally:
-        listener.node.destroy_client(client)
+    return listener.call(srv_type, f'/pump_node/{name}', request, timeout)
 
 
 def set_faults(listener, text):
@@ -136,7 +129,7 @@ def test_dropout_leaves_a_gap_between_messages(listener):
 
 
 def test_delay_holds_messages_back_in_order_and_loses_none(listener):
-    count = len(listener.streams['pressure'])
+    count = len(listener.streams['pressure']) - 1  # as for the dropout: the message before
     result = set_faults(listener, '[{kind: delay, value: 0.3, duration: 0.5}]')
     assert result.successful, result.reason
     t_set = newest_t(listener)

@@ -31,14 +31,7 @@ def listener(rclpy_context, node):
 
 
 def call(listener, srv_type, name, request):
-    client = listener.node.create_client(srv_type, f'{NODE}/{name}')
-    try:
-        assert client.wait_for_service(timeout_sec=10)
-        future = client.call_async(request)
-        assert listener.spin_until(future.done, 10)
-        return future.result()
-    finally:
-        listener.node.destroy_client(client)
+    return listener.call(srv_type, f'{NODE}/{name}', request)
 
 
 def value_of(python_value):

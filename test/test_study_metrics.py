@@ -99,7 +99,8 @@ def test_peaks_within_half_a_percent_of_radau(changes):
 
 def test_passage_flows_balance_the_kernel_rates():
     """beta/V (-dV/dt - sum of the cell's passage flows) is the kernel's dp/dt."""
-    model = PressureModel.build(ModelParameters(groove_outlet_edge=0.003))
+    # constant beta: the balance below is written with beta itself
+    model = PressureModel.build(ModelParameters(groove_outlet_edge=0.003, air_fraction=0.0))
     phi, p1, p2, _ = pair_life(model, 801)
     flow, dp = passage_flows(model, phi, p1, p2)
     c = model.constants
@@ -135,8 +136,12 @@ def test_loss_power_and_cavitation_respond_to_the_design():
                       cache)
     assert sealed['status'] == 'ok'
     assert sealed['loss_power'] == 0.0  # no passage at all
-    wide = evaluate({'groove_outlet_edge': 0.002, 'groove_inlet_edge': 0.002}, cache)
-    narrow = evaluate({'groove_outlet_edge': 0.004, 'groove_inlet_edge': 0.004}, cache)
+    # constant beta, so that both designs cavitate (with the free-air default the wide inlet
+    # groove refills the cells before they reach the cavitating pressure)
+    wide = evaluate({'groove_outlet_edge': 0.002, 'groove_inlet_edge': 0.002,
+                     'air_fraction': 0.0}, cache)
+    narrow = evaluate({'groove_outlet_edge': 0.004, 'groove_inlet_edge': 0.004,
+                       'air_fraction': 0.0}, cache)
     # grooves reaching further into the mesh throttle more flow at a lower peak
     assert wide['p1_peak'] < narrow['p1_peak']
     assert wide['loss_power'] > narrow['loss_power'] > 0

@@ -199,16 +199,16 @@ def test_sweep_rows_equal_simulate_and_plots(tmp_path):
 def test_optimize_finds_the_best_feasible_point(tmp_path, capsys):
     out = tmp_path / 'opt.parquet'
     code = main(['optimize', '--vary', 'groove_outlet_edge=0.0015:0.005', '--minimize',
-                 'p1_peak', '--subject-to', 'loss_power<=40', '--maxiter', '2',
+                 'p1_peak', '--subject-to', 'loss_power<=5', '--maxiter', '2',
                  '--popsize', '4', '--workers', '1', '--out', str(out), '--json',
                  '--no-progress'])
     assert code == 0
     report = json.loads(capsys.readouterr().out)
     best = report['best']
-    assert best['loss_power'] <= 40 and report['value'] == best['p1_peak']
+    assert best['loss_power'] <= 5 and report['value'] == best['p1_peak']
     rows = pq.read_table(out).to_pylist()
     assert len(rows) == report['evaluations'] >= 4
-    feasible = [r for r in rows if r['status'] == 'ok' and r['loss_power'] <= 40]
+    feasible = [r for r in rows if r['status'] == 'ok' and r['loss_power'] <= 5]
     assert len(feasible) < len(rows)  # the constraint binds
     assert best['p1_peak'] == min(r['p1_peak'] for r in feasible)
     assert 'differential_evolution' in report['method']
@@ -231,7 +231,10 @@ def test_ctrl_c_leaves_a_valid_file(tmp_path):
     while not (parts.is_dir() and any(parts.glob('*.parquet'))) and proc.poll() is None:
         assert time.monotonic() < deadline, 'no rows written in 120 s'
         time.sleep(0.2)
-    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        os.killpg(proc.pid, signal.SIGINT)
+    except ProcessLookupError:  # it finished (and its process group is gone) first
+        pass
     _, err = proc.communicate(timeout=120)
     rows = pq.read_table(out).to_pylist()
     if proc.returncode == 0:  # finished before the signal arrived

@@ -5,10 +5,12 @@ Metrics (SI; pressures gauge), from one tooth pair's life at constant inputs (``
 - ``p1_peak``, ``p2_peak`` (Pa) and ``p1_peak_angle``, ``p2_peak_angle`` (rad, drive angle of
   the pair as in ``igp-sim simulate``);
 - ``p_min`` (Pa): the lowest pressure of either cell;
-- ``cavitation_span`` (rad): how much of a mesh cycle (2 pi/z1) has a cell at or below the
-  cavitation floor (absolute ``pressure.CAVITATION_FLOOR``; with constant beta the pressure
-  may fall below it, which counts too): the pair's cavitating angles folded onto one cycle,
-  so overlapping pairs count once;
+- ``cavitation_span`` (rad): how much of a mesh cycle (2 pi/z1) has a cell cavitating, i.e.
+  at an absolute pressure at or below ``CAVITATING_PRESSURE`` (10 % of atmospheric, where the
+  free air has expanded more than ten-fold; with free air the pressure only approaches the
+  floor ``pressure.CAVITATION_FLOOR`` asymptotically, so "at the floor" would never count;
+  with constant beta the pressure falls through it, which counts too): the pair's cavitating
+  angles folded onto one cycle, so overlapping pairs count once;
 - ``loss_power`` (W): hydraulic power dissipated in the passages (groove, backlash and
   leakage orifices: sum of q dp over the five flow paths of ``kernel.flow_areas``), averaged
   over time; at constant speed the pairs in a cycle add up to one pair's life, so it is
@@ -27,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from igp_sim.core import kernel as K
-from igp_sim.core.pressure import CAVITATION_FLOOR, PressureModel
+from igp_sim.core.pressure import PressureModel
 from igp_sim.parameters import ATMOSPHERIC_PRESSURE, MODEL_PARAMETERS, ModelParameters
 from igp_sim.study.grooves import ModelCache
 from igp_sim.study.life import LIFE_POINTS, pair_life
@@ -42,6 +44,9 @@ METRICS = {
     'p_min': 'Pa', 'cavitation_span': 'rad', 'loss_power': 'W',
 }
 #: Bins of the mesh cycle on which the cavitating angles are folded.
+#: Absolute pressure at or below which a cell counts as cavitating, Pa (module docstring).
+CAVITATING_PRESSURE = 0.1 * ATMOSPHERIC_PRESSURE
+
 _FOLD_BINS = 2000
 
 
@@ -97,7 +102,7 @@ def steady_metrics(model: PressureModel, points: int = LIFE_POINTS) -> dict[str,
         out[f'{name}_peak_angle'] = float(phi[i])
     out['p_min'] = float(min(np.nanmin(p1), np.nanmin(p2)))
     period = model.geometry.mesh_period
-    floor = CAVITATION_FLOOR - ATMOSPHERIC_PRESSURE + 1e-6 * CAVITATION_FLOOR
+    floor = CAVITATING_PRESSURE - ATMOSPHERIC_PRESSURE
     with np.errstate(invalid='ignore'):
         cavitating = (p1 <= floor) | (p2 <= floor)
     out['cavitation_span'] = _folded_span(phi, cavitating, period)
