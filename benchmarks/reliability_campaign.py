@@ -171,28 +171,37 @@ def parameter_cases(quick: bool) -> Iterator[Case]:
 
 
 def gear_set_cases(count: int, seed: int = 20261215) -> Iterator[Case]:
-    """Random gear sets across the table's geometry ranges: valid results or clean refusal."""
+    """Random gear sets across the table's geometry ranges: valid results or clean refusal.
+
+    Half are drawn from the practical region (the ring's shift at least the pinion's, a
+    pressure angle of 17-25 deg, backlash below 0.2 m), half from the whole table range, where
+    most sets cannot be built (and must be refused with their parameters named).
+    """
     rng = random.Random(seed)
     for i in range(count):
-        z1 = rng.randint(6, 40)
+        practical = i % 2 == 0
+        z1 = rng.randint(8, 30) if practical else rng.randint(6, 40)
+        m = rng.uniform(1e-3, 6e-3) if practical else rng.uniform(5e-4, 0.01)
+        x1 = rng.uniform(0.0, 0.6) if practical else rng.uniform(-0.5, 1.0)
         values = {
-            'module': rng.uniform(5e-4, 0.01),
+            'module': m,
             'teeth_pinion': z1,
-            'teeth_ring': z1 + rng.randint(2, 12),
-            'shift_pinion': rng.uniform(-0.5, 1.0),
-            'shift_ring': rng.uniform(-0.5, 1.0),
-            'pressure_angle': math.radians(rng.uniform(14, 30)),
-            'addendum_coeff': rng.uniform(0.7, 1.2),
-            'tool_fillet_coeff': rng.uniform(0.0, 0.4),
+            'teeth_ring': z1 + (rng.randint(4, 10) if practical else rng.randint(2, 12)),
+            'shift_pinion': x1,
+            'shift_ring': x1 + rng.uniform(0.0, 0.3) if practical else rng.uniform(-0.5, 1.0),
+            'pressure_angle': math.radians(rng.uniform(17, 25) if practical
+                                           else rng.uniform(14, 30)),
+            'addendum_coeff': rng.uniform(0.9, 1.05) if practical else rng.uniform(0.7, 1.2),
+            'tool_fillet_coeff': rng.uniform(0.1, 0.3) if practical else rng.uniform(0.0, 0.4),
+            'backlash': rng.uniform(0, 0.2 if practical else 0.4) * m,
         }
-        m = values['module']
-        values['backlash'] = rng.uniform(0, 0.4) * m
-        values['groove_outlet_edge'] = rng.choice([-1.0, rng.uniform(0.2, 0.8) * math.pi * m])
-        values['groove_inlet_edge'] = rng.choice([-1.0, rng.uniform(0.2, 0.8) * math.pi * m])
+        values['groove_outlet_edge'] = rng.choice([-1.0, rng.uniform(0.3, 0.7) * math.pi * m])
+        values['groove_inlet_edge'] = rng.choice([-1.0, rng.uniform(0.3, 0.7) * math.pi * m])
         argv = [*PY, 'simulate', '--json']
         for name, value in values.items():
             argv += ['--' + name.replace('_', '-'), repr(value)]
-        yield Case('random gear sets', f'set {i}', argv, expect='either',
+        kind = 'practical' if practical else 'anywhere'
+        yield Case('random gear sets', f'set {i} ({kind})', argv, expect='either',
                    check=simulate_consistent, timeout=180)
 
 
