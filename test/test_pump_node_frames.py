@@ -1,5 +1,6 @@
-"""The compiled filling of pump_node's message buffers: t = k / rate exactly, the channels in
-place, and the hold of non-finite pressures of existing cells (no ROS)."""
+"""Samples written straight into pump_node's message rows (``PressureStream.advance_rows``):
+the channels in place, t = k / rate exactly, bit-identical to ``advance``; and the hold of
+non-finite pressures of existing cells (no ROS)."""
 
 from __future__ import annotations
 
@@ -9,22 +10,58 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
-from igp_sim.nodes.frames import fill_rows, hold_nonfinite
+from igp_sim.core.pressure import PressureModel
+from igp_sim.core.stream import PressureStream
+from igp_sim.nodes.frames import hold_nonfinite
+from igp_sim.parameters import ModelParameters
 
 RATE = 20_000.0
 
 
-def test_fill_rows_puts_each_channel_in_place_on_the_exact_grid():
-    out = np.random.default_rng(1).random((7, 30))
-    p, v = np.zeros((40, 4)), np.zeros((40, 5))
-    fill_rows(out, 557 * 20_000 - 10, 10, RATE, p, v)
-    t = np.arange(557 * 20_000, 557 * 20_000 + 30) / RATE  # as the node's t always was
-    assert p[10:, 0].tobytes() == t.tobytes() and v[10:, 0].tobytes() == t.tobytes()
-    np.testing.assert_array_equal(p[10:, 1:], out[1:4].T)
-    np.testing.assert_array_equal(v[10:, 1], out[1])
-    np.testing.assert_array_equal(v[10:, 2:], out[4:].T)
-    assert not p[:10].any() and not v[:10].any()  # rows before the offset untouched
+@pytest.fixture(scope='module')
+def model() -> PressureModel:
+    return PressureModel.build(ModelParameters())
+
+
+def _both(model: PressureModel, inputs: list[tuple[int, float, float, float]], index: int,
+          row: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The same input sequence through ``advance`` (stacked) and ``advance_rows`` (into rows
+    ``row ..`` of one pair of arrays, t counted from ``index``)."""
+    a, b = PressureStream(model, RATE), PressureStream(model, RATE)
+    chunks = [a.advance(n, *u) for n, *u in inputs]
+    total = sum(n for n, *_ in inputs)
+    p, v = np.full((row + total, 4), -7.0), np.full((row + total, 5), -7.0)
+    done = 0
+    for n, *u in inputs:
+        b.advance_rows(n, *u, p, v, row + done, index + done)
+        done += n
+    ref_p = np.vstack([c.pressure_rows() for c in chunks])
+    ref_v = np.vstack([c.volume_rows() for c in chunks])
+    return p, v, ref_p, ref_v
+
+
+def test_advance_rows_writes_the_same_samples_as_advance_on_the_exact_grid(model):
+    """Bit-identical to ``advance`` across input changes and chunk boundaries; t is
+    (index + j) / rate exactly (as np.arange(...) / rate); rows before ``row`` untouched."""
+    inputs = [(25, 157.0, 0.0, 1e7), (1, 157.0, 0.0, 1e7), (34, 314.0, 2e5, 5e6),
+              (20, 0.0, 0.0, 5e6), (40, -100.0, 0.0, 5e6)]
+    index, row = 557 * 20_000 - 10, 3
+    p, v, ref_p, ref_v = _both(model, inputs, index, row)
+    t = np.arange(index, index + 120) / RATE
+    assert p[row:, 0].tobytes() == t.tobytes() and v[row:, 0].tobytes() == t.tobytes()
+    assert p[row:, 1:].tobytes() == np.ascontiguousarray(ref_p[:, 1:]).tobytes()
+    assert v[row:, 1:].tobytes() == np.ascontiguousarray(ref_v[:, 1:]).tobytes()
+    assert np.isfinite(p[row:, 2]).sum() > 50  # real pressures, not a blank copy
+    assert (p[:row] == -7.0).all() and (v[:row] == -7.0).all()
+
+
+def test_advance_rows_refuses_rows_that_do_not_fit(model):
+    stream = PressureStream(model, RATE)
+    with pytest.raises(ValueError, match='rows 15 .. 24 do not fit arrays of 20 and 20 rows'):
+        stream.advance_rows(10, 157.0, 0.0, 1e7, np.zeros((20, 4)), np.zeros((20, 5)), 15)
+    assert stream.samples_produced == 0
 
 
 def test_hold_replaces_only_nonfinite_pressures_of_existing_cells():
@@ -45,9 +82,14 @@ def test_hold_replaces_only_nonfinite_pressures_of_existing_cells():
 
 def test_the_numpy_fallback_gives_the_same_bytes():
     code = ('import math, pickle, sys; import numpy as np; import igp_sim.nodes.frames as F\n'
-            'out = np.random.default_rng(2).random((7, 50)); out[2, [3, 9]] = np.nan\n'
-            'out[3, 7] = np.inf; out[5, :4] = np.nan\n'
-            'p, v = np.zeros((60, 4)), np.zeros((60, 5)); F.fill_rows(out, 99, 10, 2e4, p, v)\n'
+            'from igp_sim.core.pressure import PressureModel\n'
+            'from igp_sim.core.stream import PressureStream\n'
+            'p, v = np.zeros((60, 4)), np.zeros((60, 5))\n'
+            'from igp_sim.parameters import ModelParameters\n'
+            's = PressureStream(PressureModel.build(ModelParameters()), 2e4)\n'
+            's.advance_rows(30, 157.0, 0.0, 1e7, p, v, 10, 99)\n'
+            's.advance_rows(20, 300.0, 0.0, 1e7, p, v, 40, 129)\n'
+            'p[[13, 19], 2] = np.nan; p[17, 3] = np.inf\n'
             'last = np.array([math.nan, 5.0]); h = F.hold_nonfinite(p, v, last, -1.0)\n'
             'sys.stdout.buffer.write(pickle.dumps((F.ENABLED, p, v, h, last)))')
     import pickle

@@ -393,6 +393,38 @@ def _warm_start(phi: float, omega: float, p_in: float, p_out: float, period: flo
     return True
 
 
+@jit
+def _advance_rows(n: int, first: int, start_time: float, dt: float, omega: float,
+                  p_in: float, p_out: float, period: float, angle: np.ndarray,
+                  ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
+                  consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray,
+                  kinks: np.ndarray, rtol: float, p_ref: float, max_step_angle: float,
+                  out: np.ndarray, index: int, rate: float, p_rows: np.ndarray,
+                  v_rows: np.ndarray, row: int) -> int:
+    """``_advance_chunk`` written straight into message rows: samples first .. first + n - 1
+    into rows ``row ..`` of ``p_rows`` (N x 4, PRESSURE_CHANNELS) and ``v_rows`` (N x 5,
+    VOLUME_CHANNELS), with t = (index + j) / rate for the j-th (one correctly rounded
+    division, as ``np.arange(index, index + n) / rate``); ``out`` (7 x at least n) is scratch.
+    The number of samples produced.
+    """
+    count = _advance_chunk(n, first, start_time, dt, omega, p_in, p_out, period, angle, ints,
+                           state, counters, consts, tables, lengths, kinks, rtol, p_ref,
+                           max_step_angle, out)
+    for j in range(count):
+        i = row + j
+        t = (index + j) / rate
+        p_rows[i, 0] = t
+        v_rows[i, 0] = t
+        p_rows[i, 1] = out[1, j]
+        v_rows[i, 1] = out[1, j]
+        p_rows[i, 2] = out[2, j]
+        p_rows[i, 3] = out[3, j]
+        v_rows[i, 2] = out[4, j]
+        v_rows[i, 3] = out[5, j]
+        v_rows[i, 4] = out[6, j]
+    return count
+
+
 def _p_ref(p_in: float, p_out: float) -> float:
     """Pressure scale of the error tolerance, Pa."""
     return max(abs(p_in), abs(p_out), P_REF_MIN)
@@ -427,6 +459,7 @@ class PressureStream:
         self._fit_slots()
         self._warm = False
         self._inputs: tuple[float, float, float] | None = None
+        self._scratch = np.empty((7, 0))  # advance_rows' samples before they go into rows
 
     # --- state ---------------------------------------------------------------------------------
     @property
@@ -538,6 +571,58 @@ class PressureStream:
     def advance(self, n: int, speed: float, inlet_pressure: float, outlet_pressure: float
                 ) -> StreamChunk:
         """Produce the next ``n`` samples with ``speed`` (rad/s) and port pressures (Pa gauge)."""
+        omega, p_in, p_out = self._inputs_for(n, speed, inlet_pressure, outlet_pressure)
+        out = np.empty((7, n))
+        done = 0
+        while True:
+            part = out if done == 0 else np.empty((7, n - done))
+            count = _advance_chunk(n - done, self.samples_produced, self.start_time,
+                                   1.0 / self.sample_rate, omega, p_in, p_out, self._period,
+                                   self._angle, self._ints, self._state, self._counters,
+                                   self._consts, self._tables, self._lengths, self._kinks,
+                                   RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, part)
+            if done:
+                out[:, done:] = part
+            if self._produced(count, n - done):
+                break
+            done += count
+        return StreamChunk(*out)
+
+    def advance_rows(self, n: int, speed: float, inlet_pressure: float,
+                     outlet_pressure: float, pressure_rows: np.ndarray,
+                     volume_rows: np.ndarray, row: int = 0, index: int | None = None) -> None:
+        """``advance`` written into caller-owned rows, with no arrays made per call: the next
+        ``n`` samples into rows ``row .. row + n - 1`` of ``pressure_rows`` (N x 4,
+        ``PRESSURE_CHANNELS``) and ``volume_rows`` (N x 5, ``VOLUME_CHANNELS``), both float64
+        and C-contiguous. Their ``t`` is ``(index + j) / sample_rate`` (``index`` defaults to
+        the stream's own sample count, the same t as ``advance`` with ``start_time`` 0); every
+        other channel is bit-identical to ``advance``.
+        """
+        if not (pressure_rows.shape[0] >= row + n and volume_rows.shape[0] >= row + n):
+            raise ValueError(f'rows {row} .. {row + n - 1} do not fit arrays of '
+                             f'{pressure_rows.shape[0]} and {volume_rows.shape[0]} rows')
+        omega, p_in, p_out = self._inputs_for(n, speed, inlet_pressure, outlet_pressure)
+        index = self.samples_produced if index is None else index
+        if self._scratch.shape[1] < n:
+            self._scratch = np.empty((7, n))
+        done = 0
+        while True:
+            count = _advance_rows(n - done, self.samples_produced, self.start_time,
+                                  1.0 / self.sample_rate, omega, p_in, p_out, self._period,
+                                  self._angle, self._ints, self._state, self._counters,
+                                  self._consts, self._tables, self._lengths, self._kinks,
+                                  RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, self._scratch,
+                                  index + done, self.sample_rate, pressure_rows, volume_rows,
+                                  row + done)
+            if self._produced(count, n - done):
+                break
+            done += count
+
+    def _inputs_for(self, n: int, speed: float, inlet_pressure: float,
+                    outlet_pressure: float) -> tuple[float, float, float]:
+        """Check the inputs of the next ``n`` samples and make them the inputs in force (a
+        change cuts the pairs' last steps back to the last sample); ``(omega, p_in, p_out)``.
+        """
         if not (math.isfinite(speed) and math.isfinite(inlet_pressure) and
                 math.isfinite(outlet_pressure)):
             for name, value in (('speed', speed), ('inlet_pressure', inlet_pressure),
@@ -560,25 +645,18 @@ class PressureStream:
                       self._lengths, self._kinks, RTOL, _p_ref(old_p_in, old_p_out),
                       MAX_STEP_ANGLE)
             self._inputs = inputs
-        out = np.empty((7, n))
-        done = 0
-        while True:
-            part = out if done == 0 else np.empty((7, n - done))
-            count = _advance_chunk(n - done, self.samples_produced, self.start_time,
-                                   1.0 / self.sample_rate, omega, p_in, p_out, self._period,
-                                   self._angle, self._ints, self._state, self._counters,
-                                   self._consts, self._tables, self._lengths, self._kinks,
-                                   RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, part)
-            if done:
-                out[:, done:] = part
-            self.samples_produced += count
-            done += count
-            if done >= n:
-                break
-            # a pair found no free slot: more slots, and go on from there
-            self._counters[N_FULL] = 0
-            self._fit_slots(extra=self._ints.shape[0])
-        return StreamChunk(*out)
+        return inputs
+
+    def _produced(self, count: int, wanted: int) -> bool:
+        """Account for ``count`` samples of a compiled call asked for ``wanted``; True when
+        all came. Otherwise a pair found no free slot: more slots, and the caller goes on.
+        """
+        self.samples_produced += count
+        if count >= wanted:
+            return True
+        self._counters[N_FULL] = 0
+        self._fit_slots(extra=self._ints.shape[0])
+        return False
 
     def _warm_start(self, speed: float, p_in: float, p_out: float) -> None:
         """Put the cells that already exist at the start on their solution."""

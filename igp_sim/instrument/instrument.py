@@ -101,6 +101,15 @@ class Instrument:
         """True when the output equals the input: ideal settings and no faults."""
         return self._settings == _IDEAL and not self._faults
 
+    def passes_through(self, end: int) -> bool:
+        """True when the samples before ``end`` (those not yet processed) come out as they go
+        in: the instrument is ideal and no change is scheduled before ``end``.
+        """
+        with self._lock:
+            if self._pending and self._pending[0][0] < end:
+                return False
+        return self.ideal
+
     def times(self, first: int, n: int) -> np.ndarray:
         """Stream times of samples ``first .. first + n - 1``, s (k / sample_rate exactly)."""
         return np.arange(first, first + n) / self.sample_rate

@@ -61,7 +61,6 @@ class BenchInstrument:
                                      parse_faults(self._faults_text, 0.0))
         self._lock = threading.Lock()
         self._delay = DelayLine()
-        self._last_t = 0.0
         self.dropped = self.delayed = self.resets = 0
         self._reset_window = 0
         self._true = None
@@ -138,6 +137,13 @@ class BenchInstrument:
         self.instrument.faults = parse_faults(text, first_index / self.runtime.sample_rate)
         self._delay.clear()
 
+    def passes_through(self, first_index: int, n: int) -> bool:
+        """The message goes out as produced: ideal sensor, no fault or change due in it, none
+        held back, and no ``pressure_true`` to publish beside it.
+        """
+        return (self._true is None and not len(self._delay) and
+                self.instrument.passes_through(first_index + n))
+
     def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
                 ) -> list[tuple[np.ndarray, np.ndarray]]:
         if self._true is not None:
@@ -145,7 +151,6 @@ class BenchInstrument:
         rows[:, 2:4] = self.instrument.process(first_index, rows[:, 2:4])
         dropped, delay = self.instrument.message_fate(first_index, len(rows))
         t_last = float(rows[-1, 0])
-        self._last_t = t_last
         out: list[tuple[np.ndarray, np.ndarray]] = []
         if dropped:
             self.dropped += 1
@@ -159,7 +164,7 @@ class BenchInstrument:
 
     def diagnostics(self) -> tuple[int, list[str], dict[str, Any]]:
         """``(level, problems, values)`` for the node's diagnostic status."""
-        active = self.instrument.active(self._last_t)
+        active = self.instrument.active(self.runtime.last_t)
         level, problems = DiagnosticStatus.OK, []
         if active:
             level = DiagnosticStatus.WARN

@@ -40,7 +40,7 @@ from igp_sim.core.pressure import PressureModel
 from igp_sim.core.startup import warm_up
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
 from igp_sim.core.summary import interference_note
-from igp_sim.nodes.frames import fill_rows, hold_nonfinite
+from igp_sim.nodes.frames import hold_nonfinite
 from igp_sim.nodes.schedule import InputSchedule, StreamClock
 from igp_sim.parameters import (
     MODEL_PARAMETERS,
@@ -134,7 +134,10 @@ class MessageProcessor(Protocol):
     publish now: ``[(rows, volume)]`` (possibly changed in place), ``[]`` to drop the message,
     or several to release held ones. ``restart(first_index)`` is called whenever the stream
     starts, restarts or skips ahead. Both run on the production thread. An optional
-    ``diagnostics() -> (level, problems, values)`` adds to the node's diagnostic status.
+    ``diagnostics() -> (level, problems, values)`` adds to the node's diagnostic status, and an
+    optional ``passes_through(first_index, n) -> bool`` (production thread) says that the
+    message of samples ``first_index ..`` would be published unchanged and at once: then the
+    samples are written straight into the message buffers and ``process`` is not called.
     """
 
     def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
@@ -145,6 +148,9 @@ class MessageProcessor(Protocol):
 
 class PassThrough:
     """The default processing step: publish the simulated pressures as they are."""
+
+    def passes_through(self, first_index: int, n: int) -> bool:
+        return True
 
     def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
                 ) -> Sequence[tuple[np.ndarray, np.ndarray]]:
@@ -188,6 +194,7 @@ class PumpRuntime:
         self._offset = 0  # stream index of the stream's sample 0 (after a skip ahead)
         self._next = 0  # stream index of the next sample to produce
         self._resume: int | None = None  # where a message the solver failed in goes on
+        self._resume_direct = False  # ... and whether it was being written into the messages
         self._last_good = np.full(2, math.nan)  # last finite p1, p2 (for the hold)
         self._last_t = math.nan  # t of the last published sample, s since the stream start
         self._waiting = False
@@ -220,11 +227,15 @@ class PumpRuntime:
         self.volume = ArrayPublisher(node, 'volume', VOLUME_CHANNELS, self.n, qos)
         self._pressure_rows = np.zeros_like(self.pressure.rows)
         self._volume_rows = np.zeros_like(self.volume.rows)
-        # compile the buffer filling for these very arrays now, not at t = 0 (the processor's
-        # input buffers; the arrays' numba types must be those used in production)
-        fill_rows(np.zeros((7, self.n)), 0, 0, self.sample_rate, self._pressure_rows,
-                  self._volume_rows)
-        hold_nonfinite(self._pressure_rows, self._volume_rows, np.full(2, math.nan), 0.0)
+        # compile the writing of samples into these very arrays now, not at t = 0 (the
+        # message buffers and the processor's input buffers; their numba types are those of
+        # production), on a throw-away stream
+        scratch = PressureStream(self._model, self.sample_rate)
+        for p_rows, v_rows in ((self.pressure.rows, self.volume.rows),
+                               (self._pressure_rows, self._volume_rows)):
+            scratch.advance_rows(1, *(self._schedule.inputs[name] for name in INPUTS),
+                                 p_rows, v_rows)
+            hold_nonfinite(p_rows, v_rows, np.full(2, math.nan), 0.0)
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._subs = {
             name: node.create_subscription(
@@ -378,32 +389,35 @@ class PumpRuntime:
         stream, start, n = self._stream, self._next, self.n
         end = start + n
         self._schedule.commit(end)
-        # the processor's input is buffers of its own: what it returns is copied into the
-        # message buffers, so it may return held rows as well as these
-        rows = self._pressure_rows
-        volume = self._volume_rows
+        if self._resume is None:
+            check = getattr(self.processor, 'passes_through', None)
+            direct = check is not None and check(start, n)
+            k = start
+        else:  # after a solver failure: samples start .. k - 1 are in the same buffers
+            direct, k = self._resume_direct, self._resume
+        # A message the processor passes through is written straight into the message
+        # buffers; otherwise into buffers of the processor's own: what it returns is copied
+        # into the message buffers, so it may return held rows as well as these.
+        if direct:
+            rows, volume = self.pressure.rows, self.volume.rows
+        else:
+            rows, volume = self._pressure_rows, self._volume_rows
         t0 = time.perf_counter()
-        k = start if self._resume is None else self._resume  # after a solver failure
         try:
             while k < end:
                 for event in self._schedule.take(k):
                     stream.set_model(event[3])
                 stop = max(k + 1, self._schedule.next_index(end))
                 inputs = self._schedule.inputs
-                chunk = stream.advance(stop - k, inputs['speed'], inputs['inlet_pressure'],
-                                       inputs['outlet_pressure'])
-                out = chunk.t.base  # the 7 x n array behind the chunk's channels
-                if out is None or out.shape != (7, stop - k):
-                    out = np.stack([chunk.t, chunk.angle, chunk.p1, chunk.p2, chunk.V1,
-                                    chunk.V2, chunk.V])
-                fill_rows(out, start, k - start, self.sample_rate, rows, volume)
+                stream.advance_rows(stop - k, inputs['speed'], inputs['inlet_pressure'],
+                                    inputs['outlet_pressure'], rows, volume, k - start, k)
                 k = stop
         except Exception as exc:  # noqa: BLE001 - keep streaming, report in diagnostics
             self._solver_error = f'{type(exc).__name__}: {exc}'
             self._solver_errors_window += 1
             self._log.error(f'solver failed at sample {k}: {self._solver_error}',
                             throttle_duration_sec=1.0)
-            self._resume = k  # samples start .. k - 1 are in the buffers: go on from k
+            self._resume, self._resume_direct = k, direct  # go on from k, into the same rows
             return False
         finally:
             self._compute_s += time.perf_counter() - t0
@@ -417,11 +431,22 @@ class PumpRuntime:
             self._log.error('solver gave a non-finite pressure for an existing cell: holding '
                             'the last finite value', throttle_duration_sec=1.0)
         self._last_t = float(rows[-1, 0])
-        for p_rows, v_rows in self.processor.process(rows, start, volume):
-            self.pressure.publish(p_rows)
-            self.volume.publish(v_rows)
+        if direct:
+            self.pressure.publish()
+            self.volume.publish()
+        else:
+            for p_rows, v_rows in self.processor.process(rows, start, volume):
+                self.pressure.publish(p_rows)
+                self.volume.publish(v_rows)
         self.messages += 1
         return True
+
+    @property
+    def last_t(self) -> float:
+        """Stream time of the last sample produced, s since the stream start (that of its
+        first sample before the first message).
+        """
+        return self._last_t if math.isfinite(self._last_t) else self._offset / self.sample_rate
 
     # --- inputs (executor thread) --------------------------------------------------------
 
@@ -529,8 +554,7 @@ class PumpRuntime:
             # clock now - (stream start + t of the last published sample); before the first
             # message, the stream start (t = 0). Differences in integer ns: no rounding of the
             # clock's epoch seconds.
-            last = self._last_t if math.isfinite(self._last_t) else self._offset / self.sample_rate
-            lag = max(0.0, (now_ns - grid.start_ns) * 1e-9 - last)
+            lag = max(0.0, (now_ns - grid.start_ns) * 1e-9 - self.last_t)
         else:
             lag = 0.0
         solver = stream.status if started else 'not started'
