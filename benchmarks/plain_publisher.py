@@ -1,9 +1,16 @@
-"""The baseline of benchmarks/pump_node.py: a plain rclpy node that publishes pump_node's
-traffic from a timer (no physics): every 1/publish_rate s one ``pressure`` message of N x 4 and
-one ``volume`` message of N x 5 doubles (``std_msgs/Float64MultiArray``, the same layout and
-QoS), t = k / sample_rate on the same grid, spun by rclpy's SingleThreadedExecutor.
+"""The baselines of benchmarks/pump_node.py: pump_node's traffic with no physics, every
+1/publish_rate s one ``pressure`` message of N x 4 and one ``volume`` message of N x 5 doubles
+(``std_msgs/Float64MultiArray``, the same layout and QoS), t = k / sample_rate on the same grid.
 
-    python benchmarks/plain_publisher.py --sample-rate 20000 --publish-rate 1000 --ros-args ...
+- ``--mode timer`` (the plain publisher): messages built from a timer callback, spun by
+  rclpy's SingleThreadedExecutor, as most rclpy nodes do it;
+- ``--mode floor``: the cheapest rclpy publisher we know, the DDS floor: a thread of its own
+  sleeps until each message is due, writes t into preallocated serialized messages and
+  publishes their bytes (pump_node's ``ArrayPublisher``), the executor idle beside it. What
+  pump_node costs above it is the physics and its bookkeeping.
+
+    python benchmarks/plain_publisher.py --sample-rate 20000 --publish-rate 1000 \
+        [--mode timer|floor] --ros-args ...
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ import array
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +32,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--sample-rate', type=float, default=20000.0)
     parser.add_argument('--publish-rate', type=float, default=100.0)
+    parser.add_argument('--mode', choices=('timer', 'floor'), default='timer')
     args, ros_args = parser.parse_known_args()
 
     import rclpy
@@ -32,7 +41,8 @@ def main() -> int:
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Float64MultiArray
 
-    from igp_sim.nodes.pump_runtime import layout
+    from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS
+    from igp_sim.nodes.pump_runtime import ArrayPublisher, layout
 
     rclpy.init(args=[sys.argv[0], *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
@@ -57,8 +67,33 @@ def main() -> int:
             publisher.publish(Float64MultiArray(layout=lay, data=array.array('d', rows.tobytes())))
         state['k'] = k + n
 
-    node.create_timer(1.0 / args.publish_rate, on_timer)
-    node.get_logger().info(f'ready: {n} samples per message at {args.publish_rate:g} Hz')
+    def floor() -> None:
+        period = n / args.sample_rate
+        due = time.monotonic()
+        k = 0
+        while not stop.is_set():
+            due += period
+            wait = due - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            t = np.arange(k, k + n) / args.sample_rate
+            for publisher in raw:
+                publisher.rows[:, 0] = t
+                publisher.publish()
+            k += n
+
+    if args.mode == 'timer':
+        node.create_timer(1.0 / args.publish_rate, on_timer)
+    else:
+        for publisher, _, _ in pubs:
+            node.destroy_publisher(publisher)
+        raw = [ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, n, qos),
+               ArrayPublisher(node, 'volume', VOLUME_CHANNELS, n, qos)]
+        for publisher, rows in zip(raw, buffers):
+            publisher.rows[...] = rows
+        threading.Thread(target=floor, daemon=True).start()
+    node.get_logger().info(f'ready: {n} samples per message at {args.publish_rate:g} Hz '
+                           f'({args.mode})')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

@@ -2,8 +2,10 @@
 
 For each configuration, pump_node is started as ``ros2 run`` would (the installed executable
 ``.venv/lib/igp_sim/pump_node``, else ``python -m``), and beside it, in the same run and at the
-same time, ``benchmarks/plain_publisher.py`` (a plain rclpy node publishing the same message
-sizes and rates from a timer, no physics) in namespace ``/plain``. This process subscribes to
+same time, ``benchmarks/plain_publisher.py`` twice, with no physics: a plain rclpy node
+publishing the same message sizes and rates from a timer (namespace ``/plain_<name>``), and
+the DDS floor, the cheapest rclpy publisher of that traffic (a thread publishing preallocated
+serialized messages, ``--mode floor``, namespace ``/floor_<name>``). This process subscribes to
 both (raw CDR, RELIABLE) and for ``--duration`` s measures:
 
 - CPU of each process from /proc (user + system), % of one core;
@@ -223,32 +225,35 @@ def run_configuration(client: Client, name: str, rate: float, publish_rate: floa
     """pump_node and the plain publisher side by side at one configuration."""
     rates = ['-p', f'sample_rate:={rate!r}', '-p', f'publish_rate:={publish_rate!r}']
     n = round(rate / publish_rate)
-    streams = {'pump_node': client.add(f'/{name}/pressure', 4, n),
-               'plain': client.add(f'/plain_{name}/pressure', 4, n)}
-    if volume:  # subscribed as a recorder would (not counted); both publishers alike
-        client.add(f'/{name}/volume', 5, n)
-        client.add(f'/plain_{name}/volume', 5, n)
+    spaces = {'pump_node': name, 'plain': f'plain_{name}', 'floor': f'floor_{name}'}
+    streams = {who: client.add(f'/{space}/pressure', 4, n) for who, space in spaces.items()}
+    if volume:  # subscribed as a recorder would (not counted); every publisher alike
+        for space in spaces.values():
+            client.add(f'/{space}/volume', 5, n)
     pump = start(pump_command(), [*rates, '-p', f'speed:={rpm * RPM!r}', '-r',
                                   f'__ns:=/{name}'])
-    plain = start([sys.executable, str(ROOT / 'benchmarks' / 'plain_publisher.py'),
-                   '--sample-rate', repr(rate), '--publish-rate', repr(publish_rate)],
-                  ['-r', f'__ns:=/plain_{name}'])
+    baselines = {who: start([sys.executable, str(ROOT / 'benchmarks' / 'plain_publisher.py'),
+                             '--sample-rate', repr(rate), '--publish-rate', repr(publish_rate),
+                             '--mode', 'timer' if who == 'plain' else 'floor'],
+                            ['-r', f'__ns:=/{spaces[who]}'])
+                 for who in ('plain', 'floor')}
+    procs = {'pump_node': pump, **baselines}
     try:
         if not client.wait_for(lambda: all(s.sub.get_publisher_count() for s in
                                            streams.values()) and
                                f'/{name}/pump_node' in client.diagnostics, 90):
             raise RuntimeError(f'{name}: the nodes did not come up within 90 s')
         client.spin_for(2.0)  # settle
-        cpu = measure(client, {'pump_node': pump, 'plain': plain}, streams, duration)
+        cpu = measure(client, procs, streams, duration)
         client.spin_for(0.3)
         diag = client.diagnostics.get(f'/{name}/pump_node', {})
     finally:
-        codes = {'pump_node': stop_process(pump), 'plain': stop_process(plain)}
+        codes = {who: stop_process(p) for who, p in procs.items()}
     start_s = float(diag.get('stream_start_s', 'nan'))
     result: dict[str, Any] = {'configuration': name, 'sample_rate_hz': rate,
                               'publish_rate_hz': publish_rate, 'rpm': rpm,
                               'duration_s': duration}
-    for who in ('pump_node', 'plain'):
+    for who in procs:
         figures = streams[who].figures(rate, start_s if who == 'pump_node' else None)
         result[who] = {'cpu_percent': cpu[who], 'exit_code': codes[who], **figures}
     result['pump_node']['diagnostics'] = {k: diag.get(k) for k in (
@@ -322,16 +327,17 @@ def main() -> int:
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
-    print(f'pump_node vs a plain rclpy timer publisher, {args.duration:g} s each, '
-          f'{os.cpu_count()} CPUs, load average {load0:.1f} -> {os.getloadavg()[0]:.1f}')
-    print('configuration      cpu % node / plain   samples expected / received / missing   '
-          'period ms p50/p99/max   latency ms p50/p99/max')
+    print(f'pump_node vs a plain rclpy timer publisher and the DDS floor, {args.duration:g} s '
+          f'each, {os.cpu_count()} CPUs, load average {load0:.1f} -> {os.getloadavg()[0]:.1f}')
+    print('configuration      cpu % node / plain / floor   samples expected / received / '
+          'missing   period ms p50/p99/max   latency ms p50/p99/max')
     for r in results:
-        p, q = r['pump_node'], r['plain']
+        p, q, f = r['pump_node'], r['plain'], r['floor']
         print(f'{r["configuration"]:<10} {r["rpm"]:5.0f} rpm  {p["cpu_percent"]:6.1f} / '
-              f'{q["cpu_percent"]:5.1f}    {p["samples_expected"]:>9} / '
+              f'{q["cpu_percent"]:5.1f} / {f["cpu_percent"]:5.1f}   {p["samples_expected"]:>9} / '
               f'{p["samples_received"]:>9} / {p["samples_missing"]:>4} (plain '
-              f'{q["samples_missing"]})   {p["period_ms_p50"]:.2f}/{p["period_ms_p99"]:.2f}/'
+              f'{q["samples_missing"]}, floor {f["samples_missing"]})   '
+              f'{p["period_ms_p50"]:.2f}/{p["period_ms_p99"]:.2f}/'
               f'{p["period_ms_max"]:.2f}   {p["latency_ms_p50"]:.2f}/{p["latency_ms_p99"]:.2f}/'
               f'{p["latency_ms_max"]:.2f}')
     if many:
