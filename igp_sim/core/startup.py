@@ -18,14 +18,14 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from igp_sim.core import jit
+from igp_sim.core import hold, jit
 from igp_sim.core import stream as _stream
 from igp_sim.core.pressure import PressureModel
 from igp_sim.parameters import ModelParameters
 
 #: The compiled functions ``PressureStream`` calls from Python (they compile their callees).
 ENTRY_POINTS = (_stream._advance_chunk, _stream._advance_rows, _stream._warm_start,
-                _stream._truncate)
+                _stream._truncate, hold.hold_nonfinite)
 #: Speed of the exercise and of the reference measurement, rad/s (1500 rpm).
 REFERENCE_SPEED = 50.0 * math.pi
 
@@ -40,7 +40,7 @@ def needs_compiling() -> bool:
 def exercise(model: PressureModel, sample_rate: float = 20_000.0) -> None:
     """Run every compiled entry point once on a throw-away stream: a warm start, forward
     rotation, an input change (the cut-back of pending steps), reverse rotation (frozen pairs
-    brought back), rest, and samples written into message rows.
+    brought back), rest, and samples written into message rows (and held where not finite).
     """
     stream = _stream.PressureStream(model, sample_rate)
     stream.advance(200, REFERENCE_SPEED, 0.0, 1e7)
@@ -49,7 +49,9 @@ def exercise(model: PressureModel, sample_rate: float = 20_000.0) -> None:
     # rows as a node's message buffers hold them: a bytearray's memory, and plain arrays
     for make in (lambda k: np.frombuffer(bytearray(8 * 20 * k)).reshape(20, k),
                  lambda k: np.zeros((20, k))):
-        stream.advance_rows(20, REFERENCE_SPEED, 0.0, 1e7, make(4), make(5))
+        p_rows, v_rows = make(4), make(5)
+        stream.advance_rows(20, REFERENCE_SPEED, 0.0, 1e7, p_rows, v_rows)
+        hold.hold_nonfinite(p_rows, v_rows, np.full(2, math.nan), 0.0)
 
 
 def precompile(model: PressureModel | None = None) -> float:

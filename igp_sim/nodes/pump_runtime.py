@@ -36,11 +36,11 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from igp_sim import ros_params
+from igp_sim.core.hold import hold_nonfinite
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.startup import warm_up
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
 from igp_sim.core.summary import interference_note
-from igp_sim.nodes.frames import hold_nonfinite
 from igp_sim.nodes.schedule import InputSchedule, StreamClock
 from igp_sim.parameters import (
     MODEL_PARAMETERS,

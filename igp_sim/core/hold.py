@@ -1,8 +1,10 @@
-"""Compiled post-processing of pump_node's message rows (no ROS, no per-sample Python).
+"""A guard on a stream's output rows: hold the last finite pressure of an existing cell.
 
-The stream writes its samples straight into the rows (``PressureStream.advance_rows``);
-``hold_nonfinite`` then replaces a non-finite pressure of an existing cell by the last finite
-one.
+``hold_nonfinite`` goes over rows as ``PressureStream.advance_rows`` writes them (pressure rows
+N x 4 ``t, angle, p1, p2``, volume rows N x 5 ``t, angle, V1, V2, V``) and replaces a
+non-finite p1/p2 of a cell that exists (finite volume) by the last finite value, so that a
+solver failure never reaches a consumer as NaN or inf where a pressure must be. Compiled, with
+a numpy twin giving the same bytes without numba.
 """
 
 from __future__ import annotations

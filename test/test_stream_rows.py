@@ -12,9 +12,9 @@ import sys
 import numpy as np
 import pytest
 
+from igp_sim.core.hold import hold_nonfinite
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PressureStream
-from igp_sim.nodes.frames import hold_nonfinite
 from igp_sim.parameters import ModelParameters
 
 RATE = 20_000.0
@@ -81,7 +81,7 @@ def test_hold_replaces_only_nonfinite_pressures_of_existing_cells():
 
 
 def test_the_numpy_fallback_gives_the_same_bytes():
-    code = ('import math, pickle, sys; import numpy as np; import igp_sim.nodes.frames as F\n'
+    code = ('import math, pickle, sys; import numpy as np; import igp_sim.core.hold as F\n'
             'from igp_sim.core.pressure import PressureModel\n'
             'from igp_sim.core.stream import PressureStream\n'
             'p, v = np.zeros((60, 4)), np.zeros((60, 5))\n'
