@@ -325,24 +325,27 @@ class PumpRuntime:
         handle = clock.handle
         while not self._stop.is_set():
             self._wake.clear()
+            sim_active = clock.ros_time_is_active  # once per wake-up (2-3 us a read)
             try:
-                wait = self._step(clock, handle)
+                wait = self._step(handle, sim_active)
             except Exception as exc:  # noqa: BLE001 - never let the stream die silently
                 self._log.error(f'stream step failed: {type(exc).__name__}: {exc}',
                                 throttle_duration_sec=1.0)
                 wait = MAX_SLEEP_S
             if wait <= 0:
                 continue
-            if clock.ros_time_is_active or self._clock.restart_requested:
+            if sim_active or self._clock.restart_requested:
                 self._wake.wait(wait)  # set on every /clock change
             else:
                 time.sleep(wait)  # system time: nothing to wait for but the due time
 
-    def _step(self, clock: Any, handle: Any) -> float:
-        """Produce what is due at the current clock reading; seconds until the next is due."""
+    def _step(self, handle: Any, sim_active: bool) -> float:
+        """Produce what is due at the current reading of the clock (``handle``; sim time
+        if ``sim_active``); seconds until the next message is due.
+        """
         now = handle.get_now().nanoseconds
         read_at = time.perf_counter()
-        decision = self._clock.observe(now, clock.ros_time_is_active, self._next)
+        decision = self._clock.observe(now, sim_active, self._next)
         if decision.action == 'wait':
             self._waiting = True
             return MAX_SLEEP_S
