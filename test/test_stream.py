@@ -147,6 +147,38 @@ def test_standing_still_and_starting_again(model: PressureModel) -> None:
     assert s.status == 'ok'
 
 
+@pytest.mark.parametrize('stop, settled', [
+    (3000, 'outlet'),  # both cells open to the outlet groove
+    (3120, 'sealed'),  # both trapped: they share their pressure through the backlash
+    (3360, 'split'),  # V1 on the outlet, V2 on the inlet
+])
+def test_a_standing_pump_settles_each_cell_onto_its_equilibrium(model: PressureModel, stop: int,
+                                                               settled: str) -> None:
+    """At rest (free air, the default) each cell relaxes to the pressure its passages hold it
+    at, and stays there: no drift beyond the integrator's tolerance (RTOL x the pressure scale,
+    40 kPa at 10 MPa), no NaN, no failed step."""
+    from igp_sim.core.stream import RTOL
+    p_in, p_out = 2e5, 1e7
+    s = PressureStream(model, RATE)
+    moving = s.advance(stop, W, p_in, p_out)
+    rest = concat([s.advance(20_000, 0.0, p_in, p_out) for _ in range(3)])
+    assert s.status == 'ok'
+    p1, p2 = rest['p1'][-20_000:], rest['p2'][-20_000:]  # the third second at rest
+    assert np.isfinite(p1).all() and np.isfinite(p2).all()
+    tolerance = RTOL * p_out
+    if settled == 'outlet':
+        assert abs(moving.p1[-1] - p_out) > 5e5  # it had somewhere to go
+        np.testing.assert_allclose([p1[-1], p2[-1]], p_out, rtol=1e-6)
+    elif settled == 'sealed':
+        assert moving.p1[-1] > 5e7 and moving.p1[-1] != moving.p2[-1]
+        np.testing.assert_allclose(p2, p1, rtol=1e-9)  # equal through the backlash
+        assert np.ptp(p1) < 1e-6 * p1[0]  # and held: nothing leaks to a port
+    else:
+        np.testing.assert_allclose(p1[-1], p_out, rtol=1e-6)
+        assert abs(p2[-1] - p_in) < tolerance
+        assert np.ptp(p2) < tolerance
+
+
 def backward_reference(model: PressureModel, omega: float, p_in: float, p_out: float
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One pair turning backward at constant omega < 0 from the top of its span, cells born at
