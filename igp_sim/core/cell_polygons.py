@@ -175,6 +175,53 @@ def connected_section(outline: np.ndarray, reference: np.ndarray, sliver: float
     return _rings(faces[keep]), float(others.sum())
 
 
+def connected_sections(outlines: list[np.ndarray], references: np.ndarray, sliver: float
+                       ) -> tuple[list[list[np.ndarray]], np.ndarray]:
+    """``connected_section`` of many outlines at once (one shapely call per step over all of
+    them): per outline its rings, and the areas dropped (m^2, array). The same faces and
+    choice as one at a time; an outline that noding leaves in one piece does not cross
+    itself, so it bounds one face and is returned as it is without polygonising.
+    """
+    count = len(outlines)
+    lengths = np.array([len(o) for o in outlines])
+    rings = shapely.linearrings(np.concatenate(outlines),
+                                indices=np.repeat(np.arange(count), lengths))
+    noded = shapely.node(rings)
+    parts = shapely.get_num_geometries(noded)
+    out: list[list[np.ndarray]] = [[o] for o in outlines]
+    dropped = np.zeros(count)
+    crossing = np.flatnonzero(parts > 1)
+    if not len(crossing):
+        return out, dropped
+    pieces, owner = shapely.get_parts(noded[crossing], return_index=True)
+    table = np.full((len(crossing), int(parts[crossing].max())), None, dtype=object)
+    first = np.concatenate([[0], np.cumsum(parts[crossing])[:-1]])
+    table[owner, np.arange(len(pieces)) - first[owner]] = pieces
+    faces, face_owner = shapely.get_parts(shapely.polygonize(table, axis=-1),
+                                          return_index=True)
+    face_area = shapely.area(faces)
+    face_dist = shapely.distance(faces, shapely.points(references[crossing][face_owner]))
+    bounds = np.searchsorted(face_owner, np.arange(len(crossing) + 1))
+    for j, i in enumerate(crossing):
+        lo, hi = bounds[j], bounds[j + 1]
+        if hi - lo <= 1:
+            continue
+        areas, dist = face_area[lo:hi], face_dist[lo:hi]
+        near = np.flatnonzero(dist <= dist.min() + 1e-9 * math.sqrt(areas.max()))
+        keep = int(near[np.argmax(areas[near])])
+        others = np.delete(areas, keep)
+        if others.max() < sliver:
+            continue
+        out[i], dropped[i] = _rings(faces[lo + keep]), float(others.sum())
+    return out, dropped
+
+
+def tip_references(g: GearPair, profiles: MeshProfiles, name: str, phi: np.ndarray
+                   ) -> np.ndarray:
+    """``tip_reference`` at each drive angle of ``phi`` (angles, 2)."""
+    return np.array([tip_reference(g, profiles, name, float(p)) for p in phi])
+
+
 def tip_reference(g: GearPair, profiles: MeshProfiles, name: str, phi: float) -> np.ndarray:
     """Middle of the tip land a cell is named after, at drive angle phi (pump frame, m).
 
@@ -355,7 +402,8 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
     by rotating the outline instead of regenerating it: the same polygons to rounding
     (areas equal to ~1e-14 relative) at a fraction of the cost. A cut at the edge of the
     window falls back to the whole outline. The outline is then reduced to its connected
-    fluid region (``connected_section``).
+    fluid region (``connected_sections``). Every step works on all angles of a cell at once
+    (numpy arrays over the grid, one shapely call per step), not angle by angle.
     """
     profiles = geo.profiles
     pinion = _Window(profiles.pinion)
@@ -365,25 +413,25 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
     for name in ('V1', 'V2'):
         cell = cells[name]
         grid = np.linspace(cell.birth, cell.death, points)
-        per_point, area, whole, lost = [], np.zeros(points), np.zeros(points), np.zeros(points)
+        pin = pinion.chains(profiles.pinion.flank_theta_at_working_radius + grid, geo,
+                            cell.outlet_end.pinion, cell.inlet_end.pinion, grid)
+        rng = ring.chains(-profiles.ring.flank_theta_at_working_radius + grid * g.speed_ratio,
+                          geo, cell.outlet_end.ring, cell.inlet_end.ring, grid)
+        outlines = []
         for i, phi in enumerate(grid):
-            phi = float(phi)
-            pin = pinion.place(profiles.pinion.flank_theta_at_working_radius + phi)
-            rng = ring.place(-profiles.ring.flank_theta_at_working_radius + phi * g.speed_ratio)
-            try:
-                pin_chain = pin.chain(geo, cell.outlet_end.pinion, cell.inlet_end.pinion, phi)
-                ring_chain = rng.chain(geo, cell.outlet_end.ring, cell.inlet_end.ring, phi)
-                poly = np.vstack([pin_chain, ring_chain[::-1]])
-            except _OutsideWindow:
-                poly = geo.polygon(cell.inlet_end, cell.outlet_end, phi)
-            whole[i] = shoelace(poly)
-            if whole[i] < 0:
-                poly, whole[i] = poly[::-1], -whole[i]
-            section, lost[i] = connected_section(poly, tip_reference(g, profiles, name, phi),
-                                                 sliver)
-            per_point.append(section)
-            area[i] = whole[i] if lost[i] == 0.0 else sum(shoelace(r) for r in section)
-        phis[name], rings[name], areas[name] = grid, per_point, area
+            if pin[i] is None or rng[i] is None:
+                outlines.append(geo.polygon(cell.inlet_end, cell.outlet_end, float(phi)))
+            else:
+                outlines.append(np.vstack([pin[i], rng[i][::-1]]))
+        whole = np.array([shoelace(poly) for poly in outlines])
+        outlines = [poly[::-1] if w < 0 else poly for poly, w in zip(outlines, whole)]
+        whole = np.abs(whole)
+        sections, lost = connected_sections(outlines, tip_references(g, profiles, name, grid),
+                                            sliver)
+        area = whole.copy()
+        for i in np.flatnonzero(lost):
+            area[i] = sum(shoelace(r) for r in sections[i])
+        phis[name], rings[name], areas[name] = grid, sections, area
         joined[name], dropped[name] = whole, lost
     return CellSections(phis, rings, areas, joined, dropped)
 
@@ -405,7 +453,8 @@ _MESH_PITCHES = 2.0
 class _Window:
     """A gear outline in ``GearProfile.polygon`` order, placed cheaply: only the vertices
     within ``_MESH_PITCHES`` pitches of the mesh (the +y direction from the gear centre), by
-    rotating the outline at rotation 0 (the same points as ``polygon`` to rounding).
+    rotating the outline at rotation 0 (the same points as ``polygon`` to rounding), at many
+    angles at once.
     """
 
     def __init__(self, profile: GearProfile, centre: np.ndarray | None = None) -> None:
@@ -422,56 +471,66 @@ class _Window:
         self.centre = np.zeros(2) if centre is None else centre
         self.half = int(math.ceil(_MESH_PITCHES * self.per_pitch))
 
-    def place(self, rotation_ccw: float) -> _Placed:
-        """The window's vertices at ``rotation_ccw`` (counter-clockwise polygon order)."""
+    def chains(self, rotations_ccw: np.ndarray, geo: CellGeometry, a_end: LineEnd,
+               b_end: LineEnd, phi: np.ndarray, block: int = 64) -> list[np.ndarray | None]:
+        """Per angle, the outline from the cut of line end ``a_end`` forward (polygon order)
+        to that of ``b_end`` (both cut points included), the gear turned by
+        ``rotations_ccw[i]`` at drive angle ``phi[i]``: ``_chain`` of ``CellGeometry``'s cuts,
+        on the window's vertices. None where a cut may lie outside the window (the caller
+        cuts the whole outline there). Works on ``block`` angles at a time.
+        """
+        out: list[np.ndarray | None] = []
+        for b0 in range(0, len(phi), block):
+            pts = self._place(rotations_ccw[b0:b0 + block])
+            ka, pa = _window_cuts(pts, geo._origin, geo._dirs[a_end.line],
+                                  a_end.offset - geo._rb * phi[b0:b0 + block])
+            kb, pb = _window_cuts(pts, geo._origin, geo._dirs[b_end.line],
+                                  b_end.offset - geo._rb * phi[b0:b0 + block])
+            for i in range(len(pts)):
+                if ka[i] < 0 or kb[i] < 0 or kb[i] < ka[i]:
+                    out.append(None)
+                else:
+                    out.append(np.vstack([pa[i], pts[i, ka[i] + 1:kb[i] + 1], pb[i]]))
+        return out
+
+    def _place(self, rotations_ccw: np.ndarray) -> np.ndarray:
+        """The window's vertices at each rotation (counter-clockwise polygon order), shape
+        (angles, window, 2).
+        """
         # the vertex at the mesh has th = rotation (mod 2 pi): outline index about
         # rotation / pitch * per_pitch, polygon index n - 1 - that
-        mesh = self.n - 1 - int(round(np.mod(rotation_ccw, 2 * math.pi) / self.pitch
-                                      * self.per_pitch))
-        index = (mesh + np.arange(-self.half, self.half + 1)) % self.n
-        c, s = math.cos(rotation_ccw), math.sin(rotation_ccw)
+        mesh = self.n - 1 - np.rint(np.mod(rotations_ccw, 2 * math.pi) / self.pitch
+                                    * self.per_pitch).astype(np.intp)
+        index = (mesh[:, None] + np.arange(-self.half, self.half + 1)[None]) % self.n
+        c, s = np.cos(rotations_ccw)[:, None], np.sin(rotations_ccw)[:, None]
         x, y = self.base[index, 0], self.base[index, 1]
-        pts = np.column_stack([c * x - s * y, s * x + c * y]) + self.centre
-        return _Placed(pts, self.n)
+        return np.stack([c * x - s * y + self.centre[0], s * x + c * y + self.centre[1]],
+                        axis=-1)
 
 
-@dataclasses.dataclass(frozen=True)
-class _Placed:
-    """Window vertices ``pts``: consecutive vertices of a closed outline of n vertices."""
-
-    pts: np.ndarray
-    n: int
-
-    def _cut(self, origin: np.ndarray, direction: np.ndarray, position: float) -> _Cut:
-        """``_cut`` on the window (segments between consecutive window vertices; index =
-        window position of the segment start).
-        """
-        normal = np.array([-direction[1], direction[0]])
-        d = (self.pts - origin) @ normal
-        d0, d1 = d[:-1], d[1:]
-        idx = np.flatnonzero((d0 * d1 <= 0) & (d0 != d1))
-        if not len(idx):
-            raise _OutsideWindow
-        f = d0[idx] / (d0[idx] - d1[idx])
-        pts = self.pts[idx] + f[:, None] * (self.pts[idx + 1] - self.pts[idx])
-        t = (pts - origin) @ direction
-        k = int(np.argmin(np.abs(t - position)))
-        if idx[k] == 0 or idx[k] == len(d) - 2:
-            raise _OutsideWindow  # the nearest crossing might lie beyond the window
-        return _Cut(int(idx[k]), pts[k])
-
-    def chain(self, geo: CellGeometry, a_end: LineEnd, b_end: LineEnd, phi: float
-              ) -> np.ndarray:
-        """``_chain`` between the cuts of the two line ends at drive angle phi."""
-        a = self._cut(geo._origin, geo._dirs[a_end.line], a_end.offset - geo._rb * phi)
-        b = self._cut(geo._origin, geo._dirs[b_end.line], b_end.offset - geo._rb * phi)
-        if b.index < a.index:
-            raise _OutsideWindow
-        return np.vstack([a.point, self.pts[a.index + 1:b.index + 1], b.point])
-
-
-class _OutsideWindow(Exception):
-    """A cut of ``groove_table`` may lie outside the outline window: use the whole outline."""
+def _window_cuts(pts: np.ndarray, origin: np.ndarray, direction: np.ndarray,
+                 position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``_cut`` on each row of window vertices ``pts`` (angles, window, 2): the crossing of
+    the line origin + t direction nearest t = ``position[i]`` (segments between consecutive
+    vertices). Returns (segment index, -1 where the nearest crossing might lie beyond the
+    window or there is none; cut points (angles, 2)).
+    """
+    normal = np.array([-direction[1], direction[0]])
+    rel = pts - origin
+    d = rel @ normal
+    d0, d1 = d[:, :-1], d[:, 1:]
+    hit = (d0 * d1 <= 0) & (d0 != d1)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        f = np.where(hit, d0 / (d0 - d1), 0.0)
+    along = rel @ direction
+    t = along[:, :-1] + f * (along[:, 1:] - along[:, :-1])
+    score = np.where(hit, np.abs(t - position[:, None]), np.inf)
+    k = np.argmin(score, axis=1)
+    rows = np.arange(len(pts))
+    fk = f[rows, k][:, None]
+    point = pts[rows, k] + fk * (pts[rows, k + 1] - pts[rows, k])
+    bad = ~np.isfinite(score[rows, k]) | (k == 0) | (k == d.shape[1] - 2)
+    return np.where(bad, -1, k), point
 
 
 #: Largest share of a cell's minimum by which its connected fluid region may differ from the
