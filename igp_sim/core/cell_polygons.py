@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 import shapely
+from scipy.spatial import cKDTree
 
 from igp_sim.core.cells import CellEnd, CellSet, LineEnd, build_cells
 from igp_sim.core.geometry import GEAR_PARAMETERS, GearPair, GeometryError
@@ -59,7 +60,9 @@ def _chain(poly: np.ndarray, a: _Cut, b: _Cut) -> np.ndarray:
 def shoelace(poly: np.ndarray) -> float:
     """Signed area of a closed polygon (counter-clockwise positive), m^2."""
     x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    # (np.roll's values, without its overhead: this runs for every cell outline)
+    x_next, y_next = np.concatenate((x[1:], x[:1])), np.concatenate((y[1:], y[:1]))
+    return 0.5 * float(np.dot(x, y_next) - np.dot(x_next, y))
 
 
 def half_plane_area(poly: np.ndarray, edge: float, side: int) -> float:
@@ -345,18 +348,27 @@ class CellSections:
         self.phi, self.rings, self.area = phi, rings, area
         self.joined_area, self.dropped = joined_area, dropped
         self._runs: dict[tuple[str, int], _MonotoneRuns] = {}
-        self._flat: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._flat: dict[str, tuple[np.ndarray, ...]] = {}
 
-    def _flat_segments(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(x0, x1, dy, start index per grid angle) of every ring edge of cell ``name``."""
+    def _flat_segments(self, name: str
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                  np.ndarray]:
+        """(x0, x1, dy, start index per grid angle, largest and smallest x per grid angle) of
+        every ring edge of cell ``name``.
+        """
         if name not in self._flat:
             rings = [r for point in self.rings[name] for r in point]
-            counts = [sum(len(r) for r in point) for point in self.rings[name]]
-            x0 = np.concatenate([r[:, 0] for r in rings])
-            x1 = np.concatenate([np.roll(r[:, 0], -1) for r in rings])
-            dy = np.concatenate([np.roll(r[:, 1], -1) - r[:, 1] for r in rings])
+            counts = np.array([sum(len(r) for r in point) for point in self.rings[name]])
+            lengths = np.array([len(r) for r in rings])
+            xy = np.concatenate(rings)
+            # the next vertex of each ring's vertex (the first after the last)
+            nxt = np.arange(1, len(xy) + 1)
+            ends = np.cumsum(lengths)
+            nxt[ends - 1] = ends - lengths
+            x0, y0 = xy[:, 0], xy[:, 1]
             starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
-            self._flat[name] = (x0, x1, dy, starts)
+            self._flat[name] = (x0, x0[nxt], xy[nxt, 1] - y0, starts,
+                                np.maximum.reduceat(x0, starts), np.minimum.reduceat(x0, starts))
         return self._flat[name]
 
     def groove_areas(self, name: str, edges: np.ndarray | float, side: int) -> np.ndarray:
@@ -368,13 +380,17 @@ class CellSections:
         out = np.zeros((len(edges), len(self.phi[name])))
         grooved = np.flatnonzero(edges >= 0)
         if len(grooved) <= 4:  # a few edges: straight over all segments
-            x0, x1, dy, starts = self._flat_segments(name)
+            x0, x1, dy, starts, x_max, x_min = self._flat_segments(name)
             bounds = np.append(starts, len(x0))
+            reach = x_max if side > 0 else -x_min
             for j in grooved:
-                # x <= -edge is (-x) >= edge: mirror x and the direction of travel
-                part = _segment_parts(side * x0, side * x1, side * dy, edges[j])
-                # pairwise sums per angle, as half_plane_area adds up one polygon
-                out[j] = [np.sum(part[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+                # only the angles where the cell reaches past the edge have any area
+                for i in np.flatnonzero(reach > edges[j]):
+                    a, b = bounds[i], bounds[i + 1]
+                    # x <= -edge is (-x) >= edge: mirror x and the direction of travel;
+                    # a pairwise sum per angle, as half_plane_area adds up one polygon
+                    out[j, i] = np.sum(_segment_parts(side * x0[a:b], side * x1[a:b],
+                                                      side * dy[a:b], edges[j]))
         else:
             key = (name, side)
             if key not in self._runs:
@@ -446,6 +462,9 @@ def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 4
         p.groove_outlet_edge, p.groove_inlet_edge, p.groove_sides)
 
 
+#: Radius of the cut search around its target point, in the outline's longest segments.
+_CUT_REACH = 8.0
+
 #: Half-width of the outline window of ``groove_table``, in pitches of the gear.
 _MESH_PITCHES = 2.0
 
@@ -470,28 +489,99 @@ class _Window:
         self.pitch = pitch
         self.centre = np.zeros(2) if centre is None else centre
         self.half = int(math.ceil(_MESH_PITCHES * self.per_pitch))
+        step = np.hypot(*(np.roll(self.base, -1, axis=0) - self.base).T)
+        self._longest = float(step.max())
+        self._reach = _CUT_REACH * self._longest
+        self._tree = cKDTree(self.base)
 
     def chains(self, rotations_ccw: np.ndarray, geo: CellGeometry, a_end: LineEnd,
-               b_end: LineEnd, phi: np.ndarray, block: int = 64) -> list[np.ndarray | None]:
+               b_end: LineEnd, phi: np.ndarray) -> list[np.ndarray | None]:
         """Per angle, the outline from the cut of line end ``a_end`` forward (polygon order)
         to that of ``b_end`` (both cut points included), the gear turned by
         ``rotations_ccw[i]`` at drive angle ``phi[i]``: ``_chain`` of ``CellGeometry``'s cuts,
         on the window's vertices. None where a cut may lie outside the window (the caller
-        cuts the whole outline there). Works on ``block`` angles at a time.
+        cuts the whole outline there).
         """
+        rot = np.asarray(rotations_ccw, dtype=float)
+        c, s = np.cos(rot), np.sin(rot)
+        mesh = self.n - 1 - np.rint(np.mod(rot, 2 * math.pi) / self.pitch
+                                    * self.per_pitch).astype(np.intp)
+        first = (mesh - self.half) % self.n  # base index of each window's first vertex
+        cuts = [self._cuts(rot, c, s, first, geo._origin, geo._dirs[end.line],
+                           end.offset - geo._rb * phi) for end in (a_end, b_end)]
+        (ka, pa), (kb, pb) = cuts
         out: list[np.ndarray | None] = []
-        for b0 in range(0, len(phi), block):
-            pts = self._place(rotations_ccw[b0:b0 + block])
-            ka, pa = _window_cuts(pts, geo._origin, geo._dirs[a_end.line],
-                                  a_end.offset - geo._rb * phi[b0:b0 + block])
-            kb, pb = _window_cuts(pts, geo._origin, geo._dirs[b_end.line],
-                                  b_end.offset - geo._rb * phi[b0:b0 + block])
-            for i in range(len(pts)):
-                if ka[i] < 0 or kb[i] < 0 or kb[i] < ka[i]:
-                    out.append(None)
-                else:
-                    out.append(np.vstack([pa[i], pts[i, ka[i] + 1:kb[i] + 1], pb[i]]))
+        for i in range(len(rot)):
+            if ka[i] < 0 or kb[i] < 0 or kb[i] < ka[i]:
+                out.append(None)
+                continue
+            index = (first[i] + np.arange(ka[i] + 1, kb[i] + 1)) % self.n
+            x, y = self.base[index, 0], self.base[index, 1]
+            inner = np.column_stack([c[i] * x - s[i] * y + self.centre[0],
+                                     s[i] * x + c[i] * y + self.centre[1]])
+            out.append(np.vstack([pa[i], inner, pb[i]]))
         return out
+
+    def _cuts(self, rot: np.ndarray, c: np.ndarray, s: np.ndarray, first: np.ndarray,
+              origin: np.ndarray, direction: np.ndarray, position: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """``_window_cuts`` at each rotation, searched near the target point only.
+
+        The crossing nearest t = position is the one nearest the point origin + position
+        direction. Only the segments with a vertex within ``_reach`` of it are tested (a
+        k-d tree of the outline): a crossing on any other segment is at least _reach - L/2
+        away (L the longest segment), so a nearer one found is the nearest of all. Where it
+        is not (no crossing that near: a cut on a fillet near birth or death), the whole
+        window is searched as before. Returns (window segment index, -1 where the cut may lie
+        beyond the window; cut points).
+        """
+        m = len(rot)
+        target = origin + position[:, None] * direction - self.centre
+        local = np.column_stack([c * target[:, 0] + s * target[:, 1],
+                                 -s * target[:, 0] + c * target[:, 1]])
+        near = self._tree.query_ball_point(local, self._reach, return_sorted=False)
+        counts = np.array([len(v) for v in near], dtype=np.intp)
+        k = np.full(m, -1, dtype=np.intp)
+        point = np.zeros((m, 2))
+        found = np.zeros(m, dtype=bool)
+        if counts.sum():
+            verts = np.concatenate([np.asarray(v, dtype=np.intp) for v in near if len(v)])
+            owner = np.repeat(np.arange(m), counts)
+            # each segment that ends or starts at a vertex near the target (a segment seen
+            # twice is the same candidate twice: harmless)
+            owner = np.concatenate([owner, owner])
+            start = np.concatenate([verts, (verts - 1) % self.n])
+            end = (start + 1) % self.n
+            cc, ss = c[owner], s[owner]
+            x0 = cc * self.base[start, 0] - ss * self.base[start, 1] + self.centre[0]
+            y0 = ss * self.base[start, 0] + cc * self.base[start, 1] + self.centre[1]
+            x1 = cc * self.base[end, 0] - ss * self.base[end, 1] + self.centre[0]
+            y1 = ss * self.base[end, 0] + cc * self.base[end, 1] + self.centre[1]
+            nx, ny = -direction[1], direction[0]
+            d0 = (x0 - origin[0]) * nx + (y0 - origin[1]) * ny
+            d1 = (x1 - origin[0]) * nx + (y1 - origin[1]) * ny
+            hit = (d0 * d1 <= 0) & (d0 != d1)
+            owner, start = owner[hit], start[hit]
+            x0, y0, x1, y1, d0, d1 = x0[hit], y0[hit], x1[hit], y1[hit], d0[hit], d1[hit]
+            f = d0 / (d0 - d1)
+            px, py = x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+            t = (px - origin[0]) * direction[0] + (py - origin[1]) * direction[1]
+            score = np.abs(t - position[owner])
+            window = (start - first[owner]) % self.n
+            order = np.lexsort((window, score, owner))
+            lead = order[np.flatnonzero(np.diff(np.concatenate([[-1], owner[order]])))]
+            sure = score[lead] < self._reach - 0.5 * self._longest
+            lead = lead[sure]
+            rows = owner[lead]
+            found[rows] = True
+            inside = (window[lead] > 0) & (window[lead] < 2 * self.half - 1)
+            k[rows] = np.where(inside, window[lead], -1)
+            point[rows] = np.column_stack([px[lead], py[lead]])
+        rest = np.flatnonzero(~found)
+        if len(rest):
+            kr, pr = _window_cuts(self._place(rot[rest]), origin, direction, position[rest])
+            k[rest], point[rest] = kr, pr
+        return k, point
 
     def _place(self, rotations_ccw: np.ndarray) -> np.ndarray:
         """The window's vertices at each rotation (counter-clockwise polygon order), shape
