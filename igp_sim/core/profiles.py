@@ -90,27 +90,49 @@ def _segments_cross(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarr
     return np.where(ok, t, np.nan), np.where(ok, u, np.nan)
 
 
+def _crossings(curve: np.ndarray, block: int = 32) -> dict[int, tuple[int, float]]:
+    """Per segment i of the open polyline, the last later segment j >= i + 2 that it crosses
+    and the parameter t of the crossing on segment i (``_segments_cross`` of the pair).
+
+    Only pairs of segments in blocks of ``block`` consecutive segments whose bounding boxes
+    overlap are tested (segments in blocks apart cannot cross); the numbers are those of
+    testing every pair.
+    """
+    a0, a1 = curve[:-1], curve[1:]
+    segments = len(a0)
+    lo, hi = np.minimum(a0, a1), np.maximum(a0, a1)
+    blocks = range(0, segments, block)
+    box_lo = np.array([lo[b:b + block].min(axis=0) for b in blocks])
+    box_hi = np.array([hi[b:b + block].max(axis=0) for b in blocks])
+    overlap = np.all((box_lo[:, None] <= box_hi[None]) & (box_lo[None] <= box_hi[:, None]),
+                     axis=2)
+    last: dict[int, tuple[int, float]] = {}
+    for bi, bj in zip(*np.nonzero(np.triu(overlap))):
+        i = np.arange(bi * block, min((bi + 1) * block, segments))
+        j = np.arange(bj * block, min((bj + 1) * block, segments))
+        t, _ = _segments_cross(a0[i][:, None], a1[i][:, None], a0[j][None], a1[j][None])
+        hit_i, hit_j = np.nonzero(~np.isnan(t) & (j[None] >= i[:, None] + 2))
+        for row, col in zip(hit_i, hit_j):
+            seg, other = int(i[row]), int(j[col])
+            if seg not in last or other > last[seg][0]:
+                last[seg] = (other, float(t[row, col]))
+    return last
+
+
 def remove_loops(curve: np.ndarray) -> np.ndarray:
     """Cut the self-intersection loops out of an open polyline (N x 2), keeping its ends."""
     n = len(curve)
     out = [curve[0]]
     i = 0
-    a0_all, a1_all = curve[:-1], curve[1:]
+    crossings = _crossings(curve)
     while i < n - 1:
-        later = np.arange(i + 2, n - 1)
-        j_hit = None
-        if len(later):
-            t, u = _segments_cross(a0_all[i][None], a1_all[i][None], a0_all[later], a1_all[later])
-            hits = np.flatnonzero(~np.isnan(t))
-            if len(hits):
-                k = hits[-1]
-                j_hit = int(later[k])
-                point = a0_all[i] + t[k] * (a1_all[i] - a0_all[i])
-        if j_hit is None:
+        hit = crossings.get(i)
+        if hit is None:
             out.append(curve[i + 1])
             i += 1
         else:
-            out.append(point)
+            j_hit, t = hit
+            out.append(curve[i] + t * (curve[i + 1] - curve[i]))
             i = j_hit
             out.append(curve[i + 1])
             i += 1
