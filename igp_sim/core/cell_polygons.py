@@ -178,21 +178,32 @@ def connected_section(outline: np.ndarray, reference: np.ndarray, sliver: float
     return _rings(faces[keep]), float(others.sum())
 
 
-def connected_sections(outlines: list[np.ndarray], references: np.ndarray, sliver: float
+def connected_sections(outlines: list[np.ndarray], references: np.ndarray, sliver: float,
+                       areas: np.ndarray | None = None
                        ) -> tuple[list[list[np.ndarray]], np.ndarray]:
     """``connected_section`` of many outlines at once (one shapely call per step over all of
-    them): per outline its rings, and the areas dropped (m^2, array). The same faces and
-    choice as one at a time; an outline that noding leaves in one piece does not cross
-    itself, so it bounds one face and is returned as it is without polygonising.
+    them): per outline its rings, and the areas dropped (m^2, array). ``areas``: the
+    outlines' (counter-clockwise, so positive) ``shoelace`` areas, if known.
+
+    The same faces and choice as one at a time, with two shortcuts that need no
+    polygonising: an outline that noding leaves in one piece does not cross itself, so it
+    bounds one face and is returned as it is; and one that crosses itself once, as a figure
+    eight with a sliver loop away from the tip, is returned as it is too (``_sliver_twists``).
     """
     count = len(outlines)
     lengths = np.array([len(o) for o in outlines])
-    rings = shapely.linearrings(np.concatenate(outlines),
-                                indices=np.repeat(np.arange(count), lengths))
+    flat = np.concatenate(outlines)
+    rings = shapely.linearrings(flat, indices=np.repeat(np.arange(count), lengths))
     noded = shapely.node(rings)
     parts = shapely.get_num_geometries(noded)
     out: list[list[np.ndarray]] = [[o] for o in outlines]
     dropped = np.zeros(count)
+    if areas is None:
+        areas = np.array([shoelace(o) for o in outlines])
+    twist = np.flatnonzero(parts == 3)
+    if len(twist):
+        parts[twist[_sliver_twists(noded[twist], flat, lengths, twist, references[twist],
+                                   areas[twist], sliver)]] = 1
     crossing = np.flatnonzero(parts > 1)
     if not len(crossing):
         return out, dropped
@@ -223,6 +234,63 @@ def tip_references(g: GearPair, profiles: MeshProfiles, name: str, phi: np.ndarr
                    ) -> np.ndarray:
     """``tip_reference`` at each drive angle of ``phi`` (angles, 2)."""
     return np.array([tip_reference(g, profiles, name, float(p)) for p in phi])
+
+
+def _sliver_twists(noded: np.ndarray, flat: np.ndarray, lengths: np.ndarray,
+                   which: np.ndarray, references: np.ndarray, areas: np.ndarray, sliver: float
+                   ) -> np.ndarray:
+    """Which of these outlines, each noded into 3 pieces (one crossing), have a face smaller
+    than ``sliver`` that is not the one nearest the reference: ``connected_section`` returns
+    those unchanged, and this tells so without polygonising.
+
+    One crossing splits the outline into two loops: the piece that starts and ends at the
+    crossing, and the rest (signed area: the outline's minus the loop's). If the two have
+    opposite orientations they lie outside each other (a figure eight; two loops that turn
+    the same way are nested instead) and are the two faces. The small one is provably not
+    the face ``connected_section`` keeps if its bounding box lies farther from the reference
+    than some vertex of the outline outside that box (a vertex of the other face). Anything
+    else is left to polygonising (False).
+    """
+    result = np.zeros(len(which), dtype=bool)
+    pieces, owner = shapely.get_parts(noded, return_index=True)
+    closed = shapely.is_closed(pieces)
+    single = np.bincount(owner[closed], minlength=len(which)) == 1
+    loops = np.flatnonzero(closed & single[owner])
+    if not len(loops):
+        return result
+    rows = owner[loops]
+    coords, index = shapely.get_coordinates(pieces[loops], return_index=True)
+    # signed area of each loop (its coordinates close on themselves)
+    same = index[1:] == index[:-1]
+    cross = coords[:-1, 0] * coords[1:, 1] - coords[1:, 0] * coords[:-1, 1]
+    loop_area = 0.5 * np.bincount(index[:-1][same], cross[same], minlength=len(loops))
+    rest_area = areas[rows] - loop_area
+    eight = loop_area * rest_area < 0
+    small_is_loop = np.abs(loop_area) <= np.abs(rest_area)
+    small = np.minimum(np.abs(loop_area), np.abs(rest_area))
+    big = np.maximum(np.abs(loop_area), np.abs(rest_area))
+    candidates = np.flatnonzero(eight & (small < sliver))
+    if not len(candidates):
+        return result
+    box = shapely.bounds(pieces)  # (xmin, ymin, xmax, ymax) of each piece
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    for c in candidates:
+        row = rows[c]
+        if small_is_loop[c]:
+            lo, hi = box[loops[c], :2], box[loops[c], 2:]
+        else:  # the rest: the other two pieces of this outline
+            mine = np.flatnonzero((owner == row) & ~closed)
+            lo, hi = box[mine, :2].min(axis=0), box[mine, 2:].max(axis=0)
+        ref = references[row]
+        box_dist = math.hypot(*np.maximum(np.maximum(lo - ref, ref - hi), 0.0))
+        i = which[row]
+        vertices = flat[starts[i]:starts[i] + lengths[i]]
+        outside = np.any((vertices < lo) | (vertices > hi), axis=1)
+        if not outside.any():
+            continue
+        nearest_other = float(np.sqrt(((vertices[outside] - ref) ** 2).sum(axis=1).min()))
+        result[row] = box_dist > nearest_other + 1e-9 * math.sqrt(big[c])
+    return result
 
 
 def tip_reference(g: GearPair, profiles: MeshProfiles, name: str, phi: float) -> np.ndarray:
@@ -432,24 +500,41 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
         pin = pinion.chains(profiles.pinion.flank_theta_at_working_radius + grid, geo,
                             cell.outlet_end.pinion, cell.inlet_end.pinion, grid)
         rng = ring.chains(-profiles.ring.flank_theta_at_working_radius + grid * g.speed_ratio,
-                          geo, cell.outlet_end.ring, cell.inlet_end.ring, grid)
-        outlines = []
-        for i, phi in enumerate(grid):
-            if pin[i] is None or rng[i] is None:
-                outlines.append(geo.polygon(cell.inlet_end, cell.outlet_end, float(phi)))
-            else:
-                outlines.append(np.vstack([pin[i], rng[i][::-1]]))
+                          geo, cell.outlet_end.ring, cell.inlet_end.ring, grid, reverse=True)
+        outlines = _joined(pin, rng)
+        for i in np.flatnonzero(~(pin.ok & rng.ok)):
+            outlines[i] = geo.polygon(cell.inlet_end, cell.outlet_end, float(grid[i]))
         whole = np.array([shoelace(poly) for poly in outlines])
         outlines = [poly[::-1] if w < 0 else poly for poly, w in zip(outlines, whole)]
         whole = np.abs(whole)
         sections, lost = connected_sections(outlines, tip_references(g, profiles, name, grid),
-                                            sliver)
+                                            sliver, whole)
         area = whole.copy()
         for i in np.flatnonzero(lost):
             area[i] = sum(shoelace(r) for r in sections[i])
         phis[name], rings[name], areas[name] = grid, sections, area
         joined[name], dropped[name] = whole, lost
     return CellSections(phis, rings, areas, joined, dropped)
+
+
+def _joined(pin: _Chains, ring: _Chains) -> list[np.ndarray]:
+    """Per angle, the pinion chain followed by the (reversed) ring chain: views of one array
+    (empty where either chain was not cut).
+    """
+    ok = pin.ok & ring.ok
+    length = np.where(ok, pin.inner + ring.inner + 4, 0)
+    start = np.cumsum(length) - length
+    flat = np.zeros((int(length.sum()), 2))
+    for chain, offset in ((pin, 0), (ring, 2 + pin.inner)):
+        keep = np.repeat(ok, chain.inner)
+        owner = np.repeat(np.arange(len(ok)), chain.inner)[keep]
+        step = np.arange(len(keep)) - np.repeat(np.cumsum(chain.inner) - chain.inner,
+                                                chain.inner)
+        base = start + offset
+        flat[base[ok]] = chain.head[ok]
+        flat[(base[owner] + 1 + step[keep])] = chain.points[keep]
+        flat[(base + 1 + chain.inner)[ok]] = chain.tail[ok]
+    return np.split(flat, np.cumsum(length)[:-1])
 
 
 def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 401
@@ -463,7 +548,7 @@ def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 4
 
 
 #: Radius of the cut search around its target point, in the outline's longest segments.
-_CUT_REACH = 8.0
+_CUT_REACH = 3.0
 
 #: Half-width of the outline window of ``groove_table``, in pitches of the gear.
 _MESH_PITCHES = 2.0
@@ -495,32 +580,34 @@ class _Window:
         self._tree = cKDTree(self.base)
 
     def chains(self, rotations_ccw: np.ndarray, geo: CellGeometry, a_end: LineEnd,
-               b_end: LineEnd, phi: np.ndarray) -> list[np.ndarray | None]:
+               b_end: LineEnd, phi: np.ndarray, reverse: bool = False) -> _Chains:
         """Per angle, the outline from the cut of line end ``a_end`` forward (polygon order)
-        to that of ``b_end`` (both cut points included), the gear turned by
-        ``rotations_ccw[i]`` at drive angle ``phi[i]``: ``_chain`` of ``CellGeometry``'s cuts,
-        on the window's vertices. None where a cut may lie outside the window (the caller
-        cuts the whole outline there).
+        to that of ``b_end`` (both cut points included; backward from b to a if ``reverse``),
+        the gear turned by ``rotations_ccw[i]`` at drive angle ``phi[i]``: ``_chain`` of
+        ``CellGeometry``'s cuts, on the window's vertices, for all angles in one array.
+        ``ok`` is False where a cut may lie outside the window (the caller cuts the whole
+        outline there).
         """
         rot = np.asarray(rotations_ccw, dtype=float)
         c, s = np.cos(rot), np.sin(rot)
         mesh = self.n - 1 - np.rint(np.mod(rot, 2 * math.pi) / self.pitch
                                     * self.per_pitch).astype(np.intp)
         first = (mesh - self.half) % self.n  # base index of each window's first vertex
-        cuts = [self._cuts(rot, c, s, first, geo._origin, geo._dirs[end.line],
-                           end.offset - geo._rb * phi) for end in (a_end, b_end)]
-        (ka, pa), (kb, pb) = cuts
-        out: list[np.ndarray | None] = []
-        for i in range(len(rot)):
-            if ka[i] < 0 or kb[i] < 0 or kb[i] < ka[i]:
-                out.append(None)
-                continue
-            index = (first[i] + np.arange(ka[i] + 1, kb[i] + 1)) % self.n
-            x, y = self.base[index, 0], self.base[index, 1]
-            inner = np.column_stack([c[i] * x - s[i] * y + self.centre[0],
-                                     s[i] * x + c[i] * y + self.centre[1]])
-            out.append(np.vstack([pa[i], inner, pb[i]]))
-        return out
+        (ka, pa), (kb, pb) = [self._cuts(rot, c, s, first, geo._origin, geo._dirs[end.line],
+                                         end.offset - geo._rb * phi) for end in (a_end, b_end)]
+        ok = (ka >= 0) & (kb >= ka)
+        inner = np.where(ok, kb - ka, 0)  # vertices strictly between the two cuts
+        owner = np.repeat(np.arange(len(rot)), inner)
+        step = np.arange(len(owner)) - np.repeat(np.cumsum(inner) - inner, inner)
+        if reverse:
+            step = np.repeat(inner - 1, inner) - step
+            pa, pb = pb, pa
+        index = (first[owner] + ka[owner] + 1 + step) % self.n
+        x, y = self.base[index, 0], self.base[index, 1]
+        cc, ss = c[owner], s[owner]
+        points = np.column_stack([cc * x - ss * y + self.centre[0],
+                                  ss * x + cc * y + self.centre[1]])
+        return _Chains(ok, pa, pb, inner, points)
 
     def _cuts(self, rot: np.ndarray, c: np.ndarray, s: np.ndarray, first: np.ndarray,
               origin: np.ndarray, direction: np.ndarray, position: np.ndarray
@@ -596,6 +683,19 @@ class _Window:
         x, y = self.base[index, 0], self.base[index, 1]
         return np.stack([c * x - s * y + self.centre[0], s * x + c * y + self.centre[1]],
                         axis=-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Chains:
+    """Outline chains at many angles: angle i runs from ``head[i]`` over ``inner[i]`` points
+    of ``points`` (angle by angle, in order) to ``tail[i]``; ``ok[i]`` whether it was cut.
+    """
+
+    ok: np.ndarray
+    head: np.ndarray
+    tail: np.ndarray
+    inner: np.ndarray
+    points: np.ndarray
 
 
 def _window_cuts(pts: np.ndarray, origin: np.ndarray, direction: np.ndarray,
