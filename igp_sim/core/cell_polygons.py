@@ -178,32 +178,22 @@ def connected_section(outline: np.ndarray, reference: np.ndarray, sliver: float
     return _rings(faces[keep]), float(others.sum())
 
 
-def connected_sections(outlines: list[np.ndarray], references: np.ndarray, sliver: float,
-                       areas: np.ndarray | None = None
+def connected_sections(outlines: list[np.ndarray], references: np.ndarray, sliver: float
                        ) -> tuple[list[list[np.ndarray]], np.ndarray]:
     """``connected_section`` of many outlines at once (one shapely call per step over all of
-    them): per outline its rings, and the areas dropped (m^2, array). ``areas``: the
-    outlines' (counter-clockwise, so positive) ``shoelace`` areas, if known.
-
-    The same faces and choice as one at a time, with two shortcuts that need no
-    polygonising: an outline that noding leaves in one piece does not cross itself, so it
-    bounds one face and is returned as it is; and one that crosses itself once, as a figure
-    eight with a sliver loop away from the tip, is returned as it is too (``_sliver_twists``).
+    them, the choice of face by array reductions over all faces): per outline its rings, and
+    the areas dropped (m^2, array). The same faces and choice as one at a time; an outline
+    that noding leaves in one piece does not cross itself, so it bounds one face and is
+    returned as it is without polygonising.
     """
     count = len(outlines)
     lengths = np.array([len(o) for o in outlines])
-    flat = np.concatenate(outlines)
-    rings = shapely.linearrings(flat, indices=np.repeat(np.arange(count), lengths))
+    rings = shapely.linearrings(np.concatenate(outlines),
+                                indices=np.repeat(np.arange(count), lengths))
     noded = shapely.node(rings)
     parts = shapely.get_num_geometries(noded)
     out: list[list[np.ndarray]] = [[o] for o in outlines]
     dropped = np.zeros(count)
-    if areas is None:
-        areas = np.array([shoelace(o) for o in outlines])
-    twist = np.flatnonzero(parts == 3)
-    if len(twist):
-        parts[twist[_sliver_twists(noded[twist], flat, lengths, twist, references[twist],
-                                   areas[twist], sliver)]] = 1
     crossing = np.flatnonzero(parts > 1)
     if not len(crossing):
         return out, dropped
@@ -213,20 +203,27 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
     table[owner, np.arange(len(pieces)) - first[owner]] = pieces
     faces, face_owner = shapely.get_parts(shapely.polygonize(table, axis=-1),
                                           return_index=True)
-    face_area = shapely.area(faces)
-    face_dist = shapely.distance(faces, shapely.points(references[crossing][face_owner]))
-    bounds = np.searchsorted(face_owner, np.arange(len(crossing) + 1))
-    for j, i in enumerate(crossing):
-        lo, hi = bounds[j], bounds[j + 1]
-        if hi - lo <= 1:
-            continue
-        areas, dist = face_area[lo:hi], face_dist[lo:hi]
-        near = np.flatnonzero(dist <= dist.min() + 1e-9 * math.sqrt(areas.max()))
-        keep = int(near[np.argmax(areas[near])])
-        others = np.delete(areas, keep)
-        if others.max() < sliver:
-            continue
-        out[i], dropped[i] = _rings(faces[lo + keep]), float(others.sum())
+    if not len(faces):
+        return out, dropped
+    area = shapely.area(faces)
+    dist = shapely.distance(faces, shapely.points(references[crossing][face_owner]))
+    # per outline with faces (groups of consecutive faces): as connected_section
+    group, start, size = np.unique(face_owner, return_index=True, return_counts=True)
+    of_face = np.repeat(np.arange(len(group)), size)
+    tol = (np.minimum.reduceat(dist, start)
+           + 1e-9 * np.sqrt(np.maximum.reduceat(area, start)))[of_face]
+    near_area = np.where(dist <= tol, area, -np.inf)
+    best = (near_area == np.maximum.reduceat(near_area, start)[of_face]) & (dist <= tol)
+    hits = np.flatnonzero(best)
+    keep = hits[np.searchsorted(of_face[hits], np.arange(len(group)))]  # first largest
+    rest = area.copy()
+    rest[keep] = -np.inf
+    largest_other = np.maximum.reduceat(rest, start)
+    rest[keep] = 0.0
+    other_sum = np.add.reduceat(rest, start)
+    for j in np.flatnonzero((size > 1) & (largest_other >= sliver)):
+        i = crossing[group[j]]
+        out[i], dropped[i] = _rings(faces[keep[j]]), float(other_sum[j])
     return out, dropped
 
 
@@ -234,63 +231,6 @@ def tip_references(g: GearPair, profiles: MeshProfiles, name: str, phi: np.ndarr
                    ) -> np.ndarray:
     """``tip_reference`` at each drive angle of ``phi`` (angles, 2)."""
     return np.array([tip_reference(g, profiles, name, float(p)) for p in phi])
-
-
-def _sliver_twists(noded: np.ndarray, flat: np.ndarray, lengths: np.ndarray,
-                   which: np.ndarray, references: np.ndarray, areas: np.ndarray, sliver: float
-                   ) -> np.ndarray:
-    """Which of these outlines, each noded into 3 pieces (one crossing), have a face smaller
-    than ``sliver`` that is not the one nearest the reference: ``connected_section`` returns
-    those unchanged, and this tells so without polygonising.
-
-    One crossing splits the outline into two loops: the piece that starts and ends at the
-    crossing, and the rest (signed area: the outline's minus the loop's). If the two have
-    opposite orientations they lie outside each other (a figure eight; two loops that turn
-    the same way are nested instead) and are the two faces. The small one is provably not
-    the face ``connected_section`` keeps if its bounding box lies farther from the reference
-    than some vertex of the outline outside that box (a vertex of the other face). Anything
-    else is left to polygonising (False).
-    """
-    result = np.zeros(len(which), dtype=bool)
-    pieces, owner = shapely.get_parts(noded, return_index=True)
-    closed = shapely.is_closed(pieces)
-    single = np.bincount(owner[closed], minlength=len(which)) == 1
-    loops = np.flatnonzero(closed & single[owner])
-    if not len(loops):
-        return result
-    rows = owner[loops]
-    coords, index = shapely.get_coordinates(pieces[loops], return_index=True)
-    # signed area of each loop (its coordinates close on themselves)
-    same = index[1:] == index[:-1]
-    cross = coords[:-1, 0] * coords[1:, 1] - coords[1:, 0] * coords[:-1, 1]
-    loop_area = 0.5 * np.bincount(index[:-1][same], cross[same], minlength=len(loops))
-    rest_area = areas[rows] - loop_area
-    eight = loop_area * rest_area < 0
-    small_is_loop = np.abs(loop_area) <= np.abs(rest_area)
-    small = np.minimum(np.abs(loop_area), np.abs(rest_area))
-    big = np.maximum(np.abs(loop_area), np.abs(rest_area))
-    candidates = np.flatnonzero(eight & (small < sliver))
-    if not len(candidates):
-        return result
-    box = shapely.bounds(pieces)  # (xmin, ymin, xmax, ymax) of each piece
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-    for c in candidates:
-        row = rows[c]
-        if small_is_loop[c]:
-            lo, hi = box[loops[c], :2], box[loops[c], 2:]
-        else:  # the rest: the other two pieces of this outline
-            mine = np.flatnonzero((owner == row) & ~closed)
-            lo, hi = box[mine, :2].min(axis=0), box[mine, 2:].max(axis=0)
-        ref = references[row]
-        box_dist = math.hypot(*np.maximum(np.maximum(lo - ref, ref - hi), 0.0))
-        i = which[row]
-        vertices = flat[starts[i]:starts[i] + lengths[i]]
-        outside = np.any((vertices < lo) | (vertices > hi), axis=1)
-        if not outside.any():
-            continue
-        nearest_other = float(np.sqrt(((vertices[outside] - ref) ** 2).sum(axis=1).min()))
-        result[row] = box_dist > nearest_other + 1e-9 * math.sqrt(big[c])
-    return result
 
 
 def tip_reference(g: GearPair, profiles: MeshProfiles, name: str, phi: float) -> np.ndarray:
@@ -453,12 +393,15 @@ class CellSections:
             reach = x_max if side > 0 else -x_min
             for j in grooved:
                 # only the angles where the cell reaches past the edge have any area
-                for i in np.flatnonzero(reach > edges[j]):
-                    a, b = bounds[i], bounds[i + 1]
-                    # x <= -edge is (-x) >= edge: mirror x and the direction of travel;
-                    # a pairwise sum per angle, as half_plane_area adds up one polygon
-                    out[j, i] = np.sum(_segment_parts(side * x0[a:b], side * x1[a:b],
-                                                      side * dy[a:b], edges[j]))
+                hit = np.flatnonzero(reach > edges[j])
+                count = bounds[hit + 1] - bounds[hit]
+                ends = np.cumsum(count)
+                sel = np.arange(int(ends[-1]) if len(hit) else 0) \
+                    + np.repeat(bounds[hit] - (ends - count), count)
+                # x <= -edge is (-x) >= edge: mirror x and the direction of travel
+                part = _segment_parts(side * x0[sel], side * x1[sel], side * dy[sel], edges[j])
+                # a pairwise sum per angle, as half_plane_area adds up one polygon
+                out[j, hit] = [np.sum(part[b - n:b]) for b, n in zip(ends, count)]
         else:
             key = (name, side)
             if key not in self._runs:
@@ -497,18 +440,18 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
     for name in ('V1', 'V2'):
         cell = cells[name]
         grid = np.linspace(cell.birth, cell.death, points)
-        pin = pinion.chains(profiles.pinion.flank_theta_at_working_radius + grid, geo,
-                            cell.outlet_end.pinion, cell.inlet_end.pinion, grid)
-        rng = ring.chains(-profiles.ring.flank_theta_at_working_radius + grid * g.speed_ratio,
-                          geo, cell.outlet_end.ring, cell.inlet_end.ring, grid, reverse=True)
-        outlines = _joined(pin, rng)
+        pin = pinion.cuts(profiles.pinion.flank_theta_at_working_radius + grid, geo,
+                          cell.outlet_end.pinion, cell.inlet_end.pinion, grid)
+        rng = ring.cuts(-profiles.ring.flank_theta_at_working_radius + grid * g.speed_ratio,
+                        geo, cell.outlet_end.ring, cell.inlet_end.ring, grid)
+        outlines = _outlines(pin, rng)
         for i in np.flatnonzero(~(pin.ok & rng.ok)):
             outlines[i] = geo.polygon(cell.inlet_end, cell.outlet_end, float(grid[i]))
         whole = np.array([shoelace(poly) for poly in outlines])
         outlines = [poly[::-1] if w < 0 else poly for poly, w in zip(outlines, whole)]
         whole = np.abs(whole)
         sections, lost = connected_sections(outlines, tip_references(g, profiles, name, grid),
-                                            sliver, whole)
+                                            sliver)
         area = whole.copy()
         for i in np.flatnonzero(lost):
             area[i] = sum(shoelace(r) for r in sections[i])
@@ -517,23 +460,33 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
     return CellSections(phis, rings, areas, joined, dropped)
 
 
-def _joined(pin: _Chains, ring: _Chains) -> list[np.ndarray]:
-    """Per angle, the pinion chain followed by the (reversed) ring chain: views of one array
-    (empty where either chain was not cut).
+def _outlines(pin: _Cuts, ring: _Cuts) -> list[np.ndarray]:
+    """Per angle, the cell outline: the pinion chain from its head to its tail, then the ring
+    chain backward from its tail to its head; views of one array, built in one pass over
+    all angles (empty where either chain was not cut).
     """
     ok = pin.ok & ring.ok
-    length = np.where(ok, pin.inner + ring.inner + 4, 0)
+    n_pin = np.where(ok, pin.b - pin.a, 0)  # vertices strictly between the cuts
+    n_ring = np.where(ok, ring.b - ring.a, 0)
+    length = np.where(ok, n_pin + n_ring + 4, 0)
     start = np.cumsum(length) - length
-    flat = np.zeros((int(length.sum()), 2))
-    for chain, offset in ((pin, 0), (ring, 2 + pin.inner)):
-        keep = np.repeat(ok, chain.inner)
-        owner = np.repeat(np.arange(len(ok)), chain.inner)[keep]
-        step = np.arange(len(keep)) - np.repeat(np.cumsum(chain.inner) - chain.inner,
-                                                chain.inner)
-        base = start + offset
-        flat[base[ok]] = chain.head[ok]
-        flat[(base[owner] + 1 + step[keep])] = chain.points[keep]
-        flat[(base + 1 + chain.inner)[ok]] = chain.tail[ok]
+    angle = np.repeat(np.arange(len(ok)), length)
+    local = np.arange(int(length.sum())) - start[angle]  # position in the angle's outline
+    flat = np.empty((len(local), 2))
+    k_pin = n_pin[angle]
+    for chain, mask, index in (
+            (pin, (local >= 1) & (local <= k_pin), pin.a[angle] + local),
+            (ring, (local >= k_pin + 3) & (local <= k_pin + 2 + n_ring[angle]),
+             ring.b[angle] + k_pin + 3 - local)):
+        w = chain.window
+        at, j = angle[mask], index[mask] % w.n
+        x, y = w.base[j, 0], w.base[j, 1]
+        c, s = chain.c[at], chain.s[at]
+        flat[mask] = np.column_stack([c * x - s * y + w.centre[0], s * x + c * y + w.centre[1]])
+    flat[start[ok]] = pin.head[ok]
+    flat[(start + 1 + n_pin)[ok]] = pin.tail[ok]
+    flat[(start + 2 + n_pin)[ok]] = ring.tail[ok]
+    flat[(start + 3 + n_pin + n_ring)[ok]] = ring.head[ok]
     return np.split(flat, np.cumsum(length)[:-1])
 
 
@@ -579,14 +532,12 @@ class _Window:
         self._reach = _CUT_REACH * self._longest
         self._tree = cKDTree(self.base)
 
-    def chains(self, rotations_ccw: np.ndarray, geo: CellGeometry, a_end: LineEnd,
-               b_end: LineEnd, phi: np.ndarray, reverse: bool = False) -> _Chains:
-        """Per angle, the outline from the cut of line end ``a_end`` forward (polygon order)
-        to that of ``b_end`` (both cut points included; backward from b to a if ``reverse``),
-        the gear turned by ``rotations_ccw[i]`` at drive angle ``phi[i]``: ``_chain`` of
-        ``CellGeometry``'s cuts, on the window's vertices, for all angles in one array.
-        ``ok`` is False where a cut may lie outside the window (the caller cuts the whole
-        outline there).
+    def cuts(self, rotations_ccw: np.ndarray, geo: CellGeometry, a_end: LineEnd,
+             b_end: LineEnd, phi: np.ndarray) -> _Cuts:
+        """The cuts of line ends ``a_end`` and ``b_end`` at each angle (the gear turned by
+        ``rotations_ccw[i]`` at drive angle ``phi[i]``): ``CellGeometry``'s cuts on the
+        window's vertices, for the chain from a forward (polygon order) to b. ``ok`` is False
+        where a cut may lie outside the window (the caller cuts the whole outline there).
         """
         rot = np.asarray(rotations_ccw, dtype=float)
         c, s = np.cos(rot), np.sin(rot)
@@ -595,19 +546,7 @@ class _Window:
         first = (mesh - self.half) % self.n  # base index of each window's first vertex
         (ka, pa), (kb, pb) = [self._cuts(rot, c, s, first, geo._origin, geo._dirs[end.line],
                                          end.offset - geo._rb * phi) for end in (a_end, b_end)]
-        ok = (ka >= 0) & (kb >= ka)
-        inner = np.where(ok, kb - ka, 0)  # vertices strictly between the two cuts
-        owner = np.repeat(np.arange(len(rot)), inner)
-        step = np.arange(len(owner)) - np.repeat(np.cumsum(inner) - inner, inner)
-        if reverse:
-            step = np.repeat(inner - 1, inner) - step
-            pa, pb = pb, pa
-        index = (first[owner] + ka[owner] + 1 + step) % self.n
-        x, y = self.base[index, 0], self.base[index, 1]
-        cc, ss = c[owner], s[owner]
-        points = np.column_stack([cc * x - ss * y + self.centre[0],
-                                  ss * x + cc * y + self.centre[1]])
-        return _Chains(ok, pa, pb, inner, points)
+        return _Cuts(self, (ka >= 0) & (kb >= ka), first + ka, first + kb, pa, pb, c, s)
 
     def _cuts(self, rot: np.ndarray, c: np.ndarray, s: np.ndarray, first: np.ndarray,
               origin: np.ndarray, direction: np.ndarray, position: np.ndarray
@@ -686,16 +625,20 @@ class _Window:
 
 
 @dataclasses.dataclass(frozen=True)
-class _Chains:
-    """Outline chains at many angles: angle i runs from ``head[i]`` over ``inner[i]`` points
-    of ``points`` (angle by angle, in order) to ``tail[i]``; ``ok[i]`` whether it was cut.
+class _Cuts:
+    """A chain of a gear outline at many angles: at angle i from the cut point ``head[i]``
+    on base segment ``a[i]`` (mod n: from vertex a to a + 1) to ``tail[i]`` on segment
+    ``b[i]``; ``ok[i]`` whether it was cut; ``c``, ``s``: cosine and sine of the rotation.
     """
 
+    window: _Window
     ok: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
     head: np.ndarray
     tail: np.ndarray
-    inner: np.ndarray
-    points: np.ndarray
+    c: np.ndarray
+    s: np.ndarray
 
 
 def _window_cuts(pts: np.ndarray, origin: np.ndarray, direction: np.ndarray,
