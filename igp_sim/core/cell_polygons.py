@@ -230,7 +230,14 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
 def tip_references(g: GearPair, profiles: MeshProfiles, name: str, phi: np.ndarray
                    ) -> np.ndarray:
     """``tip_reference`` at each drive angle of ``phi`` (angles, 2)."""
-    return np.array([tip_reference(g, profiles, name, float(p)) for p in phi])
+    if name == 'V1':
+        angle = (math.pi / 2 - math.pi / g.params.teeth_pinion
+                 + profiles.pinion.flank_theta_at_working_radius + phi)
+        return g.tip_radius_pinion * np.column_stack([np.cos(angle), np.sin(angle)])
+    angle = (math.pi / 2 - math.pi / g.params.teeth_ring
+             - profiles.ring.flank_theta_at_working_radius + phi * g.speed_ratio)
+    return np.array(g.ring_center) + g.tip_radius_ring * np.column_stack([np.cos(angle),
+                                                                          np.sin(angle)])
 
 
 def tip_reference(g: GearPair, profiles: MeshProfiles, name: str, phi: float) -> np.ndarray:
@@ -470,24 +477,28 @@ def _outlines(pin: _Cuts, ring: _Cuts) -> list[np.ndarray]:
     n_ring = np.where(ok, ring.b - ring.a, 0)
     length = np.where(ok, n_pin + n_ring + 4, 0)
     start = np.cumsum(length) - length
-    angle = np.repeat(np.arange(len(ok)), length)
-    local = np.arange(int(length.sum())) - start[angle]  # position in the angle's outline
-    flat = np.empty((len(local), 2))
-    k_pin = n_pin[angle]
-    for chain, mask, index in (
-            (pin, (local >= 1) & (local <= k_pin), pin.a[angle] + local),
-            (ring, (local >= k_pin + 3) & (local <= k_pin + 2 + n_ring[angle]),
-             ring.b[angle] + k_pin + 3 - local)):
+    total = int(length.sum())
+    out_x, out_y = np.empty(total), np.empty(total)
+    # pinion forward from vertex a + 1, ring backward from vertex b (mod n: the base is
+    # doubled); at rows start + 1 ... and start + 3 + n_pin ...
+    for chain, count, first_vertex, step, first_row in (
+            (pin, n_pin, pin.a + 1, 1, start + 1),
+            (ring, n_ring, ring.b, -1, start + 3 + n_pin)):
         w = chain.window
-        at, j = angle[mask], index[mask] % w.n
-        x, y = w.base[j, 0], w.base[j, 1]
-        c, s = chain.c[at], chain.s[at]
-        flat[mask] = np.column_stack([c * x - s * y + w.centre[0], s * x + c * y + w.centre[1]])
-    flat[start[ok]] = pin.head[ok]
-    flat[(start + 1 + n_pin)[ok]] = pin.tail[ok]
-    flat[(start + 2 + n_pin)[ok]] = ring.tail[ok]
-    flat[(start + 3 + n_pin + n_ring)[ok]] = ring.head[ok]
-    return np.split(flat, np.cumsum(length)[:-1])
+        before = np.cumsum(count) - count
+        run = np.arange(int(count.sum()))
+        vertex = np.repeat(first_vertex % w.n - step * before, count) + step * run
+        if step < 0:
+            vertex += w.n  # stays within the doubled base
+        x, y = w.base_x2[vertex], w.base_y2[vertex]
+        c, s = np.repeat(chain.c, count), np.repeat(chain.s, count)
+        rows = np.repeat(first_row - before, count) + run
+        out_x[rows] = c * x - s * y + w.centre[0]
+        out_y[rows] = s * x + c * y + w.centre[1]
+    for rows, points in ((start, pin.head), (start + 1 + n_pin, pin.tail),
+                         (start + 2 + n_pin, ring.tail), (start + 3 + n_pin + n_ring, ring.head)):
+        out_x[rows[ok]], out_y[rows[ok]] = points[ok, 0], points[ok, 1]
+    return np.split(np.column_stack([out_x, out_y]), np.cumsum(length)[:-1])
 
 
 def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 401
@@ -530,7 +541,9 @@ class _Window:
         step = np.hypot(*(np.roll(self.base, -1, axis=0) - self.base).T)
         self._longest = float(step.max())
         self._reach = _CUT_REACH * self._longest
-        self._tree = cKDTree(self.base)
+        self._tree = cKDTree(self.base, balanced_tree=False, compact_nodes=False)
+        self.base_x2 = np.tile(self.base[:, 0], 2)  # twice round: index without mod
+        self.base_y2 = np.tile(self.base[:, 1], 2)
 
     def cuts(self, rotations_ccw: np.ndarray, geo: CellGeometry, a_end: LineEnd,
              b_end: LineEnd, phi: np.ndarray) -> _Cuts:
