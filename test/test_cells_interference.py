@@ -87,15 +87,14 @@ def test_pocket_at_the_outlet_groove_edge_no_longer_vents_v2():
     """
     params = ModelParameters(groove_outlet_edge=4.0e-3)
     model = PressureModel.build(params, groove_points=201)
-    g, cells, geo = model.geometry, model.cells, CellGeometry(model.profiles)
+    cells, geo = model.cells, CellGeometry(model.profiles)
     joined = {}
     for name, edge, side in (('V1', 4.0e-3, +1), ('V2', 4.0e-3, +1)):
         joined[name] = np.array([max(half_plane_area(_joined_outline(geo, cells, name, float(p)),
                                                      edge, side), 0.0)
                                  for p in model.grooves.phi[name]])
     inlet = model.grooves.inlet
-    old = PressureModel._pack(params, 'consistent', g, model.profiles, cells,
-                              GrooveTable(model.grooves.phi, joined, inlet), model.sections)
+    old = model.with_groove_table(params, GrooveTable(model.grooves.phi, joined, inlet))
     # the joined outline counted the pocket (and subtracted the lens): it vented V2 longer
     last = {n: t.grooves.phi['V2'][np.flatnonzero(t.grooves.outlet['V2'] > 0)[-1]]
             for n, t in (('ours', model), ('theirs', old))}
@@ -149,10 +148,9 @@ def test_results_without_interference_are_unchanged():
         np.testing.assert_array_equal(new.inlet[name], np.maximum(old_in[name], 0.0))
         assert new.outlet[name].max() > 0 and new.inlet[name].max() > 0
     model = PressureModel.build(p, groove_points=101)
-    old_model = PressureModel._pack(
-        p, 'consistent', model.geometry, model.profiles, model.cells,
-        GrooveTable(new.phi, {n: np.maximum(v, 0.0) for n, v in old_out.items()},
-                    {n: np.maximum(v, 0.0) for n, v in old_in.items()}), model.sections)
+    old_model = model.with_groove_table(
+        p, GrooveTable(new.phi, {n: np.maximum(v, 0.0) for n, v in old_out.items()},
+                       {n: np.maximum(v, 0.0) for n, v in old_in.items()}))
     ours, theirs = simulate_cycle(model, rtol=1e-8), simulate_cycle(old_model, rtol=1e-8)
     for name in ('p1', 'p2'):
         assert ours.peak(name)[0] == pytest.approx(theirs.peak(name)[0], rel=1e-9)

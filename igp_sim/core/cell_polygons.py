@@ -138,6 +138,9 @@ class GrooveTable:
                 np.interp(phi, grid, self.inlet[name], left=0.0, right=0.0))
 
 
+#: Ways ``CellSections.groove_areas`` clips the cross-sections.
+GROOVE_METHODS = ('auto', 'segments', 'runs')
+
 #: Faces of a joined cell outline smaller than this (in m^2 per module^2) are slivers of the
 #: polyline discretisation where two outlines touch at a contact, not sealed pockets.
 SLIVER_AREA = 1e-7
@@ -386,15 +389,24 @@ class CellSections:
                                 np.maximum.reduceat(x0, starts), np.minimum.reduceat(x0, starts))
         return self._flat[name]
 
-    def groove_areas(self, name: str, edges: np.ndarray | float, side: int) -> np.ndarray:
+    def groove_areas(self, name: str, edges: np.ndarray | float, side: int,
+                     method: str = 'auto') -> np.ndarray:
         """Cross-section (m^2 per side plate) of cell ``name`` inside a groove, on its grid,
         for each groove edge (m): x >= edge for side +1 (outlet), x <= -edge for side -1
         (inlet); a negative edge means no groove (zero). Shape (len(edges), grid points).
+
+        ``method``: ``'segments'`` sums each edge's share over every ring segment, as
+        ``half_plane_area`` adds up a polygon; ``'runs'`` finds the shares of many edges at
+        once in the rings cut into runs monotone in x (``_MonotoneRuns``: about 1 ms per
+        edge, equal to the other to ~1e-17 m^2); ``'auto'``: segments for up to 4 edges,
+        else runs. Either way an edge's areas do not depend on the other edges asked for.
         """
+        if method not in GROOVE_METHODS:
+            raise ValueError(f'method {method!r} is not one of {", ".join(GROOVE_METHODS)}')
         edges = np.atleast_1d(np.asarray(edges, dtype=float))
         out = np.zeros((len(edges), len(self.phi[name])))
         grooved = np.flatnonzero(edges >= 0)
-        if len(grooved) <= 4:  # a few edges: straight over all segments
+        if method == 'segments' or (method == 'auto' and len(grooved) <= 4):
             x0, x1, dy, starts, x_max, x_min = self._flat_segments(name)
             bounds = np.append(starts, len(x0))
             reach = x_max if side > 0 else -x_min
@@ -417,12 +429,16 @@ class CellSections:
         # rounding (about 1e-16 of the coordinates) must not leave [0, cross-section]
         return np.clip(out, 0.0, self.area[name][None])
 
-    def groove_table(self, outlet_edge: float, inlet_edge: float, sides: int) -> GrooveTable:
-        """Groove flow areas for the given edges (m, negative = no groove) and ``sides``."""
+    def groove_table(self, outlet_edge: float, inlet_edge: float, sides: int,
+                     method: str = 'segments') -> GrooveTable:
+        """Groove flow areas for the given edges (m, negative = no groove) and ``sides``;
+        ``method`` as in ``groove_areas`` (``'runs'``: what a study clipping many designs
+        from one geometry uses, the same numbers whichever designs came before).
+        """
         outs, ins = {}, {}
         for name in ('V1', 'V2'):
-            outs[name] = self.groove_areas(name, outlet_edge, +1)[0] * sides
-            ins[name] = self.groove_areas(name, inlet_edge, -1)[0] * sides
+            outs[name] = self.groove_areas(name, outlet_edge, +1, method)[0] * sides
+            ins[name] = self.groove_areas(name, inlet_edge, -1, method)[0] * sides
         return GrooveTable(dict(self.phi), outs, ins)
 
 

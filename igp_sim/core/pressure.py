@@ -87,6 +87,29 @@ class PressureModel:
         return self._pack(params, self.variant, self.geometry, self.profiles, self.cells,
                           grooves, self.sections)
 
+    def with_groove_table(self, params: ModelParameters, grooves: GrooveTable
+                          ) -> PressureModel:
+        """The model of ``params`` on this model's geometry, with these groove flow-area
+        tables (``CellSections.groove_table`` of ``self.sections``, or any table on the same
+        life grids). ``params`` may differ from this model's only in live and groove
+        parameters (``ValueError`` otherwise, and for a table on other grids).
+        """
+        changed = [row.name for row in MODEL_PARAMETERS
+                   if not row.live and row.name not in GROOVE_PARAMETERS
+                   and getattr(params, row.name) != getattr(self.params, row.name)]
+        if changed:
+            raise ValueError(f'with_groove_table keeps the geometry, but {", ".join(changed)} '
+                             'changed: build the model anew (PressureModel.build)')
+        for name in ('V1', 'V2'):
+            grid = self.sections.phi[name]
+            if not (np.array_equal(grooves.phi[name], grid)
+                    and len(grooves.outlet[name]) == len(grid)
+                    and len(grooves.inlet[name]) == len(grid)):
+                raise ValueError(f'groove table of {name} is not on the life grid of the '
+                                 f'cells\' sections ({len(grid)} angles)')
+        return self._pack(params, self.variant, self.geometry, self.profiles, self.cells,
+                          grooves, self.sections)
+
     def with_grooves(self, outlet_edge: float, inlet_edge: float, sides: int) -> PressureModel:
         """The model with other relief grooves: edges in m (negative = no groove), ``sides``
         1 or 2. Reuses the geometry and the cells' cross-sections (a few ms); the values are

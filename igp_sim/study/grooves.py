@@ -1,6 +1,6 @@
 """Models of many design points that share a gear geometry, and their groove tables.
 
-Generating a gear pair and its cells costs most of a second; the groove edges only clip the
+Generating a gear pair and its cells costs about 0.2 s; the groove edges only clip the
 cells' cross-sections, which every ``PressureModel`` carries (``model.sections``,
 ``cell_polygons.CellSections``). ``ModelCache`` keeps one model per gear geometry and derives
 the others from it: live parameters by ``with_parameters``, grooves (``clip`` mode) by
@@ -12,8 +12,6 @@ from __future__ import annotations
 from collections import OrderedDict
 from typing import Any
 
-import numpy as np
-
 from igp_sim.core.cell_polygons import CellSections, GrooveTable
 from igp_sim.core.pressure import GROOVE_PARAMETERS, PressureModel
 from igp_sim.parameters import MODEL_PARAMETERS, ModelParameters
@@ -24,10 +22,6 @@ __all__ = ['ModelCache', 'GROOVE_NAMES', 'geometry_key', 'groove_table']
 GROOVE_NAMES = GROOVE_PARAMETERS
 _GEOMETRY_NAMES = tuple(row.name for row in MODEL_PARAMETERS
                         if not row.live and row.name not in GROOVE_NAMES)
-#: Copies of an edge per ``CellSections.groove_areas`` call: enough for its vectorised path
-#: (monotone runs, ~1 ms), and always the same call for the same edge, so a table never
-#: depends on which other points a worker happened to evaluate.
-_EDGE_COPIES = 5
 
 
 def geometry_key(params: ModelParameters | dict[str, Any]) -> tuple:
@@ -39,26 +33,20 @@ def geometry_key(params: ModelParameters | dict[str, Any]) -> tuple:
 def groove_table(sections: CellSections, outlet_edge: float, inlet_edge: float, sides: int
                  ) -> GrooveTable:
     """Groove flow areas (m^2) of V1 and V2 on the sections' grids for these edges (m,
-    negative = no groove) and grooved sides: ``CellSections.groove_table``'s numbers (to
-    1e-12), by its vectorised path.
+    negative = no groove) and grooved sides: ``CellSections.groove_table`` by its monotone
+    runs (``method='runs'``: ~1 ms a design, and the same numbers for an edge whichever other
+    designs a worker clipped before).
     """
-    outs, ins = {}, {}
-    for name in ('V1', 'V2'):
-        outs[name] = sections.groove_areas(name, np.full(_EDGE_COPIES, outlet_edge), +1)[0] \
-            * sides
-        ins[name] = sections.groove_areas(name, np.full(_EDGE_COPIES, inlet_edge), -1)[0] \
-            * sides
-    return GrooveTable(dict(sections.phi), outs, ins)
+    return sections.groove_table(outlet_edge, inlet_edge, sides, method='runs')
 
 
 def _with_grooves(base: PressureModel, params: ModelParameters) -> PressureModel:
     """The model of ``params`` on ``base``'s geometry, its groove tables from ``groove_table``
-    (``PressureModel._pack``: the one packer of the constants and tables).
+    (``PressureModel.with_groove_table``).
     """
-    table = groove_table(base.sections, params.groove_outlet_edge, params.groove_inlet_edge,
-                         params.groove_sides)
-    return PressureModel._pack(params, base.variant, base.geometry, base.profiles,
-                               base.cells, table, base.sections)
+    return base.with_groove_table(params, groove_table(
+        base.sections, params.groove_outlet_edge, params.groove_inlet_edge,
+        params.groove_sides))
 
 
 class ModelCache:

@@ -24,7 +24,7 @@ import numpy as np
 from igp_sim.parameters import ParameterError, spec
 from igp_sim.study.metrics import METRICS
 from igp_sim.study.progress import Progress
-from igp_sim.study.space import DesignSpace, Dimension, _model_spec, _number, point_id
+from igp_sim.study.space import DesignSpace, Dimension, model_spec, parse_value, point_id
 from igp_sim.study.store import ResultStore
 from igp_sim.study.sweep import clip_mode
 
@@ -45,10 +45,10 @@ def parse_bounds(text: str) -> Dimension:
     parts = rest.split(':')
     if not sep or len(parts) not in (2, 3):
         raise ParameterError(f'--vary {text!r}: expected NAME=LOW:HIGH')
-    row = _model_spec(name)
+    row = model_spec(name)
     if row.kind is str:
         raise ParameterError(f'--vary {text!r}: {name} is not numeric ({row.range_text})')
-    low, high = sorted(float(_number(name, p)) for p in parts[:2])
+    low, high = sorted(float(parse_value(name, p)) for p in parts[:2])
     if not high > low:
         raise ParameterError(f'--vary {text!r}: HIGH must be greater than LOW')
     return Dimension(name, (low, high), low, high)

@@ -22,14 +22,18 @@ import numpy as np
 
 from igp_sim.parameters import MODEL_PARAMETERS, ParameterError, spec
 
-__all__ = ['Dimension', 'DesignSpace', 'parse_vary', 'parse_set', 'point_id', 'full_values']
+__all__ = ['Dimension', 'DesignSpace', 'parse_vary', 'parse_set', 'parse_value', 'model_spec',
+           'point_id', 'full_values']
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
 SAMPLINGS = ('grid', 'lhs')
 _MODEL_NAMES = tuple(row.name for row in MODEL_PARAMETERS)
 
 
-def _model_spec(name: str):
+def model_spec(name: str):
+    """The table row of model parameter ``name`` (``ParameterError`` naming the model
+    parameters if it is not one: a study varies those, not the node's).
+    """
     row = spec(name)  # names the known parameters if unknown
     if name not in _MODEL_NAMES:
         raise ParameterError(f'{name!r} is not a model parameter; a study varies the model '
@@ -37,9 +41,9 @@ def _model_spec(name: str):
     return row
 
 
-def _number(name: str, text: str) -> float | int | str:
+def parse_value(name: str, text: str) -> float | int | str:
     """One value of parameter ``name`` from the command line (``rpm`` allowed for speed)."""
-    row = _model_spec(name)
+    row = model_spec(name)
     text = text.strip()
     if row.kind is str:
         return text
@@ -107,7 +111,7 @@ def parse_vary(text: str) -> Dimension:
     an out-of-range value is a design point with status ``invalid``, not an error here).
     """
     name, rest = _split_assignment(text, '--vary')
-    row = _model_spec(name)
+    row = model_spec(name)
     if ':' in rest:
         parts = rest.split(':')
         if len(parts) != 3:
@@ -115,7 +119,7 @@ def parse_vary(text: str) -> Dimension:
         if row.kind is str:
             raise ParameterError(f'--vary {text!r}: {name} takes names '
                                  f'({row.range_text}): list them as {name}=A,B')
-        start, stop = (float(_number(name, p)) for p in parts[:2])
+        start, stop = (float(parse_value(name, p)) for p in parts[:2])
         try:
             count = int(parts[2])
         except ValueError:
@@ -129,7 +133,7 @@ def parse_vary(text: str) -> Dimension:
         else:
             values = [float(v) for v in values]
         return Dimension(name, tuple(values), min(start, stop), max(start, stop))
-    values = [_number(name, p) for p in rest.split(',') if p.strip()]
+    values = [parse_value(name, p) for p in rest.split(',') if p.strip()]
     if not values:
         raise ParameterError(f'--vary {text!r}: no values')
     return Dimension(name, tuple(dict.fromkeys(values)))
@@ -138,7 +142,7 @@ def parse_vary(text: str) -> Dimension:
 def parse_set(text: str) -> tuple[str, Any]:
     """``NAME=VALUE`` -> (name, value)."""
     name, rest = _split_assignment(text, '--set')
-    return name, _number(name, rest)
+    return name, parse_value(name, rest)
 
 
 @dataclasses.dataclass(frozen=True)
