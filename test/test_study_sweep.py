@@ -244,3 +244,99 @@ def test_ctrl_c_leaves_a_valid_file(tmp_path):
     assert 'Traceback' not in err
     assert 0 < len(rows) <= 64 and all(r['status'] == 'ok' for r in rows)
     assert not parts.exists()
+
+
+# --- --params FILE ---------------------------------------------------------------------------
+PARAMS = ('/**:\n  ros__parameters:\n    backlash: 4.0e-05\n    outlet_pressure: 5000000.0\n'
+          '    speed: 200.0\n    groove_outlet_edge: 0.005\n    sample_rate: 20000.0\n'
+          '    use_sim_time: false\n')
+
+
+def test_params_file_fixes_every_point_and_set_and_vary_override_it(tmp_path, capsys):
+    f = tmp_path / 'pump.yaml'
+    f.write_text(PARAMS)
+    out = tmp_path / 'p.parquet'
+    assert main(['sweep', '--params', str(f), '--vary', 'groove_outlet_edge=0.003,0.004',
+                 '--set', 'outlet_pressure=6e6', '--out', str(out), '--workers', '1',
+                 '--no-progress', '--json']) == 0
+    capsys.readouterr()
+    rows = pq.read_table(out).to_pylist()
+    assert [r['groove_outlet_edge'] for r in rows] == [0.003, 0.004]  # --vary over the file
+    for r in rows:
+        assert r['status'] == 'ok'
+        assert (r['backlash'], r['speed']) == (4e-5, 200.0)  # from the file
+        assert r['outlet_pressure'] == 6e6  # --set over the file
+    # the row is simulate's with the same file and overrides
+    assert main(['simulate', '--json', '--params', str(f), '--outlet-pressure', '6e6',
+                 '--groove-outlet-edge', '0.004']) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert ref['parameters']['backlash'] == 4e-5 and ref['parameters']['speed'] == 200.0
+    for name in ('p1', 'p2'):
+        assert rows[1][f'{name}_peak'] == pytest.approx(ref['pressure'][name]['peak'],
+                                                        rel=5e-3)
+    # the same points as with the values given by --set: resumed, nothing evaluated again
+    assert main(['sweep', '--vary', 'groove_outlet_edge=0.003,0.004', '--set', 'backlash=4e-5',
+                 '--set', 'speed=200', '--set', 'outlet_pressure=6e6', '--out', str(out),
+                 '--workers', '1', '--no-progress', '--json']) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again['points'] == 2 and again['points_per_second'] == 0.0
+
+
+def test_the_nodes_own_params_file_is_the_defaults():
+    from pathlib import Path
+
+    from igp_sim.study.space import params_file, study_space
+
+    pump_yaml = Path(__file__).resolve().parent.parent / 'config' / 'pump.yaml'
+    assert params_file(str(pump_yaml)) == {}
+    space = study_space((parse_vary('speed=100,200'),), {}, params_file(str(pump_yaml)))
+    assert [point_id(p) for p in space.grid()] == [point_id({'speed': 100.0}),
+                                                   point_id({'speed': 200.0})]
+
+
+def test_optimize_evaluates_every_point_over_the_params_file(tmp_path, capsys):
+    f = tmp_path / 'flat.yaml'
+    f.write_text('backlash: 4.0e-05\noutlet_pressure: 5.0e+6\nteeth_pinion: 13\n')
+    out = tmp_path / 'opt.parquet'
+    assert main(['optimize', '--params', str(f), '--vary', 'groove_outlet_edge=0.0015:0.005',
+                 '--minimize', 'p1_peak', '--maxiter', '1', '--popsize', '2', '--workers', '1',
+                 '--out', str(out), '--json', '--no-progress']) == 0
+    report = json.loads(capsys.readouterr().out)
+    rows = pq.read_table(out).to_pylist()
+    assert len(rows) == report['evaluations'] >= 2
+    assert all((r['backlash'], r['outlet_pressure']) == (4e-5, 5e6) for r in rows)
+    assert all(0.0015 <= r['groove_outlet_edge'] <= 0.005 for r in rows)
+
+
+@pytest.mark.parametrize('command', ['sweep', 'optimize'])
+@pytest.mark.parametrize('text, words', [
+    ('backlash: 0.5\n', ["'backlash'", '0.5', 'valid range [0, 0.001] m']),
+    ('/**:\n  ros__parameters:\n    teeth_ring: 18.5\n', ["'teeth_ring'", 'not an integer',
+                                                          '[8, 400]']),
+    ('backlas: 1.0e-5\n', ["'backlas'", 'unknown parameter']),
+    ('speed: fast\n', ["'speed'", 'not a number']),
+    ('backlash: [0.0\n', ['line 2', 'expected plain YAML']),
+])
+def test_bad_params_file_names_the_file_the_key_and_the_range(tmp_path, capsys, command,
+                                                              text, words):
+    f = tmp_path / 'bad.yaml'
+    f.write_text(text)
+    out = tmp_path / 'never.parquet'
+    vary = 'speed=100,200' if command == 'sweep' else 'speed=100:200'
+    args = [command, '--params', str(f), '--vary', vary, '--no-progress', '--out', str(out)]
+    if command == 'optimize':
+        args += ['--minimize', 'p1_peak']
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f'igp-sim {command}: error: {f}') and 'Traceback' not in err
+    for word in words:
+        assert word in err
+    assert not out.exists()  # refused before anything ran
+
+
+def test_missing_params_file_is_named(tmp_path, capsys):
+    missing = tmp_path / 'none.yaml'
+    assert main(['sweep', '--params', str(missing), '--vary', 'speed=100,200', '--out',
+                 str(tmp_path / 'x.parquet'), '--no-progress']) == 2
+    err = capsys.readouterr().err
+    assert f'--params {missing}' in err and 'No such file' in err

@@ -8,7 +8,14 @@ import math
 import sys
 from typing import Any
 
-from igp_sim.study.space import SAMPLINGS, DesignSpace, parse_set, parse_vary
+from igp_sim.study.space import (
+    SAMPLINGS,
+    DesignSpace,
+    params_file,
+    parse_set,
+    parse_vary,
+    study_space,
+)
 
 _EXECUTION = ('execution: --workers N local processes (default: all cores), --dask ADDRESS a '
               'running Dask scheduler, --dask local:N a LocalCluster of N processes on '
@@ -16,8 +23,14 @@ _EXECUTION = ('execution: --workers N local processes (default: all cores), --da
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--params', metavar='FILE.yaml',
+                   help='parameter file, as simulate and pump_node read it (flat name: value '
+                        'or a ROS 2 params file such as config/pump.yaml; the node\'s own '
+                        'parameters in it are ignored): the model parameters of every point; '
+                        '--set and --vary override it')
     p.add_argument('--set', dest='fixed', action='append', default=[], metavar='NAME=VALUE',
-                   help='fix a parameter for every point (speed may be given in rpm)')
+                   help='fix a parameter for every point, over --params (speed may be given '
+                        'in rpm)')
     run = p.add_argument_group('execution', _EXECUTION)
     run.add_argument('--workers', type=int, default=None, metavar='N',
                      help='local worker processes [all cores]')
@@ -74,13 +87,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _space(args: argparse.Namespace, ranges: bool = False) -> DesignSpace:
+    file_values = params_file(args.params) if args.params else None
     fixed = dict(parse_set(text) for text in args.fixed)
     if ranges:
         from igp_sim.study.optimize import parse_bounds
         dims = tuple(parse_bounds(text) for text in args.vary)
     else:
         dims = tuple(parse_vary(text) for text in args.vary)
-    return DesignSpace(dims, fixed)
+    return study_space(dims, fixed, file_values, args.params)
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:

@@ -227,6 +227,9 @@ def write_report(rows: Sequence[Mapping[str, Any]], space: DesignSpace, out: str
         span = (f'{d.low * scale:.4g} .. {d.high * scale:.4g} {unit}' if d.is_range
                 else f'{values} {unit}')
         lines.append(f'- varied `{d.name}`: {span} ({len(d.values)} values)')
+    if space.params_file:
+        lines.append(f'- parameters from `{space.params_file}` (where they differ from the '
+                     'defaults: fixed below, unless varied or set)')
     for name, value in space.fixed.items():
         scale, unit = _display(name)
         shown = f'{value * scale:.6g} {unit}' if not isinstance(value, str) else value

@@ -20,14 +20,26 @@ from typing import Any
 
 import numpy as np
 
-from igp_sim.parameters import MODEL_PARAMETERS, ParameterError, spec
+from igp_sim.parameters import (
+    INSTRUMENT_PARAMETERS,
+    MODEL_PARAMETERS,
+    NODE_PARAMETERS,
+    ParameterError,
+    load_yaml,
+    spec,
+    validate_value,
+)
 
 __all__ = ['Dimension', 'DesignSpace', 'parse_vary', 'parse_set', 'parse_value', 'model_spec',
-           'point_id', 'full_values']
+           'params_file', 'study_space', 'point_id', 'full_values']
 
 RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
 SAMPLINGS = ('grid', 'lhs')
 _MODEL_NAMES = tuple(row.name for row in MODEL_PARAMETERS)
+#: Names a parameter file may carry beside the model parameters (pump_node's and the bench
+#: instrument's, and ROS's use_sim_time): ignored by a study, as ``simulate`` ignores them.
+_NOT_MODEL = frozenset({row.name for row in NODE_PARAMETERS + INSTRUMENT_PARAMETERS}
+                       | {'use_sim_time'})
 
 
 def model_spec(name: str):
@@ -73,6 +85,33 @@ def _split_assignment(text: str, option: str) -> tuple[str, str]:
         raise ParameterError(f'{option} {text!r}: expected NAME=VALUE'
                              + (' or NAME=START:STOP:N' if option == '--vary' else ''))
     return name.strip().replace('-', '_'), rest.strip()
+
+
+def params_file(path: str) -> dict[str, Any]:
+    """The model parameters of a YAML parameter file, the one ``igp-sim simulate --params`` and
+    pump_node read (a flat ``name: value`` mapping or a ROS 2 params file such as
+    config/pump.yaml), each checked against the parameter table; pump_node's and the bench
+    instrument's parameters in it are ignored. Returns the values that differ from the
+    table's defaults (coerced: an integer parameter as int). ``ParameterError`` names the
+    file, the key, the value and the valid range.
+    """
+    try:
+        raw = load_yaml(path)
+    except OSError as exc:
+        raise ParameterError(f'--params {path}: cannot read it ({exc.strerror or exc})'
+                             ) from None
+    values: dict[str, Any] = {}
+    for name, value in raw.items():
+        if name in _NOT_MODEL:
+            continue
+        try:
+            row = spec(str(name))
+            value = validate_value(row.name, value)
+        except ParameterError as exc:
+            raise ParameterError(f'{path}: {exc}') from None
+        if value != row.default:
+            values[row.name] = value
+    return values
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,6 +190,8 @@ class DesignSpace:
 
     dimensions: tuple[Dimension, ...]
     fixed: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    #: the ``--params`` file the fixed values came from (with ``--set`` over it), if any
+    params_file: str | None = None
 
     def __post_init__(self) -> None:
         names = [d.name for d in self.dimensions]
@@ -198,6 +239,20 @@ class DesignSpace:
         point = dict(self.fixed)
         point.update(zip(self.names, combo))
         return point
+
+
+def study_space(dimensions: Sequence[Dimension], fixed: Mapping[str, Any],
+                file_values: Mapping[str, Any] | None = None, path: str | None = None
+                ) -> DesignSpace:
+    """The space of ``dimensions`` over the values of a ``--params`` file (``file_values``
+    from ``params_file``) with the ``--set`` values (``fixed``) over them: ``--set`` overrides
+    the file and ``--vary`` both (a varied name is not fixed by the file; given with both
+    ``--vary`` and ``--set`` it is an error, as before).
+    """
+    names = {d.name for d in dimensions}
+    base = {k: v for k, v in (file_values or {}).items() if k not in names}
+    base.update(fixed)
+    return DesignSpace(tuple(dimensions), base, path)
 
 
 def full_values(point: Mapping[str, Any]) -> dict[str, Any]:
