@@ -181,18 +181,23 @@ def connected_section(outline: np.ndarray, reference: np.ndarray, sliver: float
     return _rings(faces[keep]), float(others.sum())
 
 
-def connected_sections(outlines: list[np.ndarray], references: np.ndarray, sliver: float
+def connected_sections(outlines: list[np.ndarray], references: np.ndarray, sliver: float,
+                       areas: np.ndarray | None = None
                        ) -> tuple[list[list[np.ndarray]], np.ndarray]:
     """``connected_section`` of many outlines at once (one shapely call per step over all of
     them, the choice of face by array reductions over all faces): per outline its rings, and
-    the areas dropped (m^2, array). The same faces and choice as one at a time; an outline
-    that noding leaves in one piece does not cross itself, so it bounds one face and is
-    returned as it is without polygonising.
+    the areas dropped (m^2, array). ``areas``: the outlines' ``shoelace`` areas if known
+    (positive: counter-clockwise outlines).
+
+    The same faces and choice as one at a time. Two kinds of outline are returned as they
+    are without polygonising: one that noding leaves in one piece (it does not cross
+    itself, so it bounds one face), and a figure eight with a sliver loop away from the tip
+    (``_sliver_eights``: the polylines of two flanks in contact crossing once).
     """
     count = len(outlines)
     lengths = np.array([len(o) for o in outlines])
-    rings = shapely.linearrings(np.concatenate(outlines),
-                                indices=np.repeat(np.arange(count), lengths))
+    flat = np.concatenate(outlines)
+    rings = shapely.linearrings(flat, indices=np.repeat(np.arange(count), lengths))
     noded = shapely.node(rings)
     parts = shapely.get_num_geometries(noded)
     out: list[list[np.ndarray]] = [[o] for o in outlines]
@@ -201,8 +206,27 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
     if not len(crossing):
         return out, dropped
     pieces, owner = shapely.get_parts(noded[crossing], return_index=True)
-    table = np.full((len(crossing), int(parts[crossing].max())), None, dtype=object)
     first = np.concatenate([[0], np.cumsum(parts[crossing])[:-1]])
+    eights = np.flatnonzero(parts[crossing] == 3)
+    if len(eights):
+        if areas is None:
+            areas = np.array([shoelace(outlines[i]) for i in crossing[eights]])
+        else:
+            areas = areas[crossing[eights]]
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        certain = _sliver_eights(pieces[first[eights][:, None] + np.arange(3)], areas, flat,
+                                 starts[crossing[eights]], lengths[crossing[eights]],
+                                 references[crossing[eights]], sliver)
+        if certain.all() and len(eights) == len(crossing):
+            return out, dropped
+        left = np.ones(len(crossing), dtype=bool)
+        left[eights[certain]] = False
+        keep_pieces = left[owner]
+        pieces = pieces[keep_pieces]
+        owner = (np.cumsum(left) - 1)[owner[keep_pieces]]
+        crossing = crossing[left]
+        first = np.concatenate([[0], np.cumsum(parts[crossing])[:-1]])
+    table = np.full((len(crossing), int(parts[crossing].max())), None, dtype=object)
     table[owner, np.arange(len(pieces)) - first[owner]] = pieces
     faces, face_owner = shapely.get_parts(shapely.polygonize(table, axis=-1),
                                           return_index=True)
@@ -228,6 +252,56 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
         i = crossing[group[j]]
         out[i], dropped[i] = _rings(faces[keep[j]]), float(other_sum[j])
     return out, dropped
+
+
+def _sliver_eights(pieces: np.ndarray, areas: np.ndarray, flat: np.ndarray,
+                   starts: np.ndarray, lengths: np.ndarray, references: np.ndarray,
+                   sliver: float) -> np.ndarray:
+    """Which outlines that noding cut into three pieces (one crossing) ``connected_section``
+    provably returns unchanged; ``pieces``: (outlines, 3) in order along each, ``areas``
+    their signed areas, ``flat[starts[i]:starts[i] + lengths[i]]`` their vertices.
+
+    One crossing x splits the outline into two loops: the middle piece (from x round to x)
+    and the rest (the last piece and the first, through the outline's first vertex), of
+    signed area the outline's less the middle one's. Loops that turn opposite ways lie
+    outside each other (a figure eight; turning the same way, one would lie inside the
+    other) and are the outline's two faces. If the smaller is smaller than ``sliver`` and
+    its bounding box lies farther from the reference than the outline's vertex nearest the
+    reference (outside that box, so on the other loop), the face kept is the larger one and
+    the sliver is dropped: the outline is returned as it is.
+    """
+    middle = pieces[:, 1]
+    closed = shapely.is_closed(middle)
+    coords, index = shapely.get_coordinates(middle, return_index=True)
+    same = index[1:] == index[:-1]
+    cross = coords[:-1, 0] * coords[1:, 1] - coords[1:, 0] * coords[:-1, 1]
+    loop_area = 0.5 * np.bincount(index[:-1][same], cross[same], minlength=len(middle))
+    rest_area = areas - loop_area
+    small = np.minimum(np.abs(loop_area), np.abs(rest_area))
+    candidate = closed & (loop_area * rest_area < 0) & (small < sliver)
+    result = np.zeros(len(middle), dtype=bool)
+    rows = np.flatnonzero(candidate)
+    if not len(rows):
+        return result
+    box = shapely.bounds(pieces[rows])  # (rows, 3, 4)
+    middle_small = np.abs(loop_area[rows]) <= np.abs(rest_area[rows])
+    lo = np.where(middle_small[:, None], box[:, 1, :2],
+                  np.minimum(box[:, 0, :2], box[:, 2, :2]))
+    hi = np.where(middle_small[:, None], box[:, 1, 2:],
+                  np.maximum(box[:, 0, 2:], box[:, 2, 2:]))
+    owner = np.repeat(np.arange(len(rows)), lengths[rows])
+    group = np.concatenate([[0], np.cumsum(lengths[rows])[:-1]])
+    vertices = flat[np.arange(len(owner)) - np.repeat(group - starts[rows], lengths[rows])]
+    ref = references[rows]
+    dist = ((vertices - ref[owner]) ** 2).sum(axis=1)
+    at_min = np.flatnonzero(dist == np.minimum.reduceat(dist, group)[owner])
+    nearest = vertices[at_min[np.searchsorted(owner[at_min], np.arange(len(rows)))]]
+    outside = np.any((nearest < lo) | (nearest > hi), axis=1)
+    gap = np.maximum(np.maximum(lo - ref, ref - hi), 0.0)
+    tol = 1e-9 * np.sqrt(np.maximum(np.abs(loop_area[rows]), np.abs(rest_area[rows])))
+    far = np.sqrt((gap ** 2).sum(axis=1)) > np.sqrt(((nearest - ref) ** 2).sum(axis=1)) + tol
+    result[rows] = outside & far
+    return result
 
 
 def tip_references(g: GearPair, profiles: MeshProfiles, name: str, phi: np.ndarray
@@ -474,7 +548,7 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
         outlines = [poly[::-1] if w < 0 else poly for poly, w in zip(outlines, whole)]
         whole = np.abs(whole)
         sections, lost = connected_sections(outlines, tip_references(g, profiles, name, grid),
-                                            sliver)
+                                            sliver, whole)
         area = whole.copy()
         for i in np.flatnonzero(lost):
             area[i] = sum(shoelace(r) for r in sections[i])
