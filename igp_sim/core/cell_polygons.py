@@ -200,7 +200,9 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
     # closed line strings (each outline with its first vertex again at the end), built from
     # one coordinate array: noded as the rings would be, at a third of the building cost
     ends = np.cumsum(lengths)
-    closing = np.insert(flat, ends, flat[ends - lengths], axis=0)
+    closing = np.empty((len(flat) + count, 2))
+    closing[np.arange(len(flat)) + np.repeat(np.arange(count), lengths)] = flat
+    closing[ends + np.arange(count)] = flat[ends - lengths]
     rings = shapely.from_ragged_array(shapely.GeometryType.LINESTRING, closing,
                                       (np.concatenate([[0], ends + np.arange(1, count + 1)]),))
     noded = shapely.node(rings)
@@ -606,8 +608,10 @@ def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 4
         p.groove_outlet_edge, p.groove_inlet_edge, p.groove_sides)
 
 
-#: Radius of the cut search around its target point, in the outline's longest segments.
+#: Radius of the cut search around its target point, in the outline's longest segments, and
+#: the most outline vertices it looks at.
 _CUT_REACH = 3.0
+_CUT_NEIGHBOURS = 24
 
 #: Half-width of the outline window of ``groove_table``, in pitches of the gear.
 _MESH_PITCHES = 2.0
@@ -662,25 +666,29 @@ class _Window:
         """``_window_cuts`` at each rotation, searched near the target point only.
 
         The crossing nearest t = position is the one nearest the point origin + position
-        direction. Only the segments with a vertex within ``_reach`` of it are tested (a
-        k-d tree of the outline): a crossing on any other segment is at least _reach - L/2
-        away (L the longest segment), so a nearer one found is the nearest of all. Where it
-        is not (no crossing that near: a cut on a fillet near birth or death), the whole
-        window is searched as before. Returns (window segment index, -1 where the cut may lie
-        beyond the window; cut points).
+        direction. Only the segments with a vertex among the ``_CUT_NEIGHBOURS`` nearest it
+        (within ``_reach``; a k-d tree of the outline) are tested: every vertex nearer than
+        the farthest of those (r) is among them, so a crossing on any other segment is at
+        least r - L/2 away (L the longest segment), and a nearer one found is the nearest of
+        all. Where none is (no crossing that near: a cut on a fillet near birth or death),
+        the whole window is searched as before. Returns (window segment index, -1 where the
+        cut may lie beyond the window; cut points).
         """
         m = len(rot)
         target = origin + position[:, None] * direction - self.centre
         local = np.column_stack([c * target[:, 0] + s * target[:, 1],
                                  -s * target[:, 0] + c * target[:, 1]])
-        near = self._tree.query_ball_point(local, self._reach, return_sorted=False)
-        counts = np.array([len(v) for v in near], dtype=np.intp)
+        # the _CUT_NEIGHBOURS vertices nearest the target (within _reach): every vertex
+        # nearer than ``reach`` (the last one's distance, or _reach if fewer were found)
+        dist, near = self._tree.query(local, k=_CUT_NEIGHBOURS, distance_upper_bound=self._reach)
+        reach = np.where(np.isinf(dist[:, -1]), self._reach, dist[:, -1])
         k = np.full(m, -1, dtype=np.intp)
         point = np.zeros((m, 2))
         found = np.zeros(m, dtype=bool)
-        if counts.sum():
-            verts = np.concatenate([np.asarray(v, dtype=np.intp) for v in near if len(v)])
-            owner = np.repeat(np.arange(m), counts)
+        valid = near < self.n
+        if valid.any():
+            verts = near[valid]
+            owner = np.nonzero(valid)[0]
             # each segment that ends or starts at a vertex near the target (a segment seen
             # twice is the same candidate twice: harmless)
             owner = np.concatenate([owner, owner])
@@ -704,7 +712,7 @@ class _Window:
             window = (start - first[owner]) % self.n
             order = np.lexsort((window, score, owner))
             lead = order[np.flatnonzero(np.diff(np.concatenate([[-1], owner[order]])))]
-            sure = score[lead] < self._reach - 0.5 * self._longest
+            sure = score[lead] < reach[owner[lead]] - 0.5 * self._longest
             lead = lead[sure]
             rows = owner[lead]
             found[rows] = True
