@@ -464,9 +464,9 @@ class CellSections:
             nxt = np.arange(1, len(xy) + 1)
             ends = np.cumsum(lengths)
             nxt[ends - 1] = ends - lengths
-            x0, y0 = xy[:, 0], xy[:, 1]
+            x0, y0 = xy[:, 0].copy(), xy[:, 1].copy()
             starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
-            self._flat[name] = (x0, x0[nxt], xy[nxt, 1] - y0, starts,
+            self._flat[name] = (x0, x0[nxt], y0[nxt] - y0, starts,
                                 np.maximum.reduceat(x0, starts), np.minimum.reduceat(x0, starts))
         return self._flat[name]
 
