@@ -13,7 +13,8 @@ CPU time (this process, best of ``--repeats``; the machine may be shared) of:
 - ``edges_per_s``: groove-area tables per second from ``CellSections.groove_areas`` for 1000
   outlet edges at once (V1 and V2, one side each), the design-study sweep's path.
 
-Goal (issue 8): ``build_s`` under 1 s.
+Goal (issue 8): ``build_s`` under 1 s; issue 12 (5 design points per core-second when the
+geometry changes at every point) needs about 0.2 s.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numpy as np
 from igp_sim.core.cell_polygons import anchored_cells, cell_sections
 from igp_sim.core.geometry import GearPair
 from igp_sim.core.pressure import PressureModel
-from igp_sim.core.profiles import MeshProfiles
+from igp_sim.core.profiles import MeshProfiles, generated_envelope
 from igp_sim.parameters import ModelParameters
 
 SETS = {
@@ -56,10 +57,15 @@ def _best(fn: Callable[[], Any], repeats: int) -> tuple[float, float, Any]:
 def measure(changes: dict, repeats: int) -> dict[str, float]:
     """The figures above for one gear set."""
     params = ModelParameters(**changes)
+
+    def fresh(fn: Callable[[], Any]) -> Callable[[], Any]:
+        """``fn`` with nothing cached from before (the memoised rack envelopes cleared)."""
+        return lambda: (generated_envelope.cache_clear(), fn())[1]
+
     # nothing is cached between builds: every call generates the gears from scratch
-    build_wall, build_cpu, model = _best(lambda: PressureModel.build(params), repeats)
+    build_wall, build_cpu, model = _best(fresh(lambda: PressureModel.build(params)), repeats)
     g = GearPair.from_parameters(params)
-    prof_wall, _, profiles = _best(lambda: MeshProfiles.generate(g), repeats)
+    prof_wall, _, profiles = _best(fresh(lambda: MeshProfiles.generate(g)), repeats)
     cells_wall, _, (cells, geo) = _best(lambda: anchored_cells(profiles), repeats)
     sec_wall, _, _ = _best(lambda: cell_sections(g, cells, geo), repeats)
     edges = np.linspace(0.0, 0.5 * math.pi * params.module * 2, 1000)

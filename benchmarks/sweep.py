@@ -8,7 +8,8 @@
   from them), in one process: ``steady`` without, ``with_setup`` with the one-time polygons;
 - ``ports_speed``: the same when only port pressures and speed change (``with_parameters``);
 - ``geometry``: points per core-second when the gear geometry changes at every point
-  (backlash and shift of the pinion: the gears, cells and groove tables generated anew);
+  (backlash and shift of the pinion: the gears, cells and groove tables generated anew; only
+  the ring's rack envelope, which these leave unchanged, is memoised, ~3 % of a build);
 - ``parallel``: a groove sweep on a pool of 1 and of 2 local worker processes (wall time of
   the whole ``run_sweep``, pool start-up and each worker's first geometry included, best of
   ``--repeats``) and on a Dask
