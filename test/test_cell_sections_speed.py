@@ -98,7 +98,7 @@ def test_figure_eight_shortcut_decides_as_polygonising(changes):
         pieces = np.array([shapely.get_parts(noded[i]) for i in three])
         lengths = np.array([len(outlines[i]) for i in three])
         flat = np.concatenate([outlines[i] for i in three])
-        certain = cp._sliver_eights(pieces, np.array([cp.shoelace(outlines[i]) for i in three]),
+        certain = cp._sliver_twists(pieces, np.array([cp.shoelace(outlines[i]) for i in three]),
                                     flat, np.concatenate([[0], np.cumsum(lengths)[:-1]]),
                                     lengths, refs[three], sliver)
         for i, sure in zip(three, certain):

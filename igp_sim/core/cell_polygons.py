@@ -191,8 +191,9 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
 
     The same faces and choice as one at a time. Two kinds of outline are returned as they
     are without polygonising: one that noding leaves in one piece (it does not cross
-    itself, so it bounds one face), and a figure eight with a sliver loop away from the tip
-    (``_sliver_eights``: the polylines of two flanks in contact crossing once).
+    itself, so it bounds one face), and one that crosses itself once or twice only to cut
+    off sliver loops away from the tip (``_sliver_twists``: the polylines of two flanks in
+    contact crossing each other).
     """
     count = len(outlines)
     lengths = np.array([len(o) for o in outlines])
@@ -214,20 +215,22 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
         return out, dropped
     pieces, owner = shapely.get_parts(noded[crossing], return_index=True)
     first = np.concatenate([[0], np.cumsum(parts[crossing])[:-1]])
-    eights = np.flatnonzero(parts[crossing] == 3)
-    if len(eights):
-        if areas is None:
-            areas = np.array([shoelace(outlines[i]) for i in crossing[eights]])
-        else:
-            areas = areas[crossing[eights]]
-        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        certain = _sliver_eights(pieces[first[eights][:, None] + np.arange(3)], areas, flat,
-                                 starts[crossing[eights]], lengths[crossing[eights]],
-                                 references[crossing[eights]], sliver)
-        if certain.all() and len(eights) == len(crossing):
-            return out, dropped
-        left = np.ones(len(crossing), dtype=bool)
-        left[eights[certain]] = False
+    left = np.ones(len(crossing), dtype=bool)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    for count in _TWISTS:
+        twists = np.flatnonzero(parts[crossing] == count)
+        if not len(twists):
+            continue
+        which = crossing[twists]
+        signed = areas[which] if areas is not None else np.array(
+            [shoelace(outlines[i]) for i in which])
+        certain = _sliver_twists(pieces[first[twists][:, None] + np.arange(count)], signed,
+                                 flat, starts[which], lengths[which], references[which],
+                                 sliver)
+        left[twists[certain]] = False
+    if not left.any():
+        return out, dropped
+    if not left.all():
         keep_pieces = left[owner]
         pieces = pieces[keep_pieces]
         owner = (np.cumsum(left) - 1)[owner[keep_pieces]]
@@ -261,53 +264,97 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
     return out, dropped
 
 
-def _sliver_eights(pieces: np.ndarray, areas: np.ndarray, flat: np.ndarray,
+#: How noding cuts an outline that crosses itself once or twice into loops: per number of
+#: pieces, (the pairs of piece boundaries that are the same crossing, the loops as (pieces,
+#: parent loop)); loop 0 runs through the outline's first vertex. Three pieces: x x (the
+#: middle piece is a loop). Five: x x y y (two loops on the first) or x y y x (a loop on a
+#: loop).
+_TWISTS = {
+    3: [(((0, 1),), [((0, 2), None), ((1,), 0)])],
+    5: [(((0, 1), (2, 3)), [((0, 2, 4), None), ((1,), 0), ((3,), 0)]),
+        (((0, 3), (1, 2)), [((0, 4), None), ((1, 3), 0), ((2,), 1)])],
+}
+
+
+#: Vertices an outline's vertex nearest the tip is sought among: every this many.
+_NEAREST_STRIDE = 8
+
+
+def _sliver_twists(pieces: np.ndarray, areas: np.ndarray, flat: np.ndarray,
                    starts: np.ndarray, lengths: np.ndarray, references: np.ndarray,
                    sliver: float) -> np.ndarray:
-    """Which outlines that noding cut into three pieces (one crossing) ``connected_section``
-    provably returns unchanged; ``pieces``: (outlines, 3) in order along each, ``areas``
-    their signed areas, ``flat[starts[i]:starts[i] + lengths[i]]`` their vertices.
+    """Which outlines that noding cut into 3 or 5 pieces (``pieces``: (outlines, 3 or 5) in
+    order along each) ``connected_section`` provably returns unchanged; ``areas``: their
+    signed areas, ``flat[starts[i]:starts[i] + lengths[i]]`` their vertices.
 
-    One crossing x splits the outline into two loops: the middle piece (from x round to x)
-    and the rest (the last piece and the first, through the outline's first vertex), of
-    signed area the outline's less the middle one's. Loops that turn opposite ways lie
-    outside each other (a figure eight; turning the same way, one would lie inside the
-    other) and are the outline's two faces. If the smaller is smaller than ``sliver`` and
-    its bounding box lies farther from the reference than the outline's vertex nearest the
-    reference (outside that box, so on the other loop), the face kept is the larger one and
-    the sliver is dropped: the outline is returned as it is.
+    One or two crossings split an outline into loops (``_TWISTS``: which pieces, found by
+    which piece boundaries are the same crossing; interleaved crossings x y x y are left to
+    polygonising). Each loop meets its parent at one crossing; if it turns the other way it
+    lies outside it (a figure eight; turning the same way it would lie inside), so if every
+    loop does, the loops are the faces. Their signed areas are sums of their pieces'
+    shoelace terms (loop 0's: the outline's less the others'). If all but the largest are
+    smaller than ``sliver`` and their bounding boxes lie farther from the reference than
+    a vertex of the outline (of every ``_NEAREST_STRIDE``-th, the nearest the reference)
+    that lies outside those boxes (so on the largest loop), the face kept is the largest
+    and the rest are dropped as slivers: the outline is returned as it is.
     """
-    middle = pieces[:, 1]
-    closed = shapely.is_closed(middle)
-    coords, index = shapely.get_coordinates(middle, return_index=True)
-    same = index[1:] == index[:-1]
-    cross = coords[:-1, 0] * coords[1:, 1] - coords[1:, 0] * coords[:-1, 1]
-    loop_area = 0.5 * np.bincount(index[:-1][same], cross[same], minlength=len(middle))
-    rest_area = areas - loop_area
-    small = np.minimum(np.abs(loop_area), np.abs(rest_area))
-    candidate = closed & (loop_area * rest_area < 0) & (small < sliver)
-    result = np.zeros(len(middle), dtype=bool)
-    rows = np.flatnonzero(candidate)
-    if not len(rows):
-        return result
-    box = shapely.bounds(pieces[rows])  # (rows, 3, 4)
-    middle_small = np.abs(loop_area[rows]) <= np.abs(rest_area[rows])
-    lo = np.where(middle_small[:, None], box[:, 1, :2],
-                  np.minimum(box[:, 0, :2], box[:, 2, :2]))
-    hi = np.where(middle_small[:, None], box[:, 1, 2:],
-                  np.maximum(box[:, 0, 2:], box[:, 2, 2:]))
-    owner = np.repeat(np.arange(len(rows)), lengths[rows])
-    group = np.concatenate([[0], np.cumsum(lengths[rows])[:-1]])
-    vertices = flat[np.arange(len(owner)) - np.repeat(group - starts[rows], lengths[rows])]
-    ref = references[rows]
-    dist = ((vertices - ref[owner]) ** 2).sum(axis=1)
-    at_min = np.flatnonzero(dist == np.minimum.reduceat(dist, group)[owner])
-    nearest = vertices[at_min[np.searchsorted(owner[at_min], np.arange(len(rows)))]]
-    outside = np.any((nearest < lo) | (nearest > hi), axis=1)
-    gap = np.maximum(np.maximum(lo - ref, ref - hi), 0.0)
-    tol = 1e-9 * np.sqrt(np.maximum(np.abs(loop_area[rows]), np.abs(rest_area[rows])))
-    far = np.sqrt((gap ** 2).sum(axis=1)) > np.sqrt(((nearest - ref) ** 2).sum(axis=1)) + tol
-    result[rows] = outside & far
+    rows, count = pieces.shape
+    result = np.zeros(rows, dtype=bool)
+    heads = shapely.get_coordinates(shapely.get_point(pieces.ravel(), 0)).reshape(rows, count, 2)
+    tails = shapely.get_coordinates(shapely.get_point(pieces.ravel(), -1)).reshape(rows, count,
+                                                                                   2)
+    chained = np.all(tails[:, :-1] == heads[:, 1:], axis=(1, 2)) \
+        & np.all(tails[:, -1] == heads[:, 0], axis=1)
+    for same, loops in _TWISTS[count]:
+        match = chained.copy()
+        for i, j in same:
+            match &= np.all(tails[:, i] == tails[:, j], axis=1)
+        for (i, _), (k, _) in zip(same, same[1:]):
+            match &= ~np.all(tails[:, i] == tails[:, k], axis=1)  # two different crossings
+        r = np.flatnonzero(match)
+        if not len(r):
+            continue
+        inner = sorted({k for members, parent in loops if parent is not None for k in members})
+        coords, index = shapely.get_coordinates(pieces[r][:, inner].ravel(), return_index=True)
+        same_piece = index[1:] == index[:-1]
+        cross = coords[:-1, 0] * coords[1:, 1] - coords[1:, 0] * coords[:-1, 1]
+        term = 0.5 * np.bincount(index[:-1][same_piece], cross[same_piece],
+                                 minlength=len(r) * len(inner)).reshape(len(r), len(inner))
+        area = [None] + [term[:, [inner.index(k) for k in members]].sum(axis=1)
+                         for members, parent in loops[1:]]
+        area[0] = areas[r] - sum(area[1:])
+        area = np.column_stack(area)  # (rows, loops)
+        ok = np.ones(len(r), dtype=bool)
+        for k, (_, parent) in enumerate(loops):
+            if parent is not None:
+                ok &= area[:, k] * area[:, parent] < 0
+        size = np.abs(area)
+        main = np.argmax(size, axis=1)
+        others = np.where(np.arange(len(loops))[None] == main[:, None], 0.0, size)
+        ok &= others.max(axis=1) < sliver
+        box = shapely.bounds(pieces[r])  # (rows, pieces, 4)
+        lo = np.stack([box[:, list(m), :2].min(axis=1) for m, _ in loops], axis=1)
+        hi = np.stack([box[:, list(m), 2:].max(axis=1) for m, _ in loops], axis=1)
+        # every _NEAREST_STRIDE-th vertex: the nearest of those to the reference is a vertex
+        # (any one outside the small loops' boxes will do), found at a fraction of the cost
+        taken = (lengths[r] + _NEAREST_STRIDE - 1) // _NEAREST_STRIDE
+        owner = np.repeat(np.arange(len(r)), taken)
+        group = np.concatenate([[0], np.cumsum(taken)[:-1]])
+        vertices = flat[(np.arange(len(owner)) - np.repeat(group, taken)) * _NEAREST_STRIDE
+                        + np.repeat(starts[r], taken)]
+        ref = references[r]
+        dist = ((vertices - ref[owner]) ** 2).sum(axis=1)
+        at_min = np.flatnonzero(dist == np.minimum.reduceat(dist, group)[owner])
+        nearest = vertices[at_min[np.searchsorted(owner[at_min], np.arange(len(r)))]]
+        reach = np.sqrt(((nearest - ref) ** 2).sum(axis=1)) \
+            + 1e-9 * np.sqrt(size[np.arange(len(r)), main])
+        for k in range(len(loops)):
+            small = main != k
+            outside = np.any((nearest < lo[:, k]) | (nearest > hi[:, k]), axis=1)
+            gap = np.maximum(np.maximum(lo[:, k] - ref, ref - hi[:, k]), 0.0)
+            far = np.sqrt((gap ** 2).sum(axis=1)) > reach
+            ok &= ~small | (outside & far)
+        result[r] = ok
     return result
 
 
