@@ -182,12 +182,14 @@ def connected_section(outline: np.ndarray, reference: np.ndarray, sliver: float
 
 
 def connected_sections(outlines: list[np.ndarray], references: np.ndarray, sliver: float,
-                       areas: np.ndarray | None = None
+                       areas: np.ndarray | None = None,
+                       closed: tuple[np.ndarray, np.ndarray] | None = None
                        ) -> tuple[list[list[np.ndarray]], np.ndarray]:
     """``connected_section`` of many outlines at once (one shapely call per step over all of
     them, the choice of face by array reductions over all faces): per outline its rings, and
-    the areas dropped (m^2, array). ``areas``: the outlines' ``shoelace`` areas if known
-    (positive: counter-clockwise outlines).
+    the areas dropped (m^2, array). ``closed``: the same outlines, either way round, each
+    followed by its first vertex again, in one array, and where each starts (and the end);
+    ``areas``: their ``shoelace`` areas (signed as they run there; else as ``outlines`` run).
 
     The same faces and choice as one at a time. Two kinds of outline are returned as they
     are without polygonising: one that noding leaves in one piece (it does not cross
@@ -197,15 +199,18 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
     """
     count = len(outlines)
     lengths = np.array([len(o) for o in outlines])
-    flat = np.concatenate(outlines)
-    # closed line strings (each outline with its first vertex again at the end), built from
-    # one coordinate array: noded as the rings would be, at a third of the building cost
-    ends = np.cumsum(lengths)
-    closing = np.empty((len(flat) + count, 2))
-    closing[np.arange(len(flat)) + np.repeat(np.arange(count), lengths)] = flat
-    closing[ends + np.arange(count)] = flat[ends - lengths]
-    rings = shapely.from_ragged_array(shapely.GeometryType.LINESTRING, closing,
-                                      (np.concatenate([[0], ends + np.arange(1, count + 1)]),))
+    if closed is None:
+        flat = np.concatenate(outlines)
+        # closed line strings (each outline with its first vertex again at the end) from one
+        # coordinate array: noded as rings would be, at a third of the cost of building them
+        ends = np.cumsum(lengths)
+        coords = np.empty((len(flat) + count, 2))
+        coords[np.arange(len(flat)) + np.repeat(np.arange(count), lengths)] = flat
+        coords[ends + np.arange(count)] = flat[ends - lengths]
+        offsets = np.concatenate([[0], ends + np.arange(1, count + 1)])
+    else:
+        coords, offsets = closed
+    rings = shapely.from_ragged_array(shapely.GeometryType.LINESTRING, coords, (offsets,))
     noded = shapely.node(rings)
     parts = shapely.get_num_geometries(noded)
     out: list[list[np.ndarray]] = [[o] for o in outlines]
@@ -216,7 +221,7 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
     pieces, owner = shapely.get_parts(noded[crossing], return_index=True)
     first = np.concatenate([[0], np.cumsum(parts[crossing])[:-1]])
     left = np.ones(len(crossing), dtype=bool)
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    starts = offsets[:-1]
     for count in _TWISTS:
         twists = np.flatnonzero(parts[crossing] == count)
         if not len(twists):
@@ -225,7 +230,7 @@ def connected_sections(outlines: list[np.ndarray], references: np.ndarray, slive
         signed = areas[which] if areas is not None else np.array(
             [shoelace(outlines[i]) for i in which])
         certain = _sliver_twists(pieces[first[twists][:, None] + np.arange(count)], signed,
-                                 flat, starts[which], lengths[which], references[which],
+                                 coords, starts[which], lengths[which], references[which],
                                  sliver)
         left[twists[certain]] = False
     if not left.any():
@@ -595,14 +600,19 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
                           cell.outlet_end.pinion, cell.inlet_end.pinion, grid)
         rng = ring.cuts(-profiles.ring.flank_theta_at_working_radius + grid * g.speed_ratio,
                         geo, cell.outlet_end.ring, cell.inlet_end.ring, grid)
-        outlines = _outlines(pin, rng)
-        for i in np.flatnonzero(~(pin.ok & rng.ok)):
+        outlines, coords, offsets = _outlines(pin, rng)
+        cut = pin.ok & rng.ok
+        for i in np.flatnonzero(~cut):
             outlines[i] = geo.polygon(cell.inlet_end, cell.outlet_end, float(grid[i]))
-        whole = np.array([shoelace(poly) for poly in outlines])
-        outlines = [poly[::-1] if w < 0 else poly for poly, w in zip(outlines, whole)]
-        whole = np.abs(whole)
-        sections, lost = connected_sections(outlines, tip_references(g, profiles, name, grid),
-                                            sliver, whole)
+        signed = np.array([shoelace(poly) for poly in outlines])
+        outlines = [poly[::-1] if w < 0 else poly for poly, w in zip(outlines, signed)]
+        whole = np.abs(signed)
+        refs = tip_references(g, profiles, name, grid)
+        if cut.all():  # GEOS gets the outlines as they were cut, either way round
+            sections, lost = connected_sections(outlines, refs, sliver, signed,
+                                                (coords, offsets))
+        else:
+            sections, lost = connected_sections(outlines, refs, sliver, whole)
         area = whole.copy()
         for i in np.flatnonzero(lost):
             area[i] = sum(shoelace(r) for r in sections[i])
@@ -611,17 +621,20 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
     return CellSections(phis, rings, areas, joined, dropped)
 
 
-def _outlines(pin: _Cuts, ring: _Cuts) -> list[np.ndarray]:
+def _outlines(pin: _Cuts, ring: _Cuts) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
     """Per angle, the cell outline: the pinion chain from its head to its tail, then the ring
-    chain backward from its tail to its head; views of one array, built in one pass over
-    all angles (empty where either chain was not cut).
+    chain backward from its tail to its head, built in one pass over all angles (empty where
+    either chain was not cut). Returns the outlines (views), the array they are views of
+    (each followed by its first vertex again: closed line strings for GEOS) and where each
+    starts in it (and its end).
     """
     ok = pin.ok & ring.ok
     n_pin = np.where(ok, pin.b - pin.a, 0)  # vertices strictly between the cuts
     n_ring = np.where(ok, ring.b - ring.a, 0)
     length = np.where(ok, n_pin + n_ring + 4, 0)
-    start = np.cumsum(length) - length
-    total = int(length.sum())
+    block = np.where(ok, length + 1, 0)  # each outline, then its first vertex again
+    start = np.cumsum(block) - block
+    total = int(block.sum())
     out_x, out_y = np.empty(total), np.empty(total)
     # pinion forward from vertex a + 1, ring backward from vertex b (mod n: the base is
     # doubled); at rows start + 1 ... and start + 3 + n_pin ...
@@ -640,9 +653,12 @@ def _outlines(pin: _Cuts, ring: _Cuts) -> list[np.ndarray]:
         out_x[rows] = c * x - s * y + w.centre[0]
         out_y[rows] = s * x + c * y + w.centre[1]
     for rows, points in ((start, pin.head), (start + 1 + n_pin, pin.tail),
-                         (start + 2 + n_pin, ring.tail), (start + 3 + n_pin + n_ring, ring.head)):
+                         (start + 2 + n_pin, ring.tail), (start + 3 + n_pin + n_ring, ring.head),
+                         (start + length, pin.head)):
         out_x[rows[ok]], out_y[rows[ok]] = points[ok, 0], points[ok, 1]
-    return np.split(np.column_stack([out_x, out_y]), np.cumsum(length)[:-1])
+    coords = np.column_stack([out_x, out_y])
+    views = [coords[a:a + n] for a, n in zip(start.tolist(), length.tolist())]
+    return views, coords, np.append(start, total)
 
 
 def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 401
