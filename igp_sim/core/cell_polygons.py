@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 import shapely
+from scipy.spatial import cKDTree
 
 from igp_sim.core.cells import CellEnd, CellSet, LineEnd, build_cells
 from igp_sim.core.geometry import GEAR_PARAMETERS, GearPair, GeometryError
@@ -59,7 +60,9 @@ def _chain(poly: np.ndarray, a: _Cut, b: _Cut) -> np.ndarray:
 def shoelace(poly: np.ndarray) -> float:
     """Signed area of a closed polygon (counter-clockwise positive), m^2."""
     x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    # (np.roll's values, without its overhead: this runs for every cell outline)
+    x_next, y_next = np.concatenate((x[1:], x[:1])), np.concatenate((y[1:], y[:1]))
+    return 0.5 * float(np.dot(x, y_next) - np.dot(x_next, y))
 
 
 def half_plane_area(poly: np.ndarray, edge: float, side: int) -> float:
@@ -135,6 +138,9 @@ class GrooveTable:
                 np.interp(phi, grid, self.inlet[name], left=0.0, right=0.0))
 
 
+#: Ways ``CellSections.groove_areas`` clips the cross-sections.
+GROOVE_METHODS = ('auto', 'segments', 'runs')
+
 #: Faces of a joined cell outline smaller than this (in m^2 per module^2) are slivers of the
 #: polyline discretisation where two outlines touch at a contact, not sealed pockets.
 SLIVER_AREA = 1e-7
@@ -173,6 +179,201 @@ def connected_section(outline: np.ndarray, reference: np.ndarray, sliver: float
     if others.max() < sliver:
         return [outline], 0.0
     return _rings(faces[keep]), float(others.sum())
+
+
+def connected_sections(outlines: list[np.ndarray], references: np.ndarray, sliver: float,
+                       areas: np.ndarray | None = None,
+                       closed: tuple[np.ndarray, np.ndarray] | None = None
+                       ) -> tuple[list[list[np.ndarray]], np.ndarray]:
+    """``connected_section`` of many outlines at once (one shapely call per step over all of
+    them, the choice of face by array reductions over all faces): per outline its rings, and
+    the areas dropped (m^2, array). ``closed``: the same outlines, either way round, each
+    followed by its first vertex again, in one array, and where each starts (and the end);
+    ``areas``: their ``shoelace`` areas (signed as they run there; else as ``outlines`` run).
+
+    The same faces and choice as one at a time. Two kinds of outline are returned as they
+    are without polygonising: one that noding leaves in one piece (it does not cross
+    itself, so it bounds one face), and one that crosses itself once or twice only to cut
+    off sliver loops away from the tip (``_sliver_twists``: the polylines of two flanks in
+    contact crossing each other).
+    """
+    count = len(outlines)
+    lengths = np.array([len(o) for o in outlines])
+    if closed is None:
+        flat = np.concatenate(outlines)
+        # closed line strings (each outline with its first vertex again at the end) from one
+        # coordinate array: noded as rings would be, at a third of the cost of building them
+        ends = np.cumsum(lengths)
+        coords = np.empty((len(flat) + count, 2))
+        coords[np.arange(len(flat)) + np.repeat(np.arange(count), lengths)] = flat
+        coords[ends + np.arange(count)] = flat[ends - lengths]
+        offsets = np.concatenate([[0], ends + np.arange(1, count + 1)])
+    else:
+        coords, offsets = closed
+    rings = shapely.from_ragged_array(shapely.GeometryType.LINESTRING, coords, (offsets,))
+    noded = shapely.node(rings)
+    parts = shapely.get_num_geometries(noded)
+    out: list[list[np.ndarray]] = [[o] for o in outlines]
+    dropped = np.zeros(count)
+    crossing = np.flatnonzero(parts > 1)
+    if not len(crossing):
+        return out, dropped
+    pieces, owner = shapely.get_parts(noded[crossing], return_index=True)
+    first = np.concatenate([[0], np.cumsum(parts[crossing])[:-1]])
+    left = np.ones(len(crossing), dtype=bool)
+    starts = offsets[:-1]
+    for count in _TWISTS:
+        twists = np.flatnonzero(parts[crossing] == count)
+        if not len(twists):
+            continue
+        which = crossing[twists]
+        signed = areas[which] if areas is not None else np.array(
+            [shoelace(outlines[i]) for i in which])
+        certain = _sliver_twists(pieces[first[twists][:, None] + np.arange(count)], signed,
+                                 coords, starts[which], lengths[which], references[which],
+                                 sliver)
+        left[twists[certain]] = False
+    if not left.any():
+        return out, dropped
+    if not left.all():
+        keep_pieces = left[owner]
+        pieces = pieces[keep_pieces]
+        owner = (np.cumsum(left) - 1)[owner[keep_pieces]]
+        crossing = crossing[left]
+        first = np.concatenate([[0], np.cumsum(parts[crossing])[:-1]])
+    table = np.full((len(crossing), int(parts[crossing].max())), None, dtype=object)
+    table[owner, np.arange(len(pieces)) - first[owner]] = pieces
+    faces, face_owner = shapely.get_parts(shapely.polygonize(table, axis=-1),
+                                          return_index=True)
+    if not len(faces):
+        return out, dropped
+    area = shapely.area(faces)
+    dist = shapely.distance(faces, shapely.points(references[crossing][face_owner]))
+    # per outline with faces (groups of consecutive faces): as connected_section
+    group, start, size = np.unique(face_owner, return_index=True, return_counts=True)
+    of_face = np.repeat(np.arange(len(group)), size)
+    tol = (np.minimum.reduceat(dist, start)
+           + 1e-9 * np.sqrt(np.maximum.reduceat(area, start)))[of_face]
+    near_area = np.where(dist <= tol, area, -np.inf)
+    best = (near_area == np.maximum.reduceat(near_area, start)[of_face]) & (dist <= tol)
+    hits = np.flatnonzero(best)
+    keep = hits[np.searchsorted(of_face[hits], np.arange(len(group)))]  # first largest
+    rest = area.copy()
+    rest[keep] = -np.inf
+    largest_other = np.maximum.reduceat(rest, start)
+    rest[keep] = 0.0
+    other_sum = np.add.reduceat(rest, start)
+    for j in np.flatnonzero((size > 1) & (largest_other >= sliver)):
+        i = crossing[group[j]]
+        out[i], dropped[i] = _rings(faces[keep[j]]), float(other_sum[j])
+    return out, dropped
+
+
+#: How noding cuts an outline that crosses itself once or twice into loops: per number of
+#: pieces, (the pairs of piece boundaries that are the same crossing, the loops as (pieces,
+#: parent loop)); loop 0 runs through the outline's first vertex. Three pieces: x x (the
+#: middle piece is a loop). Five: x x y y (two loops on the first) or x y y x (a loop on a
+#: loop).
+_TWISTS = {
+    3: [(((0, 1),), [((0, 2), None), ((1,), 0)])],
+    5: [(((0, 1), (2, 3)), [((0, 2, 4), None), ((1,), 0), ((3,), 0)]),
+        (((0, 3), (1, 2)), [((0, 4), None), ((1, 3), 0), ((2,), 1)])],
+}
+
+
+#: Vertices an outline's vertex nearest the tip is sought among: every this many.
+_NEAREST_STRIDE = 8
+
+
+def _sliver_twists(pieces: np.ndarray, areas: np.ndarray, flat: np.ndarray,
+                   starts: np.ndarray, lengths: np.ndarray, references: np.ndarray,
+                   sliver: float) -> np.ndarray:
+    """Which outlines that noding cut into 3 or 5 pieces (``pieces``: (outlines, 3 or 5) in
+    order along each) ``connected_section`` provably returns unchanged; ``areas``: their
+    signed areas, ``flat[starts[i]:starts[i] + lengths[i]]`` their vertices.
+
+    One or two crossings split an outline into loops (``_TWISTS``: which pieces, found by
+    which piece boundaries are the same crossing; interleaved crossings x y x y are left to
+    polygonising). Each loop meets its parent at one crossing; if it turns the other way it
+    lies outside it (a figure eight; turning the same way it would lie inside), so if every
+    loop does, the loops are the faces. Their signed areas are sums of their pieces'
+    shoelace terms (loop 0's: the outline's less the others'). If all but the largest are
+    smaller than ``sliver`` and their bounding boxes lie farther from the reference than
+    a vertex of the outline (of every ``_NEAREST_STRIDE``-th, the nearest the reference)
+    that lies outside those boxes (so on the largest loop), the face kept is the largest
+    and the rest are dropped as slivers: the outline is returned as it is.
+    """
+    rows, count = pieces.shape
+    result = np.zeros(rows, dtype=bool)
+    heads = shapely.get_coordinates(shapely.get_point(pieces.ravel(), 0)).reshape(rows, count, 2)
+    tails = shapely.get_coordinates(shapely.get_point(pieces.ravel(), -1)).reshape(rows, count,
+                                                                                   2)
+    chained = np.all(tails[:, :-1] == heads[:, 1:], axis=(1, 2)) \
+        & np.all(tails[:, -1] == heads[:, 0], axis=1)
+    for same, loops in _TWISTS[count]:
+        match = chained.copy()
+        for i, j in same:
+            match &= np.all(tails[:, i] == tails[:, j], axis=1)
+        for (i, _), (k, _) in zip(same, same[1:]):
+            match &= ~np.all(tails[:, i] == tails[:, k], axis=1)  # two different crossings
+        r = np.flatnonzero(match)
+        if not len(r):
+            continue
+        inner = sorted({k for members, parent in loops if parent is not None for k in members})
+        coords, index = shapely.get_coordinates(pieces[r][:, inner].ravel(), return_index=True)
+        same_piece = index[1:] == index[:-1]
+        cross = coords[:-1, 0] * coords[1:, 1] - coords[1:, 0] * coords[:-1, 1]
+        term = 0.5 * np.bincount(index[:-1][same_piece], cross[same_piece],
+                                 minlength=len(r) * len(inner)).reshape(len(r), len(inner))
+        area = [None] + [term[:, [inner.index(k) for k in members]].sum(axis=1)
+                         for members, parent in loops[1:]]
+        area[0] = areas[r] - sum(area[1:])
+        area = np.column_stack(area)  # (rows, loops)
+        ok = np.ones(len(r), dtype=bool)
+        for k, (_, parent) in enumerate(loops):
+            if parent is not None:
+                ok &= area[:, k] * area[:, parent] < 0
+        size = np.abs(area)
+        main = np.argmax(size, axis=1)
+        others = np.where(np.arange(len(loops))[None] == main[:, None], 0.0, size)
+        ok &= others.max(axis=1) < sliver
+        box = shapely.bounds(pieces[r])  # (rows, pieces, 4)
+        lo = np.stack([box[:, list(m), :2].min(axis=1) for m, _ in loops], axis=1)
+        hi = np.stack([box[:, list(m), 2:].max(axis=1) for m, _ in loops], axis=1)
+        # every _NEAREST_STRIDE-th vertex: the nearest of those to the reference is a vertex
+        # (any one outside the small loops' boxes will do), found at a fraction of the cost
+        taken = (lengths[r] + _NEAREST_STRIDE - 1) // _NEAREST_STRIDE
+        owner = np.repeat(np.arange(len(r)), taken)
+        group = np.concatenate([[0], np.cumsum(taken)[:-1]])
+        vertices = flat[(np.arange(len(owner)) - np.repeat(group, taken)) * _NEAREST_STRIDE
+                        + np.repeat(starts[r], taken)]
+        ref = references[r]
+        dist = ((vertices - ref[owner]) ** 2).sum(axis=1)
+        at_min = np.flatnonzero(dist == np.minimum.reduceat(dist, group)[owner])
+        nearest = vertices[at_min[np.searchsorted(owner[at_min], np.arange(len(r)))]]
+        reach = np.sqrt(((nearest - ref) ** 2).sum(axis=1)) \
+            + 1e-9 * np.sqrt(size[np.arange(len(r)), main])
+        for k in range(len(loops)):
+            small = main != k
+            outside = np.any((nearest < lo[:, k]) | (nearest > hi[:, k]), axis=1)
+            gap = np.maximum(np.maximum(lo[:, k] - ref, ref - hi[:, k]), 0.0)
+            far = np.sqrt((gap ** 2).sum(axis=1)) > reach
+            ok &= ~small | (outside & far)
+        result[r] = ok
+    return result
+
+
+def tip_references(g: GearPair, profiles: MeshProfiles, name: str, phi: np.ndarray
+                   ) -> np.ndarray:
+    """``tip_reference`` at each drive angle of ``phi`` (angles, 2)."""
+    if name == 'V1':
+        angle = (math.pi / 2 - math.pi / g.params.teeth_pinion
+                 + profiles.pinion.flank_theta_at_working_radius + phi)
+        return g.tip_radius_pinion * np.column_stack([np.cos(angle), np.sin(angle)])
+    angle = (math.pi / 2 - math.pi / g.params.teeth_ring
+             - profiles.ring.flank_theta_at_working_radius + phi * g.speed_ratio)
+    return np.array(g.ring_center) + g.tip_radius_ring * np.column_stack([np.cos(angle),
+                                                                          np.sin(angle)])
 
 
 def tip_reference(g: GearPair, profiles: MeshProfiles, name: str, phi: float) -> np.ndarray:
@@ -298,36 +499,61 @@ class CellSections:
         self.phi, self.rings, self.area = phi, rings, area
         self.joined_area, self.dropped = joined_area, dropped
         self._runs: dict[tuple[str, int], _MonotoneRuns] = {}
-        self._flat: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._flat: dict[str, tuple[np.ndarray, ...]] = {}
 
-    def _flat_segments(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(x0, x1, dy, start index per grid angle) of every ring edge of cell ``name``."""
+    def _flat_segments(self, name: str
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                  np.ndarray]:
+        """(x0, x1, dy, start index per grid angle, largest and smallest x per grid angle) of
+        every ring edge of cell ``name``.
+        """
         if name not in self._flat:
             rings = [r for point in self.rings[name] for r in point]
-            counts = [sum(len(r) for r in point) for point in self.rings[name]]
-            x0 = np.concatenate([r[:, 0] for r in rings])
-            x1 = np.concatenate([np.roll(r[:, 0], -1) for r in rings])
-            dy = np.concatenate([np.roll(r[:, 1], -1) - r[:, 1] for r in rings])
+            counts = np.array([sum(len(r) for r in point) for point in self.rings[name]])
+            lengths = np.array([len(r) for r in rings])
+            xy = np.concatenate(rings)
+            # the next vertex of each ring's vertex (the first after the last)
+            nxt = np.arange(1, len(xy) + 1)
+            ends = np.cumsum(lengths)
+            nxt[ends - 1] = ends - lengths
+            x0, y0 = xy[:, 0].copy(), xy[:, 1].copy()
             starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.intp)
-            self._flat[name] = (x0, x1, dy, starts)
+            self._flat[name] = (x0, x0[nxt], y0[nxt] - y0, starts,
+                                np.maximum.reduceat(x0, starts), np.minimum.reduceat(x0, starts))
         return self._flat[name]
 
-    def groove_areas(self, name: str, edges: np.ndarray | float, side: int) -> np.ndarray:
+    def groove_areas(self, name: str, edges: np.ndarray | float, side: int,
+                     method: str = 'auto') -> np.ndarray:
         """Cross-section (m^2 per side plate) of cell ``name`` inside a groove, on its grid,
         for each groove edge (m): x >= edge for side +1 (outlet), x <= -edge for side -1
         (inlet); a negative edge means no groove (zero). Shape (len(edges), grid points).
+
+        ``method``: ``'segments'`` sums each edge's share over every ring segment, as
+        ``half_plane_area`` adds up a polygon; ``'runs'`` finds the shares of many edges at
+        once in the rings cut into runs monotone in x (``_MonotoneRuns``: about 1 ms per
+        edge, equal to the other to ~1e-17 m^2); ``'auto'``: segments for up to 4 edges,
+        else runs. Either way an edge's areas do not depend on the other edges asked for.
         """
+        if method not in GROOVE_METHODS:
+            raise ValueError(f'method {method!r} is not one of {", ".join(GROOVE_METHODS)}')
         edges = np.atleast_1d(np.asarray(edges, dtype=float))
         out = np.zeros((len(edges), len(self.phi[name])))
         grooved = np.flatnonzero(edges >= 0)
-        if len(grooved) <= 4:  # a few edges: straight over all segments
-            x0, x1, dy, starts = self._flat_segments(name)
+        if method == 'segments' or (method == 'auto' and len(grooved) <= 4):
+            x0, x1, dy, starts, x_max, x_min = self._flat_segments(name)
             bounds = np.append(starts, len(x0))
+            reach = x_max if side > 0 else -x_min
             for j in grooved:
+                # only the angles where the cell reaches past the edge have any area
+                hit = np.flatnonzero(reach > edges[j])
+                count = bounds[hit + 1] - bounds[hit]
+                ends = np.cumsum(count)
+                sel = np.arange(int(ends[-1]) if len(hit) else 0) \
+                    + np.repeat(bounds[hit] - (ends - count), count)
                 # x <= -edge is (-x) >= edge: mirror x and the direction of travel
-                part = _segment_parts(side * x0, side * x1, side * dy, edges[j])
-                # pairwise sums per angle, as half_plane_area adds up one polygon
-                out[j] = [np.sum(part[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+                part = _segment_parts(side * x0[sel], side * x1[sel], side * dy[sel], edges[j])
+                # a pairwise sum per angle, as half_plane_area adds up one polygon
+                out[j, hit] = [np.sum(part[b - n:b]) for b, n in zip(ends, count)]
         else:
             key = (name, side)
             if key not in self._runs:
@@ -336,12 +562,16 @@ class CellSections:
         # rounding (about 1e-16 of the coordinates) must not leave [0, cross-section]
         return np.clip(out, 0.0, self.area[name][None])
 
-    def groove_table(self, outlet_edge: float, inlet_edge: float, sides: int) -> GrooveTable:
-        """Groove flow areas for the given edges (m, negative = no groove) and ``sides``."""
+    def groove_table(self, outlet_edge: float, inlet_edge: float, sides: int,
+                     method: str = 'segments') -> GrooveTable:
+        """Groove flow areas for the given edges (m, negative = no groove) and ``sides``;
+        ``method`` as in ``groove_areas`` (``'runs'``: what a study clipping many designs
+        from one geometry uses, the same numbers whichever designs came before).
+        """
         outs, ins = {}, {}
         for name in ('V1', 'V2'):
-            outs[name] = self.groove_areas(name, outlet_edge, +1)[0] * sides
-            ins[name] = self.groove_areas(name, inlet_edge, -1)[0] * sides
+            outs[name] = self.groove_areas(name, outlet_edge, +1, method)[0] * sides
+            ins[name] = self.groove_areas(name, inlet_edge, -1, method)[0] * sides
         return GrooveTable(dict(self.phi), outs, ins)
 
 
@@ -355,7 +585,8 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
     by rotating the outline instead of regenerating it: the same polygons to rounding
     (areas equal to ~1e-14 relative) at a fraction of the cost. A cut at the edge of the
     window falls back to the whole outline. The outline is then reduced to its connected
-    fluid region (``connected_section``).
+    fluid region (``connected_sections``). Every step works on all angles of a cell at once
+    (numpy arrays over the grid, one shapely call per step), not angle by angle.
     """
     profiles = geo.profiles
     pinion = _Window(profiles.pinion)
@@ -365,27 +596,69 @@ def cell_sections(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 
     for name in ('V1', 'V2'):
         cell = cells[name]
         grid = np.linspace(cell.birth, cell.death, points)
-        per_point, area, whole, lost = [], np.zeros(points), np.zeros(points), np.zeros(points)
-        for i, phi in enumerate(grid):
-            phi = float(phi)
-            pin = pinion.place(profiles.pinion.flank_theta_at_working_radius + phi)
-            rng = ring.place(-profiles.ring.flank_theta_at_working_radius + phi * g.speed_ratio)
-            try:
-                pin_chain = pin.chain(geo, cell.outlet_end.pinion, cell.inlet_end.pinion, phi)
-                ring_chain = rng.chain(geo, cell.outlet_end.ring, cell.inlet_end.ring, phi)
-                poly = np.vstack([pin_chain, ring_chain[::-1]])
-            except _OutsideWindow:
-                poly = geo.polygon(cell.inlet_end, cell.outlet_end, phi)
-            whole[i] = shoelace(poly)
-            if whole[i] < 0:
-                poly, whole[i] = poly[::-1], -whole[i]
-            section, lost[i] = connected_section(poly, tip_reference(g, profiles, name, phi),
-                                                 sliver)
-            per_point.append(section)
-            area[i] = whole[i] if lost[i] == 0.0 else sum(shoelace(r) for r in section)
-        phis[name], rings[name], areas[name] = grid, per_point, area
+        pin = pinion.cuts(profiles.pinion.flank_theta_at_working_radius + grid, geo,
+                          cell.outlet_end.pinion, cell.inlet_end.pinion, grid)
+        rng = ring.cuts(-profiles.ring.flank_theta_at_working_radius + grid * g.speed_ratio,
+                        geo, cell.outlet_end.ring, cell.inlet_end.ring, grid)
+        outlines, coords, offsets = _outlines(pin, rng)
+        cut = pin.ok & rng.ok
+        for i in np.flatnonzero(~cut):
+            outlines[i] = geo.polygon(cell.inlet_end, cell.outlet_end, float(grid[i]))
+        signed = np.array([shoelace(poly) for poly in outlines])
+        outlines = [poly[::-1] if w < 0 else poly for poly, w in zip(outlines, signed)]
+        whole = np.abs(signed)
+        refs = tip_references(g, profiles, name, grid)
+        if cut.all():  # GEOS gets the outlines as they were cut, either way round
+            sections, lost = connected_sections(outlines, refs, sliver, signed,
+                                                (coords, offsets))
+        else:
+            sections, lost = connected_sections(outlines, refs, sliver, whole)
+        area = whole.copy()
+        for i in np.flatnonzero(lost):
+            area[i] = sum(shoelace(r) for r in sections[i])
+        phis[name], rings[name], areas[name] = grid, sections, area
         joined[name], dropped[name] = whole, lost
     return CellSections(phis, rings, areas, joined, dropped)
+
+
+def _outlines(pin: _Cuts, ring: _Cuts) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Per angle, the cell outline: the pinion chain from its head to its tail, then the ring
+    chain backward from its tail to its head, built in one pass over all angles (empty where
+    either chain was not cut). Returns the outlines (views), the array they are views of
+    (each followed by its first vertex again: closed line strings for GEOS) and where each
+    starts in it (and its end).
+    """
+    ok = pin.ok & ring.ok
+    n_pin = np.where(ok, pin.b - pin.a, 0)  # vertices strictly between the cuts
+    n_ring = np.where(ok, ring.b - ring.a, 0)
+    length = np.where(ok, n_pin + n_ring + 4, 0)
+    block = np.where(ok, length + 1, 0)  # each outline, then its first vertex again
+    start = np.cumsum(block) - block
+    total = int(block.sum())
+    out_x, out_y = np.empty(total), np.empty(total)
+    # pinion forward from vertex a + 1, ring backward from vertex b (mod n: the base is
+    # doubled); at rows start + 1 ... and start + 3 + n_pin ...
+    for chain, count, first_vertex, step, first_row in (
+            (pin, n_pin, pin.a + 1, 1, start + 1),
+            (ring, n_ring, ring.b, -1, start + 3 + n_pin)):
+        w = chain.window
+        before = np.cumsum(count) - count
+        run = np.arange(int(count.sum()))
+        vertex = np.repeat(first_vertex % w.n - step * before, count) + step * run
+        if step < 0:
+            vertex += w.n  # stays within the doubled base
+        x, y = w.base_x2[vertex], w.base_y2[vertex]
+        c, s = np.repeat(chain.c, count), np.repeat(chain.s, count)
+        rows = np.repeat(first_row - before, count) + run
+        out_x[rows] = c * x - s * y + w.centre[0]
+        out_y[rows] = s * x + c * y + w.centre[1]
+    for rows, points in ((start, pin.head), (start + 1 + n_pin, pin.tail),
+                         (start + 2 + n_pin, ring.tail), (start + 3 + n_pin + n_ring, ring.head),
+                         (start + length, pin.head)):
+        out_x[rows[ok]], out_y[rows[ok]] = points[ok, 0], points[ok, 1]
+    coords = np.column_stack([out_x, out_y])
+    views = [coords[a:a + n] for a, n in zip(start.tolist(), length.tolist())]
+    return views, coords, np.append(start, total)
 
 
 def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 401
@@ -398,6 +671,11 @@ def groove_table(g: GearPair, cells: CellSet, geo: CellGeometry, points: int = 4
         p.groove_outlet_edge, p.groove_inlet_edge, p.groove_sides)
 
 
+#: Radius of the cut search around its target point, in the outline's longest segments, and
+#: the most outline vertices it looks at.
+_CUT_REACH = 3.0
+_CUT_NEIGHBOURS = 24
+
 #: Half-width of the outline window of ``groove_table``, in pitches of the gear.
 _MESH_PITCHES = 2.0
 
@@ -405,7 +683,8 @@ _MESH_PITCHES = 2.0
 class _Window:
     """A gear outline in ``GearProfile.polygon`` order, placed cheaply: only the vertices
     within ``_MESH_PITCHES`` pitches of the mesh (the +y direction from the gear centre), by
-    rotating the outline at rotation 0 (the same points as ``polygon`` to rounding).
+    rotating the outline at rotation 0 (the same points as ``polygon`` to rounding), at many
+    angles at once.
     """
 
     def __init__(self, profile: GearProfile, centre: np.ndarray | None = None) -> None:
@@ -421,57 +700,149 @@ class _Window:
         self.pitch = pitch
         self.centre = np.zeros(2) if centre is None else centre
         self.half = int(math.ceil(_MESH_PITCHES * self.per_pitch))
+        step = np.hypot(*(np.roll(self.base, -1, axis=0) - self.base).T)
+        self._longest = float(step.max())
+        self._reach = _CUT_REACH * self._longest
+        self._tree = cKDTree(self.base, balanced_tree=False, compact_nodes=False)
+        self.base_x2 = np.tile(self.base[:, 0], 2)  # twice round: index without mod
+        self.base_y2 = np.tile(self.base[:, 1], 2)
 
-    def place(self, rotation_ccw: float) -> _Placed:
-        """The window's vertices at ``rotation_ccw`` (counter-clockwise polygon order)."""
+    def cuts(self, rotations_ccw: np.ndarray, geo: CellGeometry, a_end: LineEnd,
+             b_end: LineEnd, phi: np.ndarray) -> _Cuts:
+        """The cuts of line ends ``a_end`` and ``b_end`` at each angle (the gear turned by
+        ``rotations_ccw[i]`` at drive angle ``phi[i]``): ``CellGeometry``'s cuts on the
+        window's vertices, for the chain from a forward (polygon order) to b. ``ok`` is False
+        where a cut may lie outside the window (the caller cuts the whole outline there).
+        """
+        rot = np.asarray(rotations_ccw, dtype=float)
+        c, s = np.cos(rot), np.sin(rot)
+        mesh = self.n - 1 - np.rint(np.mod(rot, 2 * math.pi) / self.pitch
+                                    * self.per_pitch).astype(np.intp)
+        first = (mesh - self.half) % self.n  # base index of each window's first vertex
+        (ka, pa), (kb, pb) = [self._cuts(rot, c, s, first, geo._origin, geo._dirs[end.line],
+                                         end.offset - geo._rb * phi) for end in (a_end, b_end)]
+        return _Cuts(self, (ka >= 0) & (kb >= ka), first + ka, first + kb, pa, pb, c, s)
+
+    def _cuts(self, rot: np.ndarray, c: np.ndarray, s: np.ndarray, first: np.ndarray,
+              origin: np.ndarray, direction: np.ndarray, position: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """``_window_cuts`` at each rotation, searched near the target point only.
+
+        The crossing nearest t = position is the one nearest the point origin + position
+        direction. Only the segments with a vertex among the ``_CUT_NEIGHBOURS`` nearest it
+        (within ``_reach``; a k-d tree of the outline) are tested: every vertex nearer than
+        the farthest of those (r) is among them, so a crossing on any other segment is at
+        least r - L/2 away (L the longest segment), and a nearer one found is the nearest of
+        all. Where none is (no crossing that near: a cut on a fillet near birth or death),
+        the whole window is searched as before. Returns (window segment index, -1 where the
+        cut may lie beyond the window; cut points).
+        """
+        m = len(rot)
+        target = origin + position[:, None] * direction - self.centre
+        local = np.column_stack([c * target[:, 0] + s * target[:, 1],
+                                 -s * target[:, 0] + c * target[:, 1]])
+        # the _CUT_NEIGHBOURS vertices nearest the target (within _reach): every vertex
+        # nearer than ``reach`` (the last one's distance, or _reach if fewer were found)
+        dist, near = self._tree.query(local, k=_CUT_NEIGHBOURS, distance_upper_bound=self._reach)
+        reach = np.where(np.isinf(dist[:, -1]), self._reach, dist[:, -1])
+        k = np.full(m, -1, dtype=np.intp)
+        point = np.zeros((m, 2))
+        found = np.zeros(m, dtype=bool)
+        valid = near < self.n
+        if valid.any():
+            verts = near[valid]
+            owner = np.nonzero(valid)[0]
+            # each segment that ends or starts at a vertex near the target (a segment seen
+            # twice is the same candidate twice: harmless)
+            owner = np.concatenate([owner, owner])
+            start = np.concatenate([verts, (verts - 1) % self.n])
+            end = (start + 1) % self.n
+            cc, ss = c[owner], s[owner]
+            x0 = cc * self.base[start, 0] - ss * self.base[start, 1] + self.centre[0]
+            y0 = ss * self.base[start, 0] + cc * self.base[start, 1] + self.centre[1]
+            x1 = cc * self.base[end, 0] - ss * self.base[end, 1] + self.centre[0]
+            y1 = ss * self.base[end, 0] + cc * self.base[end, 1] + self.centre[1]
+            nx, ny = -direction[1], direction[0]
+            d0 = (x0 - origin[0]) * nx + (y0 - origin[1]) * ny
+            d1 = (x1 - origin[0]) * nx + (y1 - origin[1]) * ny
+            hit = (d0 * d1 <= 0) & (d0 != d1)
+            owner, start = owner[hit], start[hit]
+            x0, y0, x1, y1, d0, d1 = x0[hit], y0[hit], x1[hit], y1[hit], d0[hit], d1[hit]
+            f = d0 / (d0 - d1)
+            px, py = x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+            t = (px - origin[0]) * direction[0] + (py - origin[1]) * direction[1]
+            score = np.abs(t - position[owner])
+            window = (start - first[owner]) % self.n
+            order = np.lexsort((window, score, owner))
+            lead = order[np.flatnonzero(np.diff(np.concatenate([[-1], owner[order]])))]
+            sure = score[lead] < reach[owner[lead]] - 0.5 * self._longest
+            lead = lead[sure]
+            rows = owner[lead]
+            found[rows] = True
+            inside = (window[lead] > 0) & (window[lead] < 2 * self.half - 1)
+            k[rows] = np.where(inside, window[lead], -1)
+            point[rows] = np.column_stack([px[lead], py[lead]])
+        rest = np.flatnonzero(~found)
+        if len(rest):
+            kr, pr = _window_cuts(self._place(rot[rest]), origin, direction, position[rest])
+            k[rest], point[rest] = kr, pr
+        return k, point
+
+    def _place(self, rotations_ccw: np.ndarray) -> np.ndarray:
+        """The window's vertices at each rotation (counter-clockwise polygon order), shape
+        (angles, window, 2).
+        """
         # the vertex at the mesh has th = rotation (mod 2 pi): outline index about
         # rotation / pitch * per_pitch, polygon index n - 1 - that
-        mesh = self.n - 1 - int(round(np.mod(rotation_ccw, 2 * math.pi) / self.pitch
-                                      * self.per_pitch))
-        index = (mesh + np.arange(-self.half, self.half + 1)) % self.n
-        c, s = math.cos(rotation_ccw), math.sin(rotation_ccw)
+        mesh = self.n - 1 - np.rint(np.mod(rotations_ccw, 2 * math.pi) / self.pitch
+                                    * self.per_pitch).astype(np.intp)
+        index = (mesh[:, None] + np.arange(-self.half, self.half + 1)[None]) % self.n
+        c, s = np.cos(rotations_ccw)[:, None], np.sin(rotations_ccw)[:, None]
         x, y = self.base[index, 0], self.base[index, 1]
-        pts = np.column_stack([c * x - s * y, s * x + c * y]) + self.centre
-        return _Placed(pts, self.n)
+        return np.stack([c * x - s * y + self.centre[0], s * x + c * y + self.centre[1]],
+                        axis=-1)
 
 
 @dataclasses.dataclass(frozen=True)
-class _Placed:
-    """Window vertices ``pts``: consecutive vertices of a closed outline of n vertices."""
+class _Cuts:
+    """A chain of a gear outline at many angles: at angle i from the cut point ``head[i]``
+    on base segment ``a[i]`` (mod n: from vertex a to a + 1) to ``tail[i]`` on segment
+    ``b[i]``; ``ok[i]`` whether it was cut; ``c``, ``s``: cosine and sine of the rotation.
+    """
 
-    pts: np.ndarray
-    n: int
-
-    def _cut(self, origin: np.ndarray, direction: np.ndarray, position: float) -> _Cut:
-        """``_cut`` on the window (segments between consecutive window vertices; index =
-        window position of the segment start).
-        """
-        normal = np.array([-direction[1], direction[0]])
-        d = (self.pts - origin) @ normal
-        d0, d1 = d[:-1], d[1:]
-        idx = np.flatnonzero((d0 * d1 <= 0) & (d0 != d1))
-        if not len(idx):
-            raise _OutsideWindow
-        f = d0[idx] / (d0[idx] - d1[idx])
-        pts = self.pts[idx] + f[:, None] * (self.pts[idx + 1] - self.pts[idx])
-        t = (pts - origin) @ direction
-        k = int(np.argmin(np.abs(t - position)))
-        if idx[k] == 0 or idx[k] == len(d) - 2:
-            raise _OutsideWindow  # the nearest crossing might lie beyond the window
-        return _Cut(int(idx[k]), pts[k])
-
-    def chain(self, geo: CellGeometry, a_end: LineEnd, b_end: LineEnd, phi: float
-              ) -> np.ndarray:
-        """``_chain`` between the cuts of the two line ends at drive angle phi."""
-        a = self._cut(geo._origin, geo._dirs[a_end.line], a_end.offset - geo._rb * phi)
-        b = self._cut(geo._origin, geo._dirs[b_end.line], b_end.offset - geo._rb * phi)
-        if b.index < a.index:
-            raise _OutsideWindow
-        return np.vstack([a.point, self.pts[a.index + 1:b.index + 1], b.point])
+    window: _Window
+    ok: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    head: np.ndarray
+    tail: np.ndarray
+    c: np.ndarray
+    s: np.ndarray
 
 
-class _OutsideWindow(Exception):
-    """A cut of ``groove_table`` may lie outside the outline window: use the whole outline."""
+def _window_cuts(pts: np.ndarray, origin: np.ndarray, direction: np.ndarray,
+                 position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``_cut`` on each row of window vertices ``pts`` (angles, window, 2): the crossing of
+    the line origin + t direction nearest t = ``position[i]`` (segments between consecutive
+    vertices). Returns (segment index, -1 where the nearest crossing might lie beyond the
+    window or there is none; cut points (angles, 2)).
+    """
+    normal = np.array([-direction[1], direction[0]])
+    rel = pts - origin
+    d = rel @ normal
+    d0, d1 = d[:, :-1], d[:, 1:]
+    hit = (d0 * d1 <= 0) & (d0 != d1)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        f = np.where(hit, d0 / (d0 - d1), 0.0)
+    along = rel @ direction
+    t = along[:, :-1] + f * (along[:, 1:] - along[:, :-1])
+    score = np.where(hit, np.abs(t - position[:, None]), np.inf)
+    k = np.argmin(score, axis=1)
+    rows = np.arange(len(pts))
+    fk = f[rows, k][:, None]
+    point = pts[rows, k] + fk * (pts[rows, k + 1] - pts[rows, k])
+    bad = ~np.isfinite(score[rows, k]) | (k == 0) | (k == d.shape[1] - 2)
+    return np.where(bad, -1, k), point
 
 
 #: Largest share of a cell's minimum by which its connected fluid region may differ from the
