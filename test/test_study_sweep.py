@@ -241,7 +241,7 @@ def test_ctrl_c_leaves_a_valid_file(tmp_path):
         assert len(rows) == 64
         return
     assert proc.returncode == 130
-    assert 'Traceback' not in err
+    assert 'Traceback' not in err, err
     assert 0 < len(rows) <= 64 and all(r['status'] == 'ok' for r in rows)
     assert not parts.exists()
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -44,6 +45,14 @@ def batches(points: Sequence[Mapping[str, Any]], workers: int, largest: int = 32
     for group in groups.values():
         out.extend(group[i:i + size] for i in range(0, len(group), size))
     return out
+
+
+def _ignore_interrupts() -> None:
+    """A worker's start: Ctrl-C reaches the whole process group, but only the parent acts on
+    it (it stops handing out work and keeps what is done); a worker killed by it would print
+    a traceback and lose its batch.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def default_workers() -> int:
@@ -73,7 +82,8 @@ class LocalExecutor:
         if self._pool is None:
             method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
             self._pool = ProcessPoolExecutor(self.workers,
-                                             mp_context=multiprocessing.get_context(method))
+                                             mp_context=multiprocessing.get_context(method),
+                                             initializer=_ignore_interrupts)
         pending = {self._pool.submit(evaluate_many, list(b), clip) for b in work}
         try:
             while pending:

@@ -4,17 +4,21 @@ Rows are written as they complete: every ``flush_rows`` rows or ``flush_seconds`
 small Parquet part file lands in ``<out>.parts/`` (written to a temporary name, then renamed,
 so a part is whole or absent). ``close`` (also on Ctrl-C, from a ``finally``) merges the
 existing ``<out>`` and all parts into a new ``<out>`` (temporary file, ``os.replace``) and
-removes the parts: the file is always a valid Parquet file with everything finished. After a
-hard kill the parts survive; the next run with the same ``--out`` reads them too. A point
+removes the parts: the file is always a valid Parquet file with everything finished. A Ctrl-C
+that arrives during the merge waits for it to finish (then it is raised). After a hard kill
+the parts survive; the next run with the same ``--out`` reads them too. A point
 whose ``point_id`` is in the file or a part is finished and skipped.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
+import threading
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +29,25 @@ from igp_sim.parameters import MODEL_PARAMETERS
 from igp_sim.study.metrics import METRICS, row_columns
 
 __all__ = ['ResultStore', 'read_rows', 'SCHEMA']
+
+
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Hold back SIGINT (Ctrl-C) until the block is done, then raise ``KeyboardInterrupt``:
+    the merge of the parts into the file is never cut in half. Only on the main thread (the
+    one Python delivers signals to); elsewhere a no-op.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda sig, _frame: caught.append(sig))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
 
 
 def _schema() -> pa.Schema:
@@ -155,16 +178,17 @@ class ResultStore:
 
     def close(self) -> int:
         """Merge file and parts into ``path`` (atomically) and remove the parts; returns the
-        number of rows in the file.
+        number of rows in the file. A Ctrl-C meanwhile is raised once the file is whole.
         """
-        self.flush()
-        rows = self.finished_rows()
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(self.path.name + '.tmp')
-        pq.write_table(_table(rows), tmp)
-        os.replace(tmp, self.path)
-        if self.parts.is_dir():
-            for part in self.parts.iterdir():
-                part.unlink()
-            self.parts.rmdir()
+        with _interrupts_deferred():
+            self.flush()
+            rows = self.finished_rows()
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.path.with_name(self.path.name + '.tmp')
+            pq.write_table(_table(rows), tmp)
+            os.replace(tmp, self.path)
+            if self.parts.is_dir():
+                for part in self.parts.iterdir():
+                    part.unlink()
+                self.parts.rmdir()
         return len(rows)

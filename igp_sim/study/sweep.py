@@ -89,9 +89,11 @@ def run_sweep(points: Sequence[Mapping[str, Any]], executor: Any, store: ResultS
             evaluated += len(rows)
             cpu += seconds
             bar.update(len(rows))
-    finally:  # also on Ctrl-C: the file holds every finished row
-        bar.close()
-        store.close()
+    finally:  # also on Ctrl-C: the file holds every finished row (the store first)
+        try:
+            store.close()
+        finally:
+            bar.close()
     elapsed = time.monotonic() - start
     order = {i: k for k, i in enumerate(wanted)}
     rows = sorted((r for r in store.finished_rows() if r['point_id'] in order),
