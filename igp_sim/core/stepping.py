@@ -20,12 +20,17 @@ port pressure) and stops early when its quadratic error bound is below tolerance
 steps are chosen by the error estimate alone, not by the sample grid. They end exactly on the
 cells' births and deaths (the topology switches there; stage angles are kept strictly inside
 the current topology interval) and on the kinks of the groove areas (``area_kinks``). A
-sample inside the last step is read from its cubic Hermite interpolant (``sample_pair``); the
-step may reach past the sample, and is cut back to it (``truncate_pair``) only if the inputs
-change there, after which a backward Euler layer step crosses the fast transient that the
-new inputs start. The step suggestion is part of the pair's state, so at constant inputs the
-result does not depend on how the caller groups samples. A step whose Newton solve does not
-converge is never accepted as it is: it is retried shorter (see ``advance_pair``).
+sample inside the last step is read from its cubic Hermite interpolant (``sample_pair``), or,
+inside the backward Euler layer step of a birth or a switch, from that step taken to the
+sample (``layer_sample``: the layer is far shorter than its step, and a line across it would
+show it spread over the step); the step may reach past the sample, and is cut back to it
+(``truncate_pair``) only if the inputs change there, after which a backward Euler layer step
+crosses the fast transient that the new inputs start. The step suggestion is part of the
+pair's state, so at constant inputs the steps depend neither on how the caller groups samples
+nor on the sample grid: every pair that enters its span at the same inputs takes the same
+steps in its local drive angle (to rounding), which the stream records once and replays
+(``advance_pair`` with ``single`` returns after each of them). A step whose Newton solve does
+not converge is never accepted as it is: it is retried shorter (see ``advance_pair``).
 
 At speed 0 nothing moves: the pressures relax to equilibrium, and the steps (then chosen in
 seconds, ``S_STEP_TIME``) grow to MAX_REST_STEP_TIME, reaching past many samples.
@@ -73,6 +78,9 @@ S_SIZE = 15
 KIND_POINT = 0.0
 KIND_LINEAR = 1.0
 KIND_CUBIC = 2.0
+
+#: Bit of ``advance_pair``'s births: the pair has no cell and no event ahead (its end).
+FINAL = 4
 
 
 #: Newton iterations before a stage counts as failed (the step is then retried shorter).
@@ -385,7 +393,7 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
                  g_in2: np.ndarray, kinks: np.ndarray, st: np.ndarray, local: float,
                  omega: float, p_in: float,
                  p_out: float, rtol: float, p_ref: float, max_step_angle: float,
-                 land: bool = False) -> tuple[int, int]:
+                 land: bool = False, single: bool = False) -> tuple[int, int]:
     """Step one tooth pair (state ``st``, layout S_*) until its last step ends at or after the
     current sample (relative time 0), where its local drive angle is ``local`` (rad); speed
     omega (rad/s), port pressures p_in, p_out (Pa).
@@ -394,10 +402,14 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
     inlet pressure turning backward); a cell outside its life is NaN. Steps end on the angles
     ``kinks`` (rad, see ``area_kinks``). Local error per step <= rtol (|p| + p_ref) (Pa);
     steps <= max_step_angle (rad), at omega = 0 <= MAX_REST_STEP_TIME (s); with ``land`` no
-    step reaches past the sample. A step whose Newton solve does not converge is rejected and
-    retried shorter, like one whose error is too large. Returns (births, failures): bit 0/1
-    of births set if V1/V2 was born, and the number of steps accepted without Newton
-    convergence (only possible at the shortest step, MIN_STEP_TIME, after the robust retry).
+    step reaches past the sample; with ``single`` it returns after one change of the state
+    (an accepted step, or a piece with no cell), even if that ends before the sample (the
+    stream records a pair's steps so). A step whose Newton solve does not converge is
+    rejected and retried shorter, like one whose error is too large. Returns (births,
+    failures): bit 0/1 of births set if V1/V2 was born, bit 2 (``FINAL``) if the pair has no
+    cell and none ahead (its last state: a point at the sample), and the number of steps
+    accepted without Newton convergence (only possible at the shortest step, MIN_STEP_TIME,
+    after the robust retry).
     """
     b1 = c[K.C_BIRTH1]
     d1 = c[K.C_DEATH1]
@@ -446,6 +458,10 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
             st[S_END] = t + to_event if to_event < math.inf else 0.0
             st[S_KIND] = KIND_POINT
             st[S_TOPOLOGY] = 0.0
+            if to_event == math.inf:
+                births |= FINAL
+            if single:
+                break
             continue
         y1 = st[S_P1] if alive1 else 0.0
         y2 = st[S_P2] if alive2 else 0.0
@@ -453,13 +469,16 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
         tol2 = rtol * (abs(y2) + p_ref)
         if st[S_TOPOLOGY] != topology:
             # a birth or a switch of flow paths: a fast layer, crossed by one backward Euler
-            # step, then TR-BDF2 steps for the controller to grow
-            # (ending on the sample if that comes first: no interpolation across the layer)
+            # step, then TR-BDF2 steps for the controller to grow. The step is free of the
+            # sample grid (so every pair takes the same steps in its local angle); a sample
+            # inside it is read from a backward Euler step to the sample (``layer_sample``),
+            # not interpolated across the layer. After new inputs (a step of microseconds)
+            # the step ends on the sample if that comes first.
             if st[S_TOPOLOGY] == -2.0:
                 h = min(to_event, INPUT_LAYER_TIME)
             else:
                 h = min(to_event, LAYER_STEP_ANGLE * inv_speed) if speed > 0.0 else -t
-            if 0.0 < -t < h:
+            if 0.0 < -t < h and st[S_TOPOLOGY] == -2.0:
                 h = -t
             while True:
                 z1, z2, e1, e2, ok = euler_step(c, phi, h, omega, y1, y2, alive1, alive2,
@@ -475,6 +494,8 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
             st[S_STEP_TIME] = h
             st[S_TOPOLOGY] = topology
             st[S_FVALID] = 1.0
+            if single:
+                break
             continue
         if st[S_FVALID] == 1.0:
             f1 = st[S_F1]
@@ -548,7 +569,7 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
             f2 = e2
             _accept(st, h, y1, y2, e1, e2, KIND_CUBIC)
             t = st[S_END]
-            if t >= 0.0 or h >= left:
+            if t >= 0.0 or h >= left or single:
                 break
             if not alive1:
                 y1 = 0.0
@@ -556,7 +577,37 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
                 y2 = 0.0
             tol1 = rtol * (abs(y1) + p_ref)
             tol2 = rtol * (abs(y2) + p_ref)
+        if single:
+            break
     return births, failures
+
+
+@jit
+def layer_sample(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
+                 g_in2: np.ndarray, st: np.ndarray, local: float, omega: float, p_in: float,
+                 p_out: float, rtol: float, p_ref: float) -> tuple[float, float, bool]:
+    """(p1, p2, ok) at the current sample (local drive angle ``local``) inside a layer step
+    (``S_KIND`` linear, relative time S_START < 0 < S_END, speed omega != 0): the backward
+    Euler step of the layer from its start to the sample, as the layer step itself is taken
+    (the same stage angle guard, tolerances and solver), so a sample inside the fast layer
+    sees the state across it rather than a line from the state before it. Nothing in ``st``
+    changes. ok is False if the solve did not converge (then read ``sample_pair``).
+    """
+    t = st[S_START]
+    topology = int(st[S_TOPOLOGY])
+    alive1 = (topology & 1) != 0
+    alive2 = (topology & 2) != 0
+    phi = local + omega * t
+    mid = local + omega * (0.5 * (t + st[S_END]))  # inside the step: its topology interval
+    lo, hi = _topology_interval(mid, c[K.C_BIRTH1], c[K.C_DEATH1], c[K.C_BIRTH2],
+                                c[K.C_DEATH2])
+    y1 = st[S_Q1] if alive1 else 0.0
+    y2 = st[S_Q2] if alive2 else 0.0
+    tol1 = rtol * (abs(y1) + p_ref)
+    tol2 = rtol * (abs(y2) + p_ref)
+    z1, z2, _, _, ok = euler_step(c, phi, -t, omega, y1, y2, alive1, alive2, p_in, p_out, lo,
+                                  hi, tol1, tol2, g_out1, g_in1, g_out2, g_in2)
+    return (_floor(c, z1) if alive1 else math.nan, _floor(c, z2) if alive2 else math.nan, ok)
 
 
 @jit(inline=True)

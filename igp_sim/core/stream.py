@@ -30,7 +30,20 @@ do not depend on how they are grouped into ``advance`` calls.
 A pair none of whose cells can be reported (each has a newer cell of its kind) is frozen: it is
 not integrated until one of its cells is the newest again (after a reversal), when it is
 brought up to date at the mean speed since it was frozen (exact at constant speed). Turning
-forward this never happens, so it only saves the work on cells nobody sees.
+forward this happens at the end of every pair's life (once the next pair's V2 is born), so it
+saves the work on cells nobody sees.
+
+Replay. Every pair enters its span at the same local drive angle in the same state, and its
+steps are free of the sample grid, so at constant inputs every pair admitted with the same
+model takes the same steps in its local angle. The first pair admitted after the inputs (or
+the model) last changed is recorded (``_record_slot``: each state change, its end as a local
+angle, with the births and failures in it) until it is frozen or ends; the pairs admitted
+after that with its model replay the record (``_replay_slot``: the next recorded states,
+their ends turned back into relative times) instead of solving. Their states are ordinary
+integrator states, so a change of the inputs (``_truncate``) simply cuts them back and
+integrates them on, and discards the record; so does thawing a frozen pair. A new model
+(``set_model``) discards it for the pairs that enter later. A replayed sample equals the
+integrated one to rounding (``PressureStream(replay=False)`` integrates every pair).
 """
 
 from __future__ import annotations
@@ -68,12 +81,27 @@ I_ORDER = 3  # admission order (larger = admitted later)
 I_STAMP1 = 4  # birth order of its V1 (-1: not born)
 I_STAMP2 = 5  # birth order of its V2
 I_FROZEN = 6  # 1 while the pair is not integrated (every cell of it has a newer one)
-I_SIZE = 7
+I_REPLAY = 7  # how the pair moves on: REPLAY_NONE, REPLAY_RECORDING or the next record row
+I_SIZE = 8
+
+#: I_REPLAY of a pair that is integrated (not replaying the record).
+REPLAY_NONE = -1
+#: I_REPLAY of the pair whose steps are being recorded (it is integrated too).
+REPLAY_RECORDING = -2
 
 #: Column of a slot's float row (after the stepping state) with the local drive angle at
 #: which the pair was frozen, rad.
 F_FROZEN_AT = S.S_SIZE
 F_SIZE = S.S_SIZE + 1
+
+# --- layout of a row of the record (one state change of the recorded pair) --------------------
+# columns 0 .. S_SIZE - 1: the state after it, but S_END is a local drive angle (rad) and
+# S_START is not used (a state change starts where the one before it ended)
+R_BIRTHS = S.S_SIZE  # births bits of the change (``advance_pair``)
+R_FAILURES = S.S_SIZE + 1  # steps accepted without Newton convergence in it
+R_SIZE = S.S_SIZE + 2
+#: Rows of the record at first (it grows when a pair's life takes more).
+RECORD_ROWS = 1024
 
 # --- layout of the stream's counters -----------------------------------------------------------
 N_UP = 0  # next pair to admit turning forward
@@ -82,7 +110,21 @@ N_STAMP = 2  # next birth / admission stamp
 N_FAILURES = 3  # steps accepted without Newton convergence
 N_MODEL = 4  # model row of pairs admitted from now on
 N_FULL = 5  # set if a pair found no free slot (the slots are resized and the chunk redone)
-N_SIZE = 6
+N_RECORD = 6  # the record: REC_NONE, REC_RECORDING or REC_DONE
+N_RECORD_ROWS = 7  # rows of the record written
+N_RECORD_MODEL = 8  # model row of the recorded pair
+N_RECORD_PAIR = 9  # pair index k of the recorded pair
+N_RECORD_GROW = 10  # set if the record ran out of rows (it is made longer, and redone)
+N_SIZE = 11
+
+#: N_RECORD: no record (the next pair admitted at a nonzero speed is recorded)
+REC_NONE = 0
+#: N_RECORD: a pair's life is being recorded
+REC_RECORDING = 1
+#: N_RECORD: a whole life is recorded: pairs admitted with its model replay it
+REC_DONE = 2
+#: N_RECORD: every pair is integrated (``PressureStream(replay=False)``)
+REC_OFF = 3
 
 
 @dataclasses.dataclass
@@ -133,6 +175,7 @@ def _admit(k: int, entry: float, ints: np.ndarray, state: np.ndarray,
             ints[s, I_STAMP1] = -1
             ints[s, I_STAMP2] = -1
             ints[s, I_FROZEN] = 0
+            ints[s, I_REPLAY] = REPLAY_NONE
             counters[N_STAMP] += 1
             st = state[s]
             st[:] = 0.0
@@ -156,22 +199,153 @@ def _advance_slot(s: int, phi: float, omega: float, p_in: float, p_out: float, p
         consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
         tables[m, 3, :n2], kinks[m, :lengths[m, 2]], state[s],
         phi - ints[s, I_PAIR] * period, omega, p_in, p_out, rtol, p_ref, max_step_angle)
+    _stamp(s, births, ints, counters)
+    counters[N_FAILURES] += failures
+
+
+@jit(inline=True)
+def _stamp(s: int, births: int, ints: np.ndarray, counters: np.ndarray) -> None:
+    """Stamp the births (``advance_pair``'s bits) of the pair in slot s, V1 before V2."""
     if births & 1:
         ints[s, I_STAMP1] = counters[N_STAMP]
         counters[N_STAMP] += 1
     if births & 2:
         ints[s, I_STAMP2] = counters[N_STAMP]
         counters[N_STAMP] += 1
-    counters[N_FAILURES] += failures
 
 
 @jit(inline=True)
-def _sample(phi: float, period: float, ints: np.ndarray, state: np.ndarray,
-            consts: np.ndarray, out: np.ndarray, j: int) -> None:
+def _begin(s: int, omega: float, ints: np.ndarray, counters: np.ndarray) -> None:
+    """How the pair just admitted to slot s (at speed omega != 0) moves on: it replays the
+    record if a whole life is recorded with its model (at these inputs: any change of them
+    discards the record), else it is recorded if no pair is, else it is integrated.
+    """
+    record = counters[N_RECORD]
+    if record == REC_DONE and counters[N_RECORD_MODEL] == ints[s, I_MODEL]:
+        ints[s, I_REPLAY] = 0
+    elif (record == REC_NONE or record == REC_DONE) and omega != 0.0:
+        # a new record overwrites the old one: its replaying pairs are integrated from here
+        for o in range(ints.shape[0]):
+            ints[o, I_REPLAY] = REPLAY_NONE
+        ints[s, I_REPLAY] = REPLAY_RECORDING
+        counters[N_RECORD] = REC_RECORDING
+        counters[N_RECORD_ROWS] = 0
+        counters[N_RECORD_MODEL] = ints[s, I_MODEL]
+
+
+@jit
+def _record_slot(s: int, phi: float, omega: float, p_in: float, p_out: float, period: float,
+                 ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
+                 consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray,
+                 kinks: np.ndarray, rtol: float, p_ref: float, max_step_angle: float,
+                 record: np.ndarray) -> None:
+    """``_advance_slot`` for the recorded pair: one state change at a time (``advance_pair``
+    with ``single``), each written to the record with its end as a local drive angle, until
+    the pair's end (``stepping.FINAL``) completes the record.
+    """
+    m = ints[s, I_MODEL]
+    n1 = lengths[m, 0]
+    n2 = lengths[m, 1]
+    st = state[s]
+    local = phi - ints[s, I_PAIR] * period
+    births = 0
+    while st[S.S_END] < 0.0:
+        b, failures = S.advance_pair(
+            consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
+            tables[m, 3, :n2], kinks[m, :lengths[m, 2]], st, local, omega, p_in, p_out,
+            rtol, p_ref, max_step_angle, False, True)
+        births |= b
+        counters[N_FAILURES] += failures
+        if ints[s, I_REPLAY] != REPLAY_RECORDING:
+            continue
+        if counters[N_RECORD] != REC_RECORDING:  # discarded (a new model): integrate on
+            ints[s, I_REPLAY] = REPLAY_NONE
+            continue
+        if b & S.FINAL:
+            counters[N_RECORD] = REC_DONE
+            ints[s, I_REPLAY] = REPLAY_NONE
+            continue
+        row = counters[N_RECORD_ROWS]
+        if row >= record.shape[0]:  # too short: the caller makes it longer, a pair redoes it
+            counters[N_RECORD_GROW] = 1
+            counters[N_RECORD] = REC_NONE
+            ints[s, I_REPLAY] = REPLAY_NONE
+            continue
+        r = record[row]
+        for i in range(S.S_SIZE):
+            r[i] = st[i]
+        r[S.S_END] = local + omega * st[S.S_END]
+        r[R_BIRTHS] = b & 3
+        r[R_FAILURES] = failures
+        counters[N_RECORD_ROWS] = row + 1
+    _stamp(s, births, ints, counters)
+
+
+@jit
+def _replay_slot(s: int, phi: float, omega: float, p_in: float, p_out: float, period: float,
+                 ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
+                 consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray,
+                 kinks: np.ndarray, rtol: float, p_ref: float, max_step_angle: float,
+                 record: np.ndarray) -> None:
+    """``_advance_slot`` for a pair that replays the record: the next recorded state changes
+    until its last step ends at or after the current sample (their ends turned from local
+    drive angles back into relative times, each starting where the last one ended); at the
+    end of the record (the pair's end) it is integrated.
+    """
+    st = state[s]
+    local = phi - ints[s, I_PAIR] * period
+    row = ints[s, I_REPLAY]
+    rows = counters[N_RECORD_ROWS]
+    births = 0
+    while st[S.S_END] < 0.0 and row < rows:
+        r = record[row]
+        start = st[S.S_END]
+        for i in range(S.S_SIZE):
+            st[i] = r[i]
+        st[S.S_START] = start
+        st[S.S_END] = (r[S.S_END] - local) / omega
+        births |= int(r[R_BIRTHS])
+        counters[N_FAILURES] += int(r[R_FAILURES])
+        row += 1
+    ints[s, I_REPLAY] = row
+    _stamp(s, births, ints, counters)
+    if st[S.S_END] < 0.0:
+        ints[s, I_REPLAY] = REPLAY_NONE
+        _advance_slot(s, phi, omega, p_in, p_out, period, ints, state, counters, consts,
+                      tables, lengths, kinks, rtol, p_ref, max_step_angle)
+
+
+@jit
+def _layer_sample(s: int, local: float, omega: float, p_in: float, p_out: float,
+                  ints: np.ndarray, state: np.ndarray, consts: np.ndarray,
+                  tables: np.ndarray, lengths: np.ndarray, rtol: float, p_ref: float
+                  ) -> tuple[float, float]:
+    """(p1, p2) of the pair in slot s (local drive angle ``local``) at the current sample,
+    which lies inside its last step, a layer step: ``stepping.layer_sample`` (the cubic or
+    linear interpolant, ``sample_pair``, if its solve does not converge).
+    """
+    m = ints[s, I_MODEL]
+    n1 = lengths[m, 0]
+    n2 = lengths[m, 1]
+    q1, q2, ok = S.layer_sample(consts[m], tables[m, 0, :n1], tables[m, 1, :n1],
+                                tables[m, 2, :n2], tables[m, 3, :n2], state[s], local, omega,
+                                p_in, p_out, rtol, p_ref)
+    if ok:
+        return q1, q2
+    return S.sample_pair(state[s])
+
+
+@jit(inline=True)
+def _sample(phi: float, omega: float, p_in: float, p_out: float, period: float,
+            ints: np.ndarray, state: np.ndarray, consts: np.ndarray, tables: np.ndarray,
+            lengths: np.ndarray, rtol: float, p_ref: float, out: np.ndarray, j: int) -> None:
     """Write p1, p2, V1, V2, V of sample j (rows 2..6 of out) from the active pairs.
 
     Each channel comes from the most recently born existing cell of its kind, V from the most
-    recently admitted pair where both cells exist.
+    recently admitted pair where both cells exist. A pair's pressures come from its last step
+    (``stepping.sample_pair``), or, inside a layer step (a birth or a switch of flow paths,
+    taken free of the sample grid), from a backward Euler step to the sample
+    (``_layer_sample``).
     """
     best1 = -1
     best2 = -1
@@ -187,7 +361,13 @@ def _sample(phi: float, period: float, ints: np.ndarray, state: np.ndarray,
         a2 = math.nan
         q1 = q2 = math.nan  # a frozen pair has a newer cell of each kind: never reported
         if ints[s, I_FROZEN] == 0:
-            q1, q2 = S.sample_pair(state[s])
+            st = state[s]
+            if st[S.S_KIND] == S.KIND_LINEAR and st[S.S_START] < 0.0 < st[S.S_END] and \
+                    omega != 0.0:
+                q1, q2 = _layer_sample(s, local, omega, p_in, p_out, ints, state, consts,
+                                       tables, lengths, rtol, p_ref)
+            else:
+                q1, q2 = S.sample_pair(st)
         if c[K.C_BIRTH1] <= local <= c[K.C_DEATH1]:
             a1 = (c[K.C_A1] + local * (c[K.C_A1 + 1] + local * c[K.C_A1 + 2])) * width
             if ints[s, I_STAMP1] > best1 and not math.isnan(q1):
@@ -258,6 +438,9 @@ def _thaw(s: int, phi: float, p_in: float, p_out: float, period: float, ints: np
         tables[m, 3, :n2], kinks[m, :lengths[m, 2]], st, local, mean, p_in, p_out, rtol,
         p_ref, max_step_angle)
     ints[s, I_FROZEN] = 0
+    if ints[s, I_REPLAY] == REPLAY_RECORDING:  # its state is cut back: not a record's
+        counters[N_RECORD] = REC_NONE
+    ints[s, I_REPLAY] = REPLAY_NONE
 
 
 @jit
@@ -266,9 +449,13 @@ def _truncate(phi: float, omega: float, p_in: float, p_out: float, period: float
               tables: np.ndarray, lengths: np.ndarray, kinks: np.ndarray, rtol: float,
               p_ref: float, max_step_angle: float) -> None:
     """Cut every pair's last step back to the current sample (drive angle phi), with the
-    inputs it was taken with: the inputs change here.
+    inputs it was taken with: the inputs change here. The record (of the old inputs) is
+    discarded; the pairs replaying it are integrated from their states.
     """
+    if counters[N_RECORD] != REC_OFF:
+        counters[N_RECORD] = REC_NONE
     for s in range(ints.shape[0]):
+        ints[s, I_REPLAY] = REPLAY_NONE
         if ints[s, I_ACTIVE] == 0:
             continue
         m = ints[s, I_MODEL]
@@ -286,7 +473,7 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
                    ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
                    consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray,
                    kinks: np.ndarray, rtol: float, p_ref: float, max_step_angle: float,
-                   out: np.ndarray) -> int:
+                   record: np.ndarray, out: np.ndarray) -> int:
     """Produce samples first .. first + n - 1 into out (7 x n: t, angle in [0, 2 pi), p1,
     p2, V1, V2, V). angle[0] is the drive angle of the last sample (rad), updated.
 
@@ -304,15 +491,19 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
             if omega > 0.0:
                 while counters[N_UP] * period + lo <= phi_end:
                     entry = (lo - (phi_end - counters[N_UP] * period)) / omega
-                    if _admit(counters[N_UP], min(entry, 0.0) + dt, ints, state, counters) < 0:
+                    s = _admit(counters[N_UP], min(entry, 0.0) + dt, ints, state, counters)
+                    if s < 0:
                         return j
+                    _begin(s, omega, ints, counters)
                     counters[N_UP] += 1
             elif omega < 0.0:
                 while counters[N_DOWN] * period + hi >= phi_end:
                     entry = (hi - (phi_end - counters[N_DOWN] * period)) / omega
-                    if _admit(counters[N_DOWN], min(entry, 0.0) + dt, ints, state,
-                              counters) < 0:
+                    s = _admit(counters[N_DOWN], min(entry, 0.0) + dt, ints, state,
+                               counters)
+                    if s < 0:
                         return j
+                    _begin(s, omega, ints, counters)
                     counters[N_DOWN] -= 1
             for s in range(ints.shape[0]):  # move the relative times of all pairs first
                 if ints[s, I_ACTIVE] == 1:
@@ -330,23 +521,40 @@ def _advance_chunk(n: int, first: int, start_time: float, dt: float, omega: floa
                     if omega != 0.0 and _superseded(s, local_end, omega, ints, state, c_s):
                         ints[s, I_FROZEN] = 1
                         state[s, F_FROZEN_AT] = local_end + omega * state[s, S.S_END]
+                        if ints[s, I_REPLAY] == REPLAY_RECORDING:
+                            # nobody sees it from here on (at these inputs): the record is
+                            # whole (a pair that replays it to here is frozen here too)
+                            ints[s, I_REPLAY] = REPLAY_NONE
+                            if counters[N_RECORD] == REC_RECORDING:
+                                counters[N_RECORD] = REC_DONE
+                    elif ints[s, I_REPLAY] >= 0:
+                        _replay_slot(s, phi_end, omega, p_in, p_out, period, ints, state,
+                                     counters, consts, tables, lengths, kinks, rtol, p_ref,
+                                     max_step_angle, record)
+                    elif ints[s, I_REPLAY] == REPLAY_RECORDING:
+                        _record_slot(s, phi_end, omega, p_in, p_out, period, ints, state,
+                                     counters, consts, tables, lengths, kinks, rtol, p_ref,
+                                     max_step_angle, record)
                     else:
                         _advance_slot(s, phi_end, omega, p_in, p_out, period, ints, state,
                                       counters, consts, tables, lengths, kinks, rtol, p_ref,
                                       max_step_angle)
                 pair = ints[s, I_PAIR]
                 lo_s, hi_s = _span(c_s)
-                if omega > 0.0 and local_end > hi_s:
+                if (omega > 0.0 and local_end > hi_s) or (omega < 0.0 and local_end < lo_s):
                     ints[s, I_ACTIVE] = 0
-                    counters[N_DOWN] = max(counters[N_DOWN], pair)
-                elif omega < 0.0 and local_end < lo_s:
-                    ints[s, I_ACTIVE] = 0
-                    counters[N_UP] = min(counters[N_UP], pair)
+                    if ints[s, I_REPLAY] == REPLAY_RECORDING:  # gone before its end (frozen)
+                        counters[N_RECORD] = REC_NONE
+                    if omega > 0.0:
+                        counters[N_DOWN] = max(counters[N_DOWN], pair)
+                    else:
+                        counters[N_UP] = min(counters[N_UP], pair)
             phi = phi_end
             angle[0] = phi
         out[0, j] = start_time + k * dt
         out[1, j] = phi % TWO_PI  # as np.mod: in [0, 2 pi)
-        _sample(phi, period, ints, state, consts, out, j)
+        _sample(phi, omega, p_in, p_out, period, ints, state, consts, tables, lengths, rtol,
+                p_ref, out, j)
     return n
 
 
@@ -399,7 +607,8 @@ def _advance_rows(n: int, first: int, start_time: float, dt: float, omega: float
                   ints: np.ndarray, state: np.ndarray, counters: np.ndarray,
                   consts: np.ndarray, tables: np.ndarray, lengths: np.ndarray,
                   kinks: np.ndarray, rtol: float, p_ref: float, max_step_angle: float,
-                  out: np.ndarray, index: int, rate: float, p_rows: np.ndarray,
+                  record: np.ndarray, out: np.ndarray, index: int, rate: float,
+                  p_rows: np.ndarray,
                   v_rows: np.ndarray, row: int) -> int:
     """``_advance_chunk`` written straight into message rows: samples first .. first + n - 1
     into rows ``row ..`` of ``p_rows`` (N x 4, PRESSURE_CHANNELS) and ``v_rows`` (N x 5,
@@ -409,7 +618,7 @@ def _advance_rows(n: int, first: int, start_time: float, dt: float, omega: float
     """
     count = _advance_chunk(n, first, start_time, dt, omega, p_in, p_out, period, angle, ints,
                            state, counters, consts, tables, lengths, kinks, rtol, p_ref,
-                           max_step_angle, out)
+                           max_step_angle, record, out)
     for j in range(count):
         i = row + j
         t = (index + j) / rate
@@ -431,11 +640,15 @@ def _p_ref(p_in: float, p_out: float) -> float:
 
 
 class PressureStream:
-    """Advance the pump from sample to sample at piecewise-constant speed and port pressures."""
+    """Advance the pump from sample to sample at piecewise-constant speed and port pressures.
+
+    ``replay=False`` integrates every tooth pair (no record, see the module docstring): the
+    same samples to rounding, at several times the cost at constant inputs.
+    """
 
     def __init__(self, params: ModelParameters | PressureModel, sample_rate: float,
                  start_time: float = 0.0, start_angle: float = 0.0,
-                 variant: str = 'consistent') -> None:
+                 variant: str = 'consistent', replay: bool = True) -> None:
         if not (math.isfinite(sample_rate) and sample_rate > 0):
             raise ValueError(f'sample_rate must be a positive finite number, got {sample_rate!r}')
         model = params if isinstance(params, PressureModel) else \
@@ -460,6 +673,9 @@ class PressureStream:
         self._warm = False
         self._inputs: tuple[float, float, float] | None = None
         self._scratch = np.empty((7, 0))  # advance_rows' samples before they go into rows
+        self._record = np.zeros((RECORD_ROWS, R_SIZE))  # a pair's life (see _record_slot)
+        if not replay:
+            self._counters[N_RECORD] = REC_OFF
 
     # --- state ---------------------------------------------------------------------------------
     @property
@@ -512,6 +728,8 @@ class PressureStream:
         if not math.isclose(model.geometry.mesh_period, self._period, rel_tol=1e-12):
             raise ValueError('teeth_pinion cannot change while the stream runs')
         self._counters[N_MODEL] = self._store(model)
+        if self._counters[N_RECORD] != REC_OFF:
+            self._counters[N_RECORD] = REC_NONE  # the next pair admitted is recorded anew
         self._model = model
         self._fit_slots()
 
@@ -580,7 +798,8 @@ class PressureStream:
                                    1.0 / self.sample_rate, omega, p_in, p_out, self._period,
                                    self._angle, self._ints, self._state, self._counters,
                                    self._consts, self._tables, self._lengths, self._kinks,
-                                   RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, part)
+                                   RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, self._record,
+                                   part)
             if done:
                 out[:, done:] = part
             if self._produced(count, n - done):
@@ -611,7 +830,8 @@ class PressureStream:
                                   1.0 / self.sample_rate, omega, p_in, p_out, self._period,
                                   self._angle, self._ints, self._state, self._counters,
                                   self._consts, self._tables, self._lengths, self._kinks,
-                                  RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, self._scratch,
+                                  RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, self._record,
+                                  self._scratch,
                                   index + done, self.sample_rate, pressure_rows, volume_rows,
                                   row + done)
             if self._produced(count, n - done):
@@ -652,6 +872,9 @@ class PressureStream:
         all came. Otherwise a pair found no free slot: more slots, and the caller goes on.
         """
         self.samples_produced += count
+        if self._counters[N_RECORD_GROW]:
+            self._counters[N_RECORD_GROW] = 0
+            self._record = np.zeros((2 * self._record.shape[0], R_SIZE))
         if count >= wanted:
             return True
         self._counters[N_FULL] = 0
