@@ -873,8 +873,11 @@ class PressureStream:
         """
         self.samples_produced += count
         if self._counters[N_RECORD_GROW]:
+            # (a pair admitted since may be being recorded: keep its rows)
             self._counters[N_RECORD_GROW] = 0
-            self._record = np.zeros((2 * self._record.shape[0], R_SIZE))
+            grown = np.zeros((2 * self._record.shape[0], R_SIZE))
+            grown[:self._record.shape[0]] = self._record
+            self._record = grown
         if count >= wanted:
             return True
         self._counters[N_FULL] = 0
