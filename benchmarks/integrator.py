@@ -2,7 +2,9 @@
 
     python benchmarks/integrator.py          # a readable table
     python benchmarks/integrator.py --json   # one JSON object: "3000", "6000" (rpm), "ramp",
-                                             # "rest" (speeds near 0, rad/s), "alternating"
+                                             # "rest" (speeds near 0, rad/s), "alternating",
+                                             # "messages"
+    python benchmarks/integrator.py --messages-only   # only "messages" (about 30 s)
 
 For each speed (paper case iii, the default parameters: backlash 0.06 mm, grooves at 0.5 pi m;
 20 kHz, every sample produced, chunks of 200 samples as pump_node asks for them):
@@ -27,6 +29,15 @@ samples and the outlet pressure stepping 10/20 MPa every 40, against Radau (rtol
 ``rest``: the real-time factor at speed 0 and near it (1e-12, 1e-9, -1e-9 rad/s), beside
 1500 rpm: a standing pump must be the cheapest case. The table also gives the start-up time
 of a fresh process (compiled code already cached).
+
+``messages``: the CPU time of one message's samples as pump_node produces them,
+``PressureStream.advance_rows(n, w, 0, 10 MPa, ...)`` at 1 kHz publishing (20 samples at
+20 kHz for w = 157, 314 and 628 rad/s; 100 samples at 100 kHz for 628 rad/s; and 20 at rest),
+in microseconds (``time.thread_time``, the median of the calls, the least of three such runs:
+the machine is shared): ``warm``, called back to back,
+and ``cold``, called once per ms with a ``time.sleep`` between (as pump_node does: caches and
+predictors have gone cold), each for the default stream (a tooth pair's life replayed at
+constant inputs) and for ``replay=False`` (every pair integrated), default parameters.
 """
 
 from __future__ import annotations
@@ -320,6 +331,53 @@ def startup_seconds(repeats: int = 3) -> float:
     return min(times)
 
 
+#: (label, sample rate Hz, samples per message, speed rad/s) of the message-cost cases.
+MESSAGE_CASES = (('20kHz_157', 20_000.0, 20, 157.0), ('20kHz_314', 20_000.0, 20, 314.16),
+                 ('20kHz_628', 20_000.0, 20, 628.32), ('100kHz_628', 100_000.0, 100, 628.32),
+                 ('20kHz_rest', 20_000.0, 20, 0.0))
+
+
+def message_us(model: PressureModel, rate: float, n: int, speed: float, replay: bool,
+               cold: bool, calls: int) -> float:
+    """Median CPU time of one ``advance_rows`` call of n samples, us (``message_costs``)."""
+    stream = PressureStream(model, rate, replay=replay)
+    p_rows, v_rows = np.empty((n, 4)), np.empty((n, 5))
+    for _ in range(200):  # past the warm start and the first recorded life
+        stream.advance_rows(n, speed, 0.0, 1e7, p_rows, v_rows)
+    times = []
+    for _ in range(calls):
+        if cold:
+            time.sleep(1e-3)
+        t0 = time.thread_time()
+        stream.advance_rows(n, speed, 0.0, 1e7, p_rows, v_rows)
+        times.append(time.thread_time() - t0)
+    return float(np.median(times)) * 1e6
+
+
+def message_costs(calls: int = 1000, runs: int = 3) -> dict[str, dict[str, float]]:
+    """For each of MESSAGE_CASES: warm and cold us per message, replayed and integrated."""
+    model = PressureModel.build(ModelParameters())
+    out = {}
+    for label, rate, n, speed in MESSAGE_CASES:
+        out[label] = {
+            f'{kind}{suffix}': min(
+                message_us(model, rate, n, speed, replay, kind == 'cold',
+                           calls if kind == 'warm' else calls // 2) for _ in range(runs))
+            for suffix, replay in (('', True), ('_integrated', False))
+            for kind in ('warm', 'cold')}
+    return out
+
+
+def print_messages(costs: dict[str, dict[str, float]]) -> None:
+    print('CPU per 1 ms message (advance_rows, median us; warm: back to back, cold: one call '
+          'per ms after a sleep; default parameters)')
+    print(f'{"case":>12} {"warm":>7} {"cold":>7} {"warm, integrated":>17} '
+          f'{"cold, integrated":>17}')
+    for label, r in costs.items():
+        print(f'{label:>12} {r["warm"]:7.1f} {r["cold"]:7.1f} {r["warm_integrated"]:17.1f} '
+              f'{r["cold_integrated"]:17.1f}')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--json', action='store_true', help='print one JSON object')
@@ -332,7 +390,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='duration of the 500 -> 6000 rpm ramp (default 0.04 s)')
     parser.add_argument('--alternating-samples', type=int, default=400,
                         help='samples of the alternating-input case (default 400; 0: skip)')
+    parser.add_argument('--messages-only', action='store_true',
+                        help='only the per-message CPU of advance_rows ("messages")')
     args = parser.parse_args(argv)
+    if args.messages_only:
+        costs = message_costs()
+        if args.json:
+            print(json.dumps({'messages': costs}))
+        else:
+            print_messages(costs)
+        return 0
     model = PressureModel.build(ModelParameters(**PAPER_CASES['iii']))  # constant beta
     results: dict[str, dict[str, float]] = {}
     for rpm in (3000, 6000):
@@ -344,8 +411,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     rest = rest_rtf(model, args.seconds, args.repeats)
     alternating_case = alternating_errors(model, args.alternating_samples) \
         if args.alternating_samples > 0 else None
+    costs = message_costs()
     if args.json:
-        print(json.dumps({**results, 'rest': rest, 'alternating': alternating_case}))
+        print(json.dumps({**results, 'rest': rest, 'alternating': alternating_case,
+                          'messages': costs}))
         return 0
     print(f'igp_sim stream integrator vs scipy Radau (rtol 1e-10), paper case iii, '
           f'{SAMPLE_RATE / 1e3:g} kHz, CPU time, best of {args.repeats}')
@@ -361,6 +430,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f'({args.alternating_samples} samples) vs Radau rtol 1e-8: peak error '
               f'{alternating_case["peak_error"] * 100:.3f}%, largest error at a sample '
               f'{alternating_case["max_error"] * 100:.2f}% of the peak')
+    print_messages(costs)
     print(f'start-up (new process: import, model build, cached compiled code, first sample): '
           f'{startup_seconds():.2f} s wall')
     return 0

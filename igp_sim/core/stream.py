@@ -672,6 +672,8 @@ class PressureStream:
         self._fit_slots()
         self._warm = False
         self._inputs: tuple[float, float, float] | None = None
+        self._given: tuple | None = None  # arguments of the inputs in force (_inputs_for)
+        self._in_force = (0.0, 0.0, 0.0, P_REF_MIN)
         self._scratch = np.empty((7, 0))  # advance_rows' samples before they go into rows
         self._record = np.zeros((RECORD_ROWS, R_SIZE))  # a pair's life (see _record_slot)
         if not replay:
@@ -789,7 +791,8 @@ class PressureStream:
     def advance(self, n: int, speed: float, inlet_pressure: float, outlet_pressure: float
                 ) -> StreamChunk:
         """Produce the next ``n`` samples with ``speed`` (rad/s) and port pressures (Pa gauge)."""
-        omega, p_in, p_out = self._inputs_for(n, speed, inlet_pressure, outlet_pressure)
+        omega, p_in, p_out, p_ref = self._inputs_for(n, speed, inlet_pressure,
+                                                     outlet_pressure)
         out = np.empty((7, n))
         done = 0
         while True:
@@ -798,7 +801,7 @@ class PressureStream:
                                    1.0 / self.sample_rate, omega, p_in, p_out, self._period,
                                    self._angle, self._ints, self._state, self._counters,
                                    self._consts, self._tables, self._lengths, self._kinks,
-                                   RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, self._record,
+                                   RTOL, p_ref, MAX_STEP_ANGLE, self._record,
                                    part)
             if done:
                 out[:, done:] = part
@@ -820,7 +823,8 @@ class PressureStream:
         if not (pressure_rows.shape[0] >= row + n and volume_rows.shape[0] >= row + n):
             raise ValueError(f'rows {row} .. {row + n - 1} do not fit arrays of '
                              f'{pressure_rows.shape[0]} and {volume_rows.shape[0]} rows')
-        omega, p_in, p_out = self._inputs_for(n, speed, inlet_pressure, outlet_pressure)
+        omega, p_in, p_out, p_ref = self._inputs_for(n, speed, inlet_pressure,
+                                                     outlet_pressure)
         index = self.samples_produced if index is None else index
         if self._scratch.shape[1] < n:
             self._scratch = np.empty((7, n))
@@ -830,7 +834,7 @@ class PressureStream:
                                   1.0 / self.sample_rate, omega, p_in, p_out, self._period,
                                   self._angle, self._ints, self._state, self._counters,
                                   self._consts, self._tables, self._lengths, self._kinks,
-                                  RTOL, _p_ref(p_in, p_out), MAX_STEP_ANGLE, self._record,
+                                  RTOL, p_ref, MAX_STEP_ANGLE, self._record,
                                   self._scratch,
                                   index + done, self.sample_rate, pressure_rows, volume_rows,
                                   row + done)
@@ -839,10 +843,15 @@ class PressureStream:
             done += count
 
     def _inputs_for(self, n: int, speed: float, inlet_pressure: float,
-                    outlet_pressure: float) -> tuple[float, float, float]:
+                    outlet_pressure: float) -> tuple[float, float, float, float]:
         """Check the inputs of the next ``n`` samples and make them the inputs in force (a
-        change cuts the pairs' last steps back to the last sample); ``(omega, p_in, p_out)``.
+        change cuts the pairs' last steps back to the last sample); ``(omega, p_in, p_out,
+        p_ref)``. The same arguments as the last call that put inputs in force skip the
+        checks (the common case: one call per message at constant inputs).
         """
+        given = (speed, inlet_pressure, outlet_pressure)
+        if n > 0 and self._warm and given == self._given:  # (NaN is never equal)
+            return self._in_force
         if not (math.isfinite(speed) and math.isfinite(inlet_pressure) and
                 math.isfinite(outlet_pressure)):
             for name, value in (('speed', speed), ('inlet_pressure', inlet_pressure),
@@ -865,7 +874,10 @@ class PressureStream:
                       self._lengths, self._kinks, RTOL, _p_ref(old_p_in, old_p_out),
                       MAX_STEP_ANGLE)
             self._inputs = inputs
-        return inputs
+        if n > 0:
+            self._given = given
+            self._in_force = inputs + (_p_ref(p_in, p_out),)
+        return inputs + (_p_ref(p_in, p_out),)
 
     def _produced(self, count: int, wanted: int) -> bool:
         """Account for ``count`` samples of a compiled call asked for ``wanted``; True when
