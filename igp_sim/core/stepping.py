@@ -410,6 +410,9 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
     cell and none ahead (its last state: a point at the sample), and the number of steps
     accepted without Newton convergence (only possible at the shortest step, MIN_STEP_TIME,
     after the robust retry).
+
+    The compiled callers pass ``land`` and ``single`` as run-time bools (not literals): numba
+    compiles a version of this function for every combination of literal flags it is given.
     """
     b1 = c[K.C_BIRTH1]
     d1 = c[K.C_DEATH1]
@@ -669,8 +672,10 @@ def truncate_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: 
             if st[S_KIND] == KIND_LINEAR:  # it was the layer step: redo that
                 st[S_TOPOLOGY] = -1.0
             st[S_KIND] = KIND_POINT
+            # land, not single: as run-time bools (see advance_pair)
             _, failures = advance_pair(c, g_out1, g_in1, g_out2, g_in2, kinks, st, local,
-                                       omega, p_in, p_out, rtol, p_ref, max_step_angle, True)
+                                       omega, p_in, p_out, rtol, p_ref, max_step_angle,
+                                       failures == 0, failures != 0)
     st[S_TOPOLOGY] = -2.0
     st[S_FVALID] = 0.0
     return failures

@@ -113,9 +113,8 @@ N_FULL = 5  # set if a pair found no free slot (the slots are resized and the ch
 N_RECORD = 6  # the record: REC_NONE, REC_RECORDING or REC_DONE
 N_RECORD_ROWS = 7  # rows of the record written
 N_RECORD_MODEL = 8  # model row of the recorded pair
-N_RECORD_PAIR = 9  # pair index k of the recorded pair
-N_RECORD_GROW = 10  # set if the record ran out of rows (it is made longer, and redone)
-N_SIZE = 11
+N_RECORD_GROW = 9  # set if the record ran out of rows (it is made longer, and redone)
+N_SIZE = 10
 
 #: N_RECORD: no record (the next pair admitted at a nonzero speed is recorded)
 REC_NONE = 0
@@ -195,10 +194,12 @@ def _advance_slot(s: int, phi: float, omega: float, p_in: float, p_out: float, p
     m = ints[s, I_MODEL]
     n1 = lengths[m, 0]
     n2 = lengths[m, 1]
+    never = s < 0  # False, as a run-time bool (see stepping.advance_pair)
     births, failures = S.advance_pair(
         consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
         tables[m, 3, :n2], kinks[m, :lengths[m, 2]], state[s],
-        phi - ints[s, I_PAIR] * period, omega, p_in, p_out, rtol, p_ref, max_step_angle)
+        phi - ints[s, I_PAIR] * period, omega, p_in, p_out, rtol, p_ref, max_step_angle,
+        never, never)
     _stamp(s, births, ints, counters)
     counters[N_FAILURES] += failures
 
@@ -241,7 +242,7 @@ def _record_slot(s: int, phi: float, omega: float, p_in: float, p_out: float, pe
                  record: np.ndarray) -> None:
     """``_advance_slot`` for the recorded pair: one state change at a time (``advance_pair``
     with ``single``), each written to the record with its end as a local drive angle, until
-    the pair's end (``stepping.FINAL``) completes the record.
+    its end (``stepping.FINAL``) or its freezing (``_advance_chunk``) completes the record.
     """
     m = ints[s, I_MODEL]
     n1 = lengths[m, 0]
@@ -249,11 +250,13 @@ def _record_slot(s: int, phi: float, omega: float, p_in: float, p_out: float, pe
     st = state[s]
     local = phi - ints[s, I_PAIR] * period
     births = 0
+    never = s < 0  # run-time bools (see stepping.advance_pair)
+    always = s >= 0
     while st[S.S_END] < 0.0:
         b, failures = S.advance_pair(
             consts[m], tables[m, 0, :n1], tables[m, 1, :n1], tables[m, 2, :n2],
             tables[m, 3, :n2], kinks[m, :lengths[m, 2]], st, local, omega, p_in, p_out,
-            rtol, p_ref, max_step_angle, False, True)
+            rtol, p_ref, max_step_angle, never, always)
         births |= b
         counters[N_FAILURES] += failures
         if ints[s, I_REPLAY] != REPLAY_RECORDING:

@@ -46,7 +46,7 @@ def _life(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarr
         if j > 0:
             S.shift_pair(st, (phi[j] - phi[j - 1]) / omega)
         _, fail = S.advance_pair(c, g_out1, g_in1, g_out2, g_in2, kinks, st, phi[j], omega,
-                                 p_in, p_out, rtol, p_ref, max_step_angle)
+                                 p_in, p_out, rtol, p_ref, max_step_angle, j < 0, j < 0)
         failures += fail
         q1, q2 = S.sample_pair(st)
         out[0, j] = q1
