@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -54,6 +55,25 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def _worker_start() -> None:
+    """A local worker process ignores SIGINT while it waits for a batch: a Ctrl-C reaches the
+    whole process group, and a worker waiting on its queue would die of it with a traceback
+    (a short sweep is often waiting by then); the parent stops the pool.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _evaluate_interruptible(batch: Batch, clip: bool) -> Result:
+    """``evaluate_many`` in a local worker, interruptible by SIGINT as a process of its own
+    would be (the KeyboardInterrupt goes back to the parent as the batch's exception).
+    """
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return evaluate_many(batch, clip)
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class LocalExecutor:
     """Batches on ``workers`` local processes (1: in this process, unless ``pool``)."""
 
@@ -73,8 +93,9 @@ class LocalExecutor:
         if self._pool is None:
             method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
             self._pool = ProcessPoolExecutor(self.workers,
-                                             mp_context=multiprocessing.get_context(method))
-        pending = {self._pool.submit(evaluate_many, list(b), clip) for b in work}
+                                             mp_context=multiprocessing.get_context(method),
+                                             initializer=_worker_start)
+        pending = {self._pool.submit(_evaluate_interruptible, list(b), clip) for b in work}
         try:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)

@@ -4,15 +4,19 @@ Rows are written as they complete: every ``flush_rows`` rows or ``flush_seconds`
 small Parquet part file lands in ``<out>.parts/`` (written to a temporary name, then renamed,
 so a part is whole or absent). ``close`` (also on Ctrl-C, from a ``finally``) merges the
 existing ``<out>`` and all parts into a new ``<out>`` (temporary file, ``os.replace``) and
-removes the parts: the file is always a valid Parquet file with everything finished. After a
+removes the parts: the file is always a valid Parquet file with everything finished (a
+Ctrl-C during the merge waits for it, then interrupts as usual). After a
 hard kill the parts survive; the next run with the same ``--out`` reads them too. A point
 whose ``point_id`` is in the file or a part is finished and skipped.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import signal
+import threading
 import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -25,6 +29,28 @@ from igp_sim.parameters import MODEL_PARAMETERS
 from igp_sim.study.metrics import METRICS, row_columns
 
 __all__ = ['ResultStore', 'read_rows', 'SCHEMA']
+
+
+@contextlib.contextmanager
+def _sigint_deferred():
+    """Hold SIGINT (main thread only) for the body; raise KeyboardInterrupt after it if one
+    came. Elsewhere (another thread) the body runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    came: list[int] = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: came.append(signum))
+    except ValueError:  # not the main interpreter's main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if came:
+        raise KeyboardInterrupt
 
 
 def _schema() -> pa.Schema:
@@ -155,8 +181,13 @@ class ResultStore:
 
     def close(self) -> int:
         """Merge file and parts into ``path`` (atomically) and remove the parts; returns the
-        number of rows in the file.
+        number of rows in the file. A SIGINT during it (Ctrl-C, e.g. just as a short sweep
+        ends) is held until the file is whole, then raised as KeyboardInterrupt.
         """
+        with _sigint_deferred():
+            return self._merge()
+
+    def _merge(self) -> int:
         self.flush()
         rows = self.finished_rows()
         self.path.parent.mkdir(parents=True, exist_ok=True)
