@@ -37,9 +37,10 @@ from typing import Any, TypeVar
 F = TypeVar('F', bound=Callable)
 
 #: Sources of every compiled function (relative to this folder): they key the one cache, so a
-#: change to any of them (the pump node's buffer filling in ``nodes/frames.py`` included)
-#: compiles afresh.
-SOURCES = ('jit.py', 'kernel.py', 'stepping.py', 'stream.py', '../nodes/frames.py')
+#: change to any of them (the pump node's buffer filling in ``nodes/frames.py`` and the design
+#: studies' pair life in ``study/life.py`` included) compiles afresh.
+SOURCES = ('jit.py', 'kernel.py', 'stepping.py', 'stream.py', '../nodes/frames.py',
+           '../study/life.py')
 
 ENABLED = os.environ.get('IGP_SIM_NO_JIT', '0') != '1'
 #: Why the compiled integrator is not in use ('' when it is).
