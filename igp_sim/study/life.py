@@ -9,7 +9,9 @@ its whole life (as ``igp-sim simulate`` does), including the part after the next
 of the same kind is born: needed for the losses of all passages and for the minimum.
 
 The steps are ``stepping.advance_pair``'s, the same TR-BDF2 steps the stream takes (same
-tolerance), read on a uniform grid of drive angle by their cubic Hermite interpolant.
+tolerance, free of the grid they are read on), read on a uniform grid of drive angle by their
+cubic Hermite interpolant, or inside the layer step of a birth or a switch by that step taken
+to the point (``stepping.layer_sample``), as the stream reads its samples.
 """
 
 from __future__ import annotations
@@ -48,7 +50,12 @@ def _life(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarr
         _, fail = S.advance_pair(c, g_out1, g_in1, g_out2, g_in2, kinks, st, phi[j], omega,
                                  p_in, p_out, rtol, p_ref, max_step_angle, j < 0, j < 0)
         failures += fail
-        q1, q2 = S.sample_pair(st)
+        ok = False
+        if st[S.S_KIND] == S.KIND_LINEAR and st[S.S_START] < 0.0 < st[S.S_END]:
+            q1, q2, ok = S.layer_sample(c, g_out1, g_in1, g_out2, g_in2, st, phi[j], omega,
+                                        p_in, p_out, rtol, p_ref)
+        if not ok:
+            q1, q2 = S.sample_pair(st)
         out[0, j] = q1
         out[1, j] = q2
     return failures
