@@ -37,8 +37,9 @@ from typing import Any, TypeVar
 F = TypeVar('F', bound=Callable)
 
 #: Sources of every compiled function (relative to this folder): they key the one cache, so a
-#: change to any of them compiles afresh.
-SOURCES = ('jit.py', 'kernel.py', 'stepping.py', 'stream.py', 'hold.py')
+#: change to any of them (the design studies' pair life in ``study/life.py`` included) compiles
+#: afresh.
+SOURCES = ('jit.py', 'kernel.py', 'stepping.py', 'stream.py', 'hold.py', '../study/life.py')
 
 ENABLED = os.environ.get('IGP_SIM_NO_JIT', '0') != '1'
 #: Why the compiled integrator is not in use ('' when it is).

@@ -47,20 +47,31 @@ def batches(points: Sequence[Mapping[str, Any]], workers: int, largest: int = 32
     return out
 
 
-def _ignore_interrupts() -> None:
-    """A worker's start: Ctrl-C reaches the whole process group, but only the parent acts on
-    it (it stops handing out work and keeps what is done); a worker killed by it would print
-    a traceback and lose its batch.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def default_workers() -> int:
     """All cores this process may use."""
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
+
+
+def _worker_start() -> None:
+    """A local worker process ignores SIGINT while it waits for a batch: a Ctrl-C reaches the
+    whole process group, and a worker waiting on its queue would die of it with a traceback
+    (a short sweep is often waiting by then); the parent stops the pool.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _evaluate_interruptible(batch: Batch, clip: bool) -> Result:
+    """``evaluate_many`` in a local worker, interruptible by SIGINT as a process of its own
+    would be (the KeyboardInterrupt goes back to the parent as the batch's exception).
+    """
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return evaluate_many(batch, clip)
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class LocalExecutor:
@@ -83,8 +94,8 @@ class LocalExecutor:
             method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
             self._pool = ProcessPoolExecutor(self.workers,
                                              mp_context=multiprocessing.get_context(method),
-                                             initializer=_ignore_interrupts)
-        pending = {self._pool.submit(evaluate_many, list(b), clip) for b in work}
+                                             initializer=_worker_start)
+        pending = {self._pool.submit(_evaluate_interruptible, list(b), clip) for b in work}
         try:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)

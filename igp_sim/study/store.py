@@ -4,9 +4,9 @@ Rows are written as they complete: every ``flush_rows`` rows or ``flush_seconds`
 small Parquet part file lands in ``<out>.parts/`` (written to a temporary name, then renamed,
 so a part is whole or absent). ``close`` (also on Ctrl-C, from a ``finally``) merges the
 existing ``<out>`` and all parts into a new ``<out>`` (temporary file, ``os.replace``) and
-removes the parts: the file is always a valid Parquet file with everything finished. A Ctrl-C
-that arrives during the merge waits for it to finish (then it is raised). After a hard kill
-the parts survive; the next run with the same ``--out`` reads them too. A point
+removes the parts: the file is always a valid Parquet file with everything finished (a
+Ctrl-C during the merge waits for it, then interrupts as usual). After a
+hard kill the parts survive; the next run with the same ``--out`` reads them too. A point
 whose ``point_id`` is in the file or a part is finished and skipped.
 """
 
@@ -18,7 +18,7 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -32,21 +32,24 @@ __all__ = ['ResultStore', 'read_rows', 'SCHEMA']
 
 
 @contextlib.contextmanager
-def _interrupts_deferred() -> Iterator[None]:
-    """Hold back SIGINT (Ctrl-C) until the block is done, then raise ``KeyboardInterrupt``:
-    the merge of the parts into the file is never cut in half. Only on the main thread (the
-    one Python delivers signals to); elsewhere a no-op.
+def _sigint_deferred():
+    """Hold SIGINT (main thread only) for the body; raise KeyboardInterrupt after it if one
+    came. Elsewhere (another thread) the body runs as it is.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    caught: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda sig, _frame: caught.append(sig))
+    came: list[int] = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: came.append(signum))
+    except ValueError:  # not the main interpreter's main thread
+        yield
+        return
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous)
-    if caught:
+    if came:
         raise KeyboardInterrupt
 
 
@@ -178,17 +181,21 @@ class ResultStore:
 
     def close(self) -> int:
         """Merge file and parts into ``path`` (atomically) and remove the parts; returns the
-        number of rows in the file. A Ctrl-C meanwhile is raised once the file is whole.
+        number of rows in the file. A SIGINT during it (Ctrl-C, e.g. just as a short sweep
+        ends) is held until the file is whole, then raised as KeyboardInterrupt.
         """
-        with _interrupts_deferred():
-            self.flush()
-            rows = self.finished_rows()
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = self.path.with_name(self.path.name + '.tmp')
-            pq.write_table(_table(rows), tmp)
-            os.replace(tmp, self.path)
-            if self.parts.is_dir():
-                for part in self.parts.iterdir():
-                    part.unlink()
-                self.parts.rmdir()
+        with _sigint_deferred():
+            return self._merge()
+
+    def _merge(self) -> int:
+        self.flush()
+        rows = self.finished_rows()
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(self.path.name + '.tmp')
+        pq.write_table(_table(rows), tmp)
+        os.replace(tmp, self.path)
+        if self.parts.is_dir():
+            for part in self.parts.iterdir():
+                part.unlink()
+            self.parts.rmdir()
         return len(rows)
