@@ -1,6 +1,6 @@
 """The resumable Parquet store of a study's rows.
 
-Rows are written as they complete: every ``flush_rows`` rows or ``flush_seconds`` seconds a
+Rows are written as they complete: every ``flush_seconds`` seconds (or ``flush_rows`` rows) a
 small Parquet part file lands in ``<out>.parts/`` (written to a temporary name, then renamed,
 so a part is whole or absent). ``close`` (also on Ctrl-C, from a ``finally``) merges the
 existing ``<out>`` and all parts into a new ``<out>`` (temporary file, ``os.replace``) and
@@ -112,7 +112,7 @@ def read_rows(path: str | Path) -> list[dict[str, Any]]:
 class ResultStore:
     """Appends rows to ``path`` (a ``.parquet`` file) as they complete; see the module doc."""
 
-    def __init__(self, path: str | Path, flush_rows: int = 64, flush_seconds: float = 2.0
+    def __init__(self, path: str | Path, flush_rows: int = 4096, flush_seconds: float = 2.0
                  ) -> None:
         self.path = Path(path)
         self.parts = self.path.with_name(self.path.name + '.parts')
