@@ -153,6 +153,31 @@ def test_local_processes_and_a_local_cluster_give_identical_rows(tmp_path, capsy
     assert local['points_per_second'] > 0 and dask['seconds'] > 0
 
 
+def test_the_seconds_it_reports_are_the_time_the_command_took(tmp_path):
+    """``seconds`` runs from the process start (interpreter, imports, workers) to the file
+    closed: a user who times the command sees about that (the exit after it aside)."""
+    import time
+
+    began = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, '-m', 'igp_sim', 'sweep', '--vary', 'groove_outlet_edge=0.001:0.006:2',
+         '--out', str(tmp_path / 't.parquet'), '--workers', '1', '--json', '--no-progress'],
+        capture_output=True, text=True, check=True)
+    took = time.monotonic() - began
+    summary = json.loads(done.stdout)
+    assert 0.6 * took < summary['seconds'] <= took
+    assert summary['points_per_second'] == pytest.approx(2 / summary['seconds'])
+
+
+def test_process_start_is_before_now_and_not_long_ago():
+    import time
+
+    from igp_sim.study.sweep import process_start
+
+    start = process_start()
+    assert time.monotonic() - 600 < start <= time.monotonic()
+
+
 def test_a_scheduler_started_on_loopback(tmp_path):
     from distributed import LocalCluster
 

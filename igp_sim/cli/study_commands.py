@@ -101,14 +101,16 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     """Run the sweep, print its summary, write the plots."""
     from igp_sim.study.executors import make_executor
     from igp_sim.study.store import ResultStore
-    from igp_sim.study.sweep import clip_mode, run_sweep
+    from igp_sim.study.sweep import clip_mode, process_start, run_sweep
 
+    started = process_start()  # the time it took is the command's, imports and workers in
     space = _space(args)
     points = space.sample(args.sample, args.points, args.seed)
     store = ResultStore(args.out)
     executor = make_executor(args.workers, args.dask)
     try:
-        result = run_sweep(points, executor, store, clip_mode(space.names), args.progress)
+        result = run_sweep(points, executor, store, clip_mode(space.names), args.progress,
+                           started)
     finally:
         executor.close()
     summary = result.summary()

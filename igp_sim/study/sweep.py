@@ -9,8 +9,10 @@ batches, adds each batch's rows to the store as it completes, and always closes 
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from igp_sim.study.executors import batches
@@ -45,8 +47,9 @@ class SweepResult:
 
     def summary(self) -> dict[str, Any]:
         """``{"points", "failed", "seconds", "points_per_second", "best": {metric: row}}``:
-        points of the study, those whose status is not ok, wall seconds of this run, points
-        evaluated per wall second in this run, and per metric the ok row that minimises it
+        points of the study, those whose status is not ok, wall seconds of this run (from
+        ``started``: for ``igp-sim sweep`` the process start), points evaluated per wall
+        second in this run, and per metric the ok row that minimises it
         (``p_min``: maximises it, the least suction).
         """
         failed = sum(1 for r in self.rows if r['status'] != 'ok')
@@ -72,15 +75,32 @@ def best_rows(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
     return best
 
 
+def process_start() -> float:
+    """When this process started, on the ``time.monotonic`` clock (Linux: from /proc, so the
+    interpreter's start and imports count; elsewhere: now).
+    """
+    now = time.monotonic()
+    try:
+        fields = Path('/proc/self/stat').read_text().rsplit(')', 1)[1].split()
+        started = int(fields[19]) / os.sysconf('SC_CLK_TCK')  # s after boot
+        age = time.clock_gettime(time.CLOCK_BOOTTIME) - started
+    except (OSError, ValueError, IndexError, AttributeError):
+        return now
+    return now - age if 0.0 <= age < 86400.0 * 365 else now
+
+
 def run_sweep(points: Sequence[Mapping[str, Any]], executor: Any, store: ResultStore,
-              clip: bool, progress: bool = True) -> SweepResult:
-    """Evaluate the points not yet in ``store`` on ``executor``; see the module docstring."""
+              clip: bool, progress: bool = True, started: float | None = None) -> SweepResult:
+    """Evaluate the points not yet in ``store`` on ``executor``; see the module docstring.
+    The result's wall seconds run from ``started`` (``time.monotonic``; default: now) until
+    the file is closed.
+    """
     ids = [point_id(p) for p in points]
     wanted = dict(zip(ids, points))
     finished = store.finished_ids()
     todo = [p for i, p in wanted.items() if i not in finished]
     bar = Progress(len(todo), enabled=progress)
-    start = time.monotonic()
+    start = time.monotonic() if started is None else started
     cpu = 0.0
     evaluated = 0
     try:
