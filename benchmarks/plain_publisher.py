@@ -53,45 +53,51 @@ def main() -> int:
     # pump_node's QoS: two seconds of messages, at least 100
     qos = QoSProfile(depth=max(100, round(2 * args.publish_rate)),
                      reliability=ReliabilityPolicy.RELIABLE)
-    pubs = [(node.create_publisher(Float64MultiArray, topic, qos), layout(channels, n), k)
-            for topic, channels, k in (('pressure', ('t', 'angle', 'p1', 'p2'), 4),
-                                       ('volume', ('t', 'angle', 'V1', 'V2', 'V'), 5))]
-    state = {'k': 0}
-    buffers = [np.random.default_rng(0).random((n, width)) for _, _, width in pubs]
+    topics = (('pressure', PRESSURE_CHANNELS), ('volume', VOLUME_CHANNELS))
+    buffers = [np.random.default_rng(0).random((n, len(channels))) for _, channels in topics]
 
-    def on_timer() -> None:
-        k = state['k']
-        t = np.arange(k, k + n) / args.sample_rate
-        for (publisher, lay, _), rows in zip(pubs, buffers):
-            rows[:, 0] = t
-            publisher.publish(Float64MultiArray(layout=lay, data=array.array('d', rows.tobytes())))
-        state['k'] = k + n
+    def timer_mode() -> None:
+        pubs = [(node.create_publisher(Float64MultiArray, topic, qos), layout(channels, n))
+                for topic, channels in topics]
+        state = {'k': 0}
 
-    def floor() -> None:
-        period = n / args.sample_rate
-        due = time.monotonic()
-        k = 0
-        while not stop.is_set():
-            due += period
-            wait = due - time.monotonic()
-            if wait > 0:
-                time.sleep(wait)
+        def on_timer() -> None:
+            k = state['k']
             t = np.arange(k, k + n) / args.sample_rate
-            for publisher in raw:
-                publisher.rows[:, 0] = t
-                publisher.publish()
-            k += n
+            for (publisher, lay), rows in zip(pubs, buffers):
+                rows[:, 0] = t
+                publisher.publish(Float64MultiArray(layout=lay,
+                                                    data=array.array('d', rows.tobytes())))
+            state['k'] = k + n
 
-    if args.mode == 'timer':
         node.create_timer(1.0 / args.publish_rate, on_timer)
-    else:
-        for publisher, _, _ in pubs:
-            node.destroy_publisher(publisher)
-        raw = [ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, n, qos),
-               ArrayPublisher(node, 'volume', VOLUME_CHANNELS, n, qos)]
+
+    def floor_mode() -> None:
+        raw = [ArrayPublisher(node, topic, channels, n, qos) for topic, channels in topics]
         for publisher, rows in zip(raw, buffers):
             publisher.rows[...] = rows
+
+        def floor() -> None:
+            period = n / args.sample_rate
+            due = time.monotonic()
+            k = 0
+            while not stop.is_set():
+                due += period
+                wait = due - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                t = np.arange(k, k + n) / args.sample_rate
+                for publisher in raw:
+                    publisher.rows[:, 0] = t
+                    publisher.publish()
+                k += n
+
         threading.Thread(target=floor, daemon=True).start()
+
+    if args.mode == 'timer':
+        timer_mode()
+    else:
+        floor_mode()
     node.get_logger().info(f'ready: {n} samples per message at {args.publish_rate:g} Hz '
                            f'({args.mode})')
     executor = SingleThreadedExecutor()
