@@ -363,17 +363,25 @@ def _sliver_twists(pieces: np.ndarray, areas: np.ndarray, flat: np.ndarray,
     return result
 
 
-def tip_references(g: GearPair, profiles: MeshProfiles, name: str, phi: np.ndarray
-                   ) -> np.ndarray:
-    """``tip_reference`` at each drive angle of ``phi`` (angles, 2)."""
+def _tip_circle(g: GearPair, profiles: MeshProfiles, name: str, phi: float | np.ndarray
+                ) -> tuple[np.ndarray, float, float | np.ndarray]:
+    """``(centre, radius, angle)`` of the middle of the tip land a cell is named after, at
+    drive angle(s) phi: the point is centre + radius (cos angle, sin angle).
+    """
     if name == 'V1':
         angle = (math.pi / 2 - math.pi / g.params.teeth_pinion
                  + profiles.pinion.flank_theta_at_working_radius + phi)
-        return g.tip_radius_pinion * np.column_stack([np.cos(angle), np.sin(angle)])
+        return np.zeros(2), g.tip_radius_pinion, angle
     angle = (math.pi / 2 - math.pi / g.params.teeth_ring
              - profiles.ring.flank_theta_at_working_radius + phi * g.speed_ratio)
-    return np.array(g.ring_center) + g.tip_radius_ring * np.column_stack([np.cos(angle),
-                                                                          np.sin(angle)])
+    return np.array(g.ring_center), g.tip_radius_ring, angle
+
+
+def tip_references(g: GearPair, profiles: MeshProfiles, name: str, phi: np.ndarray
+                   ) -> np.ndarray:
+    """``tip_reference`` at each drive angle of ``phi`` (angles, 2)."""
+    centre, radius, angle = _tip_circle(g, profiles, name, phi)
+    return centre + radius * np.column_stack([np.cos(angle), np.sin(angle)])
 
 
 def tip_reference(g: GearPair, profiles: MeshProfiles, name: str, phi: float) -> np.ndarray:
@@ -382,14 +390,8 @@ def tip_reference(g: GearPair, profiles: MeshProfiles, name: str, phi: float) ->
     V1: pinion tooth 0 (its centre line at the pinion tip circle); V2: the ring tooth between
     pinion teeth 0 and 1 (at the ring tip circle).
     """
-    if name == 'V1':
-        angle = (math.pi / 2 - math.pi / g.params.teeth_pinion
-                 + profiles.pinion.flank_theta_at_working_radius + phi)
-        return g.tip_radius_pinion * np.array([math.cos(angle), math.sin(angle)])
-    angle = (math.pi / 2 - math.pi / g.params.teeth_ring
-             - profiles.ring.flank_theta_at_working_radius + phi * g.speed_ratio)
-    return np.array(g.ring_center) + g.tip_radius_ring * np.array([math.cos(angle),
-                                                                    math.sin(angle)])
+    centre, radius, angle = _tip_circle(g, profiles, name, phi)
+    return centre + radius * np.array([math.cos(angle), math.sin(angle)])
 
 
 def _segment_parts(x0: np.ndarray, x1: np.ndarray, dy: np.ndarray, edge: np.ndarray
