@@ -64,6 +64,8 @@
     allow_reverse: false
     # hardware_id of the /diagnostics status (e.g. the rig or transducer); valid any text
     hardware_id: 'igp_sim'
+    # in steady state, sleep, compute and publish in one compiled loop with no Python per message (false: every message from Python; the same samples); valid true or false
+    compiled_loop: true
     # natural frequency of the transducer second-order response (0 = ideal); valid [0, 1e+06] Hz
     sensor_bandwidth: 0.0
     # damping ratio of the transducer second-order response; valid (0, 10]

@@ -141,6 +141,9 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _p('allow_reverse', '-', False, 'accept negative speed (pump turned backwards)', kind=bool),
     _p('hardware_id', '-', 'igp_sim', 'hardware_id of the /diagnostics status (e.g. the rig or '
        'transducer)', kind=str),
+    _p('compiled_loop', '-', True, 'in steady state, sleep, compute and publish in one compiled '
+       'loop with no Python per message (false: every message from Python; the same samples)',
+       kind=bool, live=False),
 )
 
 #: The bench instrument of pump_node (igp_sim/instrument): the transducer between the ideal

@@ -31,10 +31,11 @@ def run(args: argparse.Namespace) -> int:
     began = time.perf_counter()
     from igp_sim.core import startup  # imports numba and builds the dispatchers
     from igp_sim.core.pressure import PressureModel
+    from igp_sim.nodes import publishing_loop  # pump_node's loop (no ROS in it)
     from igp_sim.parameters import ModelParameters
 
     model = PressureModel.build(ModelParameters())
-    needed = startup.needs_compiling()
+    needed = startup.needs_compiling() or not jit.is_cached([publishing_loop.publish_loop])
     if not jit.ENABLED:
         limit = startup.realtime_speed_limit(model, 20_000.0)
         report = {'compiled': False, 'needed': False, 'seconds': 0.0, 'cache_dir': '',
@@ -43,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         text = (f'not compiled: {jit.DISABLED_REASON}; the pure-Python integrator keeps '
                 f'real time up to about {startup.speed_text(limit)} at 20 kHz on this machine')
     else:
-        seconds = startup.precompile(model)
+        seconds = startup.precompile(model) + publishing_loop.exercise(model)
         report = {'compiled': True, 'needed': needed, 'seconds': seconds,
                   'cache_dir': jit.CACHE_DIR, 'reason': ''}
         verb = 'compiled the integrator in' if needed else 'already compiled: loaded in'

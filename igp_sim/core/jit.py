@@ -37,9 +37,10 @@ from typing import Any, TypeVar
 F = TypeVar('F', bound=Callable)
 
 #: Sources of every compiled function (relative to this folder): they key the one cache, so a
-#: change to any of them (the design studies' pair life in ``study/life.py`` included) compiles
-#: afresh.
-SOURCES = ('jit.py', 'kernel.py', 'stepping.py', 'stream.py', 'hold.py', '../study/life.py')
+#: change to any of them (the design studies' pair life in ``study/life.py`` and pump_node's
+#: publishing loop in ``nodes/publishing_loop.py`` included) compiles afresh.
+SOURCES = ('jit.py', 'kernel.py', 'stepping.py', 'stream.py', 'hold.py', '../study/life.py',
+           '../nodes/publishing_loop.py')
 
 ENABLED = os.environ.get('IGP_SIM_NO_JIT', '0') != '1'
 #: Why the compiled integrator is not in use ('' when it is).
@@ -107,16 +108,18 @@ if ENABLED:
         _impl_class = _ContentCacheImpl
 
 
-def jit(func: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
+def jit(func: F | None = None, *, inline: bool = False,
+        nogil: bool = False) -> F | Callable[[F], F]:
     """Compile ``func`` in nopython mode if enabled, else return it unchanged.
 
-    Use as ``@jit`` or ``@jit(inline=True)``.
+    Use as ``@jit``, ``@jit(inline=True)`` or ``@jit(nogil=True)`` (the call releases the
+    GIL: for a loop that runs for a while on a thread of its own).
     """
     if func is None:
-        return lambda f: jit(f, inline=inline)
+        return lambda f: jit(f, inline=inline, nogil=nogil)
     if not ENABLED:
         return func
-    dispatcher = numba.njit(cache=False, fastmath=False,
+    dispatcher = numba.njit(cache=False, fastmath=False, nogil=nogil,
                             inline='always' if inline else 'never', _nrt=False)(func)
     try:
         dispatcher._cache = _ContentCache(dispatcher.py_func)

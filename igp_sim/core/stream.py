@@ -637,6 +637,11 @@ def _advance_rows(n: int, first: int, start_time: float, dt: float, omega: float
     return count
 
 
+#: The compiled kernel of ``advance_rows``, for loops compiled elsewhere (see
+#: ``PressureStream.rows_kernel_arguments``).
+rows_kernel = _advance_rows
+
+
 def _p_ref(p_in: float, p_out: float) -> float:
     """Pressure scale of the error tolerance, Pa."""
     return max(abs(p_in), abs(p_out), P_REF_MIN)
@@ -844,6 +849,35 @@ class PressureStream:
             if self._produced(count, n - done):
                 break
             done += count
+
+    def rows_kernel_arguments(self, n: int, speed: float, inlet_pressure: float,
+                              outlet_pressure: float) -> tuple | None:
+        """For a loop compiled elsewhere that calls ``rows_kernel`` itself (pump_node's
+        publishing loop): the arguments of ``rows_kernel`` after its first two (``n`` and the
+        stream's sample count) and before its last five (``index, rate, p_rows, v_rows,
+        row``), for messages of ``n`` samples at these inputs. None unless these very inputs
+        are in force (the last ``advance_rows`` had them): the caller then goes on with
+        ``advance_rows``. After the loop, ``rows_kernel_done`` accounts for what it produced.
+        """
+        if not (self._warm and n > 0 and (speed, inlet_pressure, outlet_pressure) == self._given):
+            return None
+        if self._scratch.shape[1] < n:
+            self._scratch = np.empty((7, n))
+        omega, p_in, p_out, p_ref = self._in_force
+        return (self.start_time, 1.0 / self.sample_rate, omega, p_in, p_out, self._period,
+                self._angle, self._ints, self._state, self._counters, self._consts,
+                self._tables, self._lengths, self._kinks, RTOL, p_ref, MAX_STEP_ANGLE,
+                self._record, self._scratch)
+
+    def rows_kernel_done(self, produced: int, last_count: int, last_wanted: int) -> bool:
+        """Account for ``produced`` samples that a compiled loop wrote with ``rows_kernel``
+        (see ``rows_kernel_arguments``), the last call of which gave ``last_count`` of
+        ``last_wanted``; True when that call produced all it was asked for. Otherwise (a pair
+        found no free slot) there are more slots now and the caller goes on from there; the
+        arguments are stale either way when the record grew or the slots were resized.
+        """
+        self.samples_produced += produced - last_count
+        return self._produced(last_count, last_wanted)
 
     def _inputs_for(self, n: int, speed: float, inlet_pressure: float,
                     outlet_pressure: float) -> tuple[float, float, float, float]:

@@ -20,6 +20,7 @@ switches between system and sim time, restarts the stream; one that leaps ahead 
 from __future__ import annotations
 
 import array
+import ctypes
 import math
 import threading
 import time
@@ -36,11 +37,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from igp_sim import ros_params
+from igp_sim.core import jit
 from igp_sim.core.hold import hold_nonfinite
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.startup import warm_up
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
 from igp_sim.core.summary import interference_note
+from igp_sim.nodes import publishing_loop as loop
 from igp_sim.nodes.schedule import InputSchedule, StreamClock
 from igp_sim.parameters import (
     MODEL_PARAMETERS,
@@ -73,6 +76,8 @@ LAG_ERROR_S = 1.0
 MAX_BACKLOG_S = 1.0
 #: Longest sleep of the production thread, s (it is woken on every /clock change anyway).
 MAX_SLEEP_S = 0.1
+#: Longest run of the compiled publishing loop before Python's bookkeeping, s.
+LOOP_S = 0.1
 #: History of the pressure and volume publishers: this long in messages, s, at least
 #: HISTORY_MIN messages.
 HISTORY_S = 2.0
@@ -114,6 +119,8 @@ class ArrayPublisher:
         check = deserialize_message(bytes(self._buffer), Float64MultiArray)
         if list(check.data) != list(range(size)) or check.layout != template.layout:
             raise RuntimeError('unexpected serialized layout of Float64MultiArray')
+        #: the message as an ``rcl_serialized_message_t`` (for ``rcl_publish_serialized_message``)
+        self.serialized = loop.serialized_message(self._buffer)
 
     @property
     def topic_name(self) -> str:
@@ -236,6 +243,11 @@ class PumpRuntime:
             scratch.advance_rows(1, *(self._schedule.inputs[name] for name in INPUTS),
                                  p_rows, v_rows)
             hold_nonfinite(p_rows, v_rows, np.full(2, math.nan), 0.0)
+        self._loop = self._make_loop(values['compiled_loop'], scratch)
+        self._loop_args: tuple = ()
+        self._in_loop = False
+        self._count_lock = threading.Lock()  # the counters while the loop runs
+        self._fence_lock = threading.Lock()  # (see _call_loop)
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._subs = {
             name: node.create_subscription(
@@ -253,7 +265,7 @@ class PumpRuntime:
         self._jump_handle = node.get_clock().create_jump_callback(
             JumpThreshold(min_forward=Duration(nanoseconds=1),
                           min_backward=Duration(nanoseconds=-1), on_clock_change=True),
-            post_callback=lambda _jump: self._wake.set())
+            post_callback=lambda _jump: self._attend())
         self._log.info(
             f'ready: {self.sample_rate:g} samples/s, {self.n} samples per message on '
             f'{self.pressure.topic_name} and {self.volume.topic_name}; '
@@ -279,13 +291,13 @@ class PumpRuntime:
             return
         self._diag_timer.cancel()
         self._stop.set()
-        self._wake.set()
+        self._attend()
         thread.join(timeout)
 
     def restart(self, reason: str = 'restart requested') -> None:
         """Restart the stream at t = 0 at the next clock reading (any thread)."""
         self._clock.restart_requested = reason
-        self._wake.set()
+        self._attend()
 
     def destroy(self) -> None:
         """Stop, and release the clock's jump handle."""
@@ -328,6 +340,9 @@ class PumpRuntime:
             sim_active = clock.ros_time_is_active  # once per wake-up (2-3 us a read)
             try:
                 wait = self._step(handle, sim_active)
+                if wait > 0 and not sim_active and self._loop_ready():
+                    self._run_loop()  # sleeps, produces and publishes until told otherwise
+                    continue
             except Exception as exc:  # noqa: BLE001 - never let the stream die silently
                 self._log.error(f'stream step failed: {type(exc).__name__}: {exc}',
                                 throttle_duration_sec=1.0)
@@ -449,12 +464,151 @@ class PumpRuntime:
         """Stream time of the last sample produced, s since the stream start (that of its
         first sample before the first message).
         """
-        return self._last_t if math.isfinite(self._last_t) else self._offset / self.sample_rate
+        with self._count_lock:
+            if self._in_loop and self._loop.io[loop.MESSAGES]:
+                return float(self._loop.io[loop.NEXT] - 1) / self.sample_rate
+            last = self._last_t
+        return last if math.isfinite(last) else self._offset / self.sample_rate
+
+    def _progress(self) -> tuple[int, int]:
+        """Messages and samples produced so far (those of a running loop included)."""
+        with self._count_lock:
+            done = int(self._loop.io[loop.MESSAGES]) if self._in_loop else 0
+            return self.messages + done, self.samples + done * self.n
+
+    # --- the compiled publishing loop (production thread) --------------------------------
+
+    def _make_loop(self, wanted: bool, scratch: PressureStream) -> loop.LoopState | None:
+        """The compiled loop's state, compiled now (or loaded from the cache) on ``scratch``
+        with the types of production; None if not ``wanted`` or not available.
+        """
+        if not wanted:
+            return None
+        if not jit.ENABLED:
+            self._log.info('compiled_loop: not in use without numba; publishing from Python')
+            return None
+        exact = loop.exact_grid(self.sample_rate)
+        if exact is None:
+            self._log.info(f'compiled_loop: sample_rate {self.sample_rate!r} is not a short '
+                           'enough fraction for its integer clock; publishing from Python')
+            return None
+        state = loop.LoopState(0, *exact, self.n, self._clock.tolerance_ns,
+                               max(1, round(LOOP_S / self.message_period)),
+                               round(MAX_SLEEP_S * 1e9), rcl_publish_address())
+        self._loop_publishers = np.array([self.pressure.publisher.handle.pointer,
+                                          self.volume.publisher.handle.pointer], dtype=np.int64)
+        self._loop_messages = np.array([self.pressure.serialized.ctypes.data,
+                                        self.volume.serialized.ctypes.data], dtype=np.int64)
+        args = scratch.rows_kernel_arguments(self.n, *(self._schedule.inputs[name]
+                                                       for name in INPUTS))
+        if not jit.is_cached([loop.publish_loop]):
+            self._log.info('compiling the publishing loop (once per version of the source, a '
+                           'few seconds; `igp-sim precompile` does it ahead)')
+        state.call()  # returns at once: compiles and publishes nothing
+        loop.publish_loop(state.ctrl, state.io, state.grid, state.functions,
+                          self._loop_publishers, self._loop_messages, state.ts, *args,
+                          self.sample_rate, self.pressure.rows, self.volume.rows,
+                          np.full(2, math.nan), 0.0)
+        return state
+
+    def _attend(self) -> None:
+        """Wake the production thread, and call the compiled loop back (any thread).
+
+        The flag is raised before the caller reads the clock, and the lock (a full memory
+        barrier) keeps that order; the loop reads the clock before the flag. So a change
+        read at clock time T finds the loop either back in Python or having produced only
+        samples due before T.
+        """
+        if self._loop is not None:
+            self._loop.call()
+            with self._fence_lock:
+                pass
+        self._wake.set()
+
+    def _loop_ready(self) -> bool:
+        """Whether the compiled loop may take the stream over for its next run: system
+        time, no change queued or restart asked for, a processor that passes the run's
+        messages through, the inputs in force (then ``_loop_args`` are the stream's).
+        """
+        state, stream = self._loop, self._stream
+        if (state is None or stream is None or self._resume is not None or
+                self._stop.is_set() or self._clock.restart_requested):
+            return False
+        state.ctrl[loop.ATTENTION] = 0  # a change from now on calls the loop back
+        with self._fence_lock:
+            pass
+        end = self._next + self.n * int(state.grid[loop.MAX_MESSAGES])
+        if self._schedule.next_index(end) < end or self._clock.restart_requested:
+            return False
+        check = getattr(self.processor, 'passes_through', None)
+        if check is None or not check(self._next, end - self._next):
+            return False
+        inputs = self._schedule.inputs
+        args = stream.rows_kernel_arguments(self.n, inputs['speed'], inputs['inlet_pressure'],
+                                            inputs['outlet_pressure'])
+        if args is None:
+            return False
+        self._loop_args = args
+        return True
+
+    def _run_loop(self) -> None:
+        """Run the compiled loop from the next message until it returns, and account for
+        what it did as ``_produce_message`` would have.
+        """
+        state, stream, n = self._loop, self._stream, self.n
+        io = state.io
+        io[:] = 0
+        io[loop.NEXT] = self._next
+        io[loop.FIRST] = first = stream.samples_produced
+        io[loop.LAST_NOW] = self._clock.last_now_ns
+        state.grid[loop.START_NS] = self._clock.grid.start_ns
+        code = loop.LIMIT
+        with self._count_lock:
+            self._in_loop = True
+        try:
+            # (holding the handles: the publishers cannot be destroyed under the loop)
+            with self.pressure.publisher.handle, self.volume.publisher.handle:
+                code = loop.publish_loop(
+                    state.ctrl, io, state.grid, state.functions, self._loop_publishers,
+                    self._loop_messages, state.ts, *self._loop_args, self.sample_rate,
+                    self.pressure.rows, self.volume.rows, self._last_good,
+                    self._schedule.inputs['inlet_pressure'])
+        finally:
+            with self._count_lock:
+                short = code == loop.SLOTS and io[loop.LAST_COUNT] < n
+                last = (int(io[loop.LAST_COUNT]), n) if short else (0, 0)
+                stream.rows_kernel_done(int(io[loop.FIRST]) - first, *last)
+                messages = int(io[loop.MESSAGES])
+                self.messages += messages
+                self.samples += messages * n
+                self._next = int(io[loop.NEXT])
+                if messages:
+                    self._last_t = float(self.pressure.rows[-1, 0])
+                if short:  # the message goes on in Python, in the same buffers
+                    self._resume, self._resume_direct = self._next + last[0], True
+                self._compute_s += int(io[loop.COMPUTE_NS]) * 1e-9
+                self._clock.last_now_ns = max(self._clock.last_now_ns, int(io[loop.LAST_NOW]))
+                self._in_loop = False
+        self._schedule.commit(self._next + (n if short else 0))
+        held = int(io[loop.HELD])
+        if held:
+            self._replaced += held
+            self._replaced_window += held
+            self._log.error('solver gave a non-finite pressure for an existing cell: holding '
+                            'the last finite value', throttle_duration_sec=1.0)
+        if code == loop.PUBLISH_FAILED:
+            self._log.error(f'publishing failed (rcl return code {int(io[loop.PUBLISH_RC])})',
+                            throttle_duration_sec=1.0)
 
     # --- inputs (executor thread) --------------------------------------------------------
 
     def due_now(self) -> int:
-        """Stream index of the first sample after the current clock time (0 before start)."""
+        """Stream index of the first sample after the current clock time (0 before start).
+
+        Every change (input, parameter, fault) takes its sample index from here, so the
+        compiled loop is called back first: it then produces no sample after this reading.
+        """
+        self._attend()
         grid = self._clock.grid
         return 0 if grid is None else grid.due(self.node.get_clock().now().nanoseconds)
 
@@ -543,7 +697,8 @@ class PumpRuntime:
         """The stream's status now; counters over the window since the last call."""
         now_ns = self.node.get_clock().now().nanoseconds
         wall, cpu, produced0, compute0, sim_now0 = self._window
-        wall1, cpu1, produced = time.monotonic(), time.process_time(), self.samples
+        messages, produced = self._progress()
+        wall1, cpu1 = time.monotonic(), time.process_time()
         sim_now = now_ns * 1e-9
         d_sim = (produced - produced0) / self.sample_rate
         d_clock = None if sim_now0 is None else sim_now - sim_now0
@@ -591,7 +746,7 @@ class PumpRuntime:
             'real_time_factor': rtf,
             'lag_s': lag,
             'samples_produced': produced,
-            'messages_published': self.messages,
+            'messages_published': messages,
             'samples_per_message': self.n,
             'sample_rate_hz': self.sample_rate,
             'inputs_rejected': sum(self._rejected.values()),
@@ -645,3 +800,16 @@ def _text(value: Any) -> str:
 #: The hook's type, for annotations: rows, first index, volume -> row pairs to publish.
 ProcessFunction = Callable[[np.ndarray, int, np.ndarray],
                            Sequence[tuple[np.ndarray, np.ndarray]]]
+
+
+def rcl_publish_address() -> int:
+    """Address of ``rcl_publish_serialized_message`` in the rcl library that rclpy loaded."""
+    try:
+        lib = ctypes.CDLL('librcl.so')  # the one already loaded, by its soname
+    except OSError:  # not on the search path: find the loaded one by its path
+        with open('/proc/self/maps') as maps:
+            paths = {line.split()[-1] for line in maps if line.rstrip().endswith('/librcl.so')}
+        if not paths:
+            raise RuntimeError('librcl.so is not loaded: is rclpy imported?') from None
+        lib = ctypes.CDLL(paths.pop())
+    return ctypes.cast(lib.rcl_publish_serialized_message, ctypes.c_void_p).value

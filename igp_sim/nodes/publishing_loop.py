@@ -1,0 +1,265 @@
+"""pump_node's steady state as one compiled loop: sleep until a message is due, write its
+samples straight into the serialized messages, publish them, again, with no Python in between.
+
+In steady state (system time, constant inputs, a processor that passes the messages through)
+pump_node's production thread hands the stream to ``publish_loop``, a numba function that
+releases the GIL and runs up to ``max_messages`` messages (about 0.1 s) on its own: it reads
+``CLOCK_REALTIME`` (the clock of ROS system time), sleeps with ``clock_nanosleep`` until the
+last sample of the next message is due on the node's sample grid, calls the stream's compiled
+kernel (``PressureStream.rows_kernel``) into the message buffers, holds non-finite pressures
+(``hold_nonfinite``) and publishes both messages through a C function pointer
+(``rcl_publish_serialized_message``). Per message that is the work and the middleware's call,
+nothing else: no interpreter, no GIL, no executor.
+
+It returns to Python, which does everything else exactly as before, whenever anything is not
+steady: ``LIMIT`` (max_messages done: Python's bookkeeping runs), ``ATTENTION`` (another thread
+raised ``ctrl[ATTENTION]``: an input, a parameter, a restart or stop; the flag is raised before
+the due index of a change is read from the clock, and the loop reads the clock before the flag,
+so a change at clock time T never misses a sample after T), ``CLOCK_BACK`` (the clock went
+back), ``LATE`` (a message is overdue by more than ``TOLERANCE_NS``: Python's catch-up and skip
+rules decide), ``SLOTS`` (the stream needs more slots or a longer record: the last message may
+be incomplete, ``io[LAST_COUNT]`` of its samples written), ``HELD`` (non-finite pressures were
+held: Python logs it) and ``PUBLISH_FAILED`` (``io[PUBLISH_RC]`` is the rcl return code).
+
+Sample k is due at ``START_NS + ceil(k * DEN / NUM)`` ns (``SampleGrid.time_ns`` with the
+grid's exact rational rate NUM / DEN samples per ns, computed as ``(k // NUM) * DEN +
+ceil((k % NUM) * DEN / NUM)`` so that it cannot overflow while NUM * DEN < 2**62:
+``exact_grid`` gives the pair, or None for a rate whose fraction is too long).
+
+No rclpy here: C functions are called by address (``c_call3``, ``c_call4``), so the loop runs
+and is tested with any C function of the same signature, and it is cached like the rest of the
+compiled code (an address is an argument, never a constant).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import math
+import time
+from fractions import Fraction
+
+import numpy as np
+
+from igp_sim.core.hold import hold_nonfinite
+from igp_sim.core.jit import ENABLED, jit
+from igp_sim.core.pressure import PressureModel
+from igp_sim.core.stream import N_RECORD_GROW, PressureStream, rows_kernel
+
+# ctrl: written by any thread
+ATTENTION = 0
+CTRL_SIZE = 1
+# io: the loop's state, in and out
+NEXT = 0  # stream index of the next message's first sample
+FIRST = 1  # the stream's own sample count (the kernel's ``first``)
+MESSAGES = 2  # messages published
+HELD = 3  # non-finite pressures held
+COMPUTE_NS = 4  # monotonic ns spent in the kernel and the hold
+LAST_NOW = 5  # the last CLOCK_REALTIME reading, ns
+LAST_COUNT = 6  # samples of the last kernel call (n unless SLOTS cut a message short)
+PUBLISH_RC = 7  # return code of a failed publish
+IO_SIZE = 8
+# grid: fixed for a run
+START_NS = 0
+NUM = 1
+DEN = 2
+TOLERANCE_NS = 3
+N = 4
+MAX_MESSAGES = 5
+MAX_SLEEP_NS = 6
+GRID_SIZE = 7
+# functions: C addresses
+PUBLISH = 0  # int publish(void *publisher, void *serialized_message, void *allocation)
+GET_TIME = 1  # int clock_gettime(clockid_t, struct timespec *)
+SLEEP = 2  # int clock_nanosleep(clockid_t, int flags, const struct timespec *, ...)
+FUNCTIONS_SIZE = 3
+# return codes
+LIMIT, CALLED, CLOCK_BACK, LATE, SLOTS, HOLD, PUBLISH_FAILED = range(7)
+STATUS_NAMES = ('limit', 'attention', 'clock went back', 'late', 'slots', 'held',
+                'publish failed')
+
+_CLOCK_REALTIME = 0
+_CLOCK_MONOTONIC = 1
+_TIMER_ABSTIME = 1
+_NS = 1_000_000_000
+
+if ENABLED:
+    from llvmlite import ir
+    from numba import types
+    from numba.core.extending import intrinsic
+
+    def _int_type(t: types.Type) -> ir.IntType:
+        if not isinstance(t, types.Integer):
+            raise TypeError(f'C calls take integers (addresses as int64), not {t}')
+        return ir.IntType(t.bitwidth)
+
+    def _c_call(typingctx: object, address: types.Type, *args: types.Type) -> tuple:
+        sig = types.int32(address, *args)
+
+        def codegen(context: object, builder: ir.IRBuilder, signature: object,
+                    values: list) -> ir.Value:
+            fnty = ir.FunctionType(ir.IntType(32), [_int_type(a) for a in args])
+            return builder.call(builder.inttoptr(values[0], fnty.as_pointer()), values[1:])
+        return sig, codegen
+
+    @intrinsic
+    def c_call2(typingctx, address, a, b):  # noqa: ANN001, ANN201 - numba typing
+        """``int f(a, b)`` at ``address``."""
+        return _c_call(typingctx, address, a, b)
+
+    @intrinsic
+    def c_call3(typingctx, address, a, b, c):  # noqa: ANN001, ANN201
+        """``int f(a, b, c)`` at ``address``."""
+        return _c_call(typingctx, address, a, b, c)
+
+    @intrinsic
+    def c_call4(typingctx, address, a, b, c, d):  # noqa: ANN001, ANN201
+        """``int f(a, b, c, d)`` at ``address``."""
+        return _c_call(typingctx, address, a, b, c, d)
+
+
+@jit(inline=True)
+def _read(functions: np.ndarray, clock: int, ts: np.ndarray) -> int:
+    c_call2(functions[GET_TIME], np.int32(clock), ts.ctypes.data)
+    return ts[0] * _NS + ts[1]
+
+
+@jit(inline=True)
+def due_ns(grid: np.ndarray, k: int) -> int:
+    """Clock time (ns) at which sample ``k`` is due: ``SampleGrid.time_ns``."""
+    num, den = grid[NUM], grid[DEN]
+    return grid[START_NS] + (k // num) * den + -(-((k % num) * den) // num)
+
+
+@jit(nogil=True)
+def publish_loop(ctrl: np.ndarray, io: np.ndarray, grid: np.ndarray, functions: np.ndarray,
+                 publishers: np.ndarray, messages: np.ndarray, ts: np.ndarray,
+                 start_time: float, dt: float, omega: float, p_in: float, p_out: float,
+                 period: float, angle: np.ndarray, ints: np.ndarray, state: np.ndarray,
+                 counters: np.ndarray, consts: np.ndarray, tables: np.ndarray,
+                 lengths: np.ndarray, kinks: np.ndarray, rtol: float, p_ref: float,
+                 max_step_angle: float, record: np.ndarray, scratch: np.ndarray, rate: float,
+                 p_rows: np.ndarray, v_rows: np.ndarray, last_good: np.ndarray,
+                 fallback: float) -> int:
+    """Publish messages at their due times until something needs Python (the module
+    docstring); the return code says what. The stream's arguments are those of
+    ``PressureStream.rows_kernel_arguments``; ``messages`` holds the addresses of the two
+    serialized messages whose data sections ``p_rows`` and ``v_rows`` are.
+    """
+    n = grid[N]
+    done = 0
+    while done < grid[MAX_MESSAGES]:
+        k = io[NEXT]
+        due = due_ns(grid, k + n - 1)
+        now = _read(functions, _CLOCK_REALTIME, ts)
+        if now < io[LAST_NOW]:
+            return CLOCK_BACK
+        io[LAST_NOW] = now
+        if ctrl[ATTENTION]:  # (read after the clock: see the module docstring)
+            return CALLED
+        if now < due:
+            wake = min(due, now + grid[MAX_SLEEP_NS])
+            ts[0] = wake // _NS
+            ts[1] = wake % _NS
+            c_call4(functions[SLEEP], np.int32(_CLOCK_REALTIME), np.int32(_TIMER_ABSTIME),
+                    ts.ctypes.data, 0)
+            continue
+        if now - due > grid[TOLERANCE_NS]:
+            return LATE
+        began = _read(functions, _CLOCK_MONOTONIC, ts)
+        count = rows_kernel(n, io[FIRST], start_time, dt, omega, p_in, p_out, period, angle,
+                            ints, state, counters, consts, tables, lengths, kinks, rtol,
+                            p_ref, max_step_angle, record, scratch, k, rate, p_rows, v_rows, 0)
+        io[FIRST] += count
+        io[LAST_COUNT] = count
+        if count < n:
+            io[COMPUTE_NS] += _read(functions, _CLOCK_MONOTONIC, ts) - began
+            return SLOTS
+        held = hold_nonfinite(p_rows, v_rows, last_good, fallback)
+        io[COMPUTE_NS] += _read(functions, _CLOCK_MONOTONIC, ts) - began
+        io[NEXT] = k + n
+        io[HELD] += held
+        done += 1
+        for m in range(2):
+            rc = c_call3(functions[PUBLISH], publishers[m], messages[m], 0)
+            if rc != 0:
+                io[PUBLISH_RC] = rc
+                io[MESSAGES] += 1
+                return PUBLISH_FAILED
+        io[MESSAGES] += 1
+        if counters[N_RECORD_GROW]:
+            return SLOTS
+        if held:
+            return HOLD
+    return LIMIT
+
+
+def exact_grid(sample_rate: float) -> tuple[int, int] | None:
+    """``(NUM, DEN)``: ``sample_rate`` in samples per ns as a reduced fraction, or None when
+    ``NUM * DEN`` reaches 2**62 (the loop's integer arithmetic could overflow).
+    """
+    fraction = Fraction(sample_rate) / _NS
+    num, den = fraction.numerator, fraction.denominator
+    return (num, den) if num * den < 2 ** 62 else None
+
+
+def libc_functions() -> tuple[int, int]:
+    """Addresses of ``clock_gettime`` and ``clock_nanosleep`` in the C library."""
+    libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6')
+    return (ctypes.cast(libc.clock_gettime, ctypes.c_void_p).value,
+            ctypes.cast(libc.clock_nanosleep, ctypes.c_void_p).value)
+
+
+def serialized_message(buffer: bytearray) -> np.ndarray:
+    """An ``rcl_serialized_message_t`` (``rcutils_uint8_array_t``: buffer, length, capacity
+    and an allocator the publisher never uses) over ``buffer``, as 8 uint64 words; the
+    caller keeps both alive and ``buffer`` its size.
+    """
+    address = ctypes.addressof((ctypes.c_char * len(buffer)).from_buffer(buffer))
+    words = np.zeros(8, dtype=np.uint64)
+    words[0], words[1], words[2] = address, len(buffer), len(buffer)
+    return words
+
+
+class LoopState:
+    """The arrays ``publish_loop`` shares with Python, for one stream's grid.
+
+    ``ctrl`` may be raised from any thread (``call()``); ``io`` is the loop's state; ``grid``
+    and ``functions`` are fixed.
+    """
+
+    def __init__(self, start_ns: int, num: int, den: int, n: int, tolerance_ns: int,
+                 max_messages: int, max_sleep_ns: int, publish: int) -> None:
+        self.ctrl = np.zeros(CTRL_SIZE, dtype=np.int64)
+        self.io = np.zeros(IO_SIZE, dtype=np.int64)
+        self.grid = np.zeros(GRID_SIZE, dtype=np.int64)
+        self.grid[[START_NS, NUM, DEN, TOLERANCE_NS, N, MAX_MESSAGES, MAX_SLEEP_NS]] = (
+            start_ns, num, den, tolerance_ns, n, max_messages, max_sleep_ns)
+        self.functions = np.array((publish, *libc_functions()), dtype=np.int64)
+        self.ts = np.zeros(2, dtype=np.int64)
+        self.io[LAST_NOW] = -2 ** 62
+
+    def call(self) -> None:
+        """Make the loop return to Python before its next message (any thread)."""
+        self.ctrl[ATTENTION] = 1
+
+
+
+def exercise(model: PressureModel, sample_rate: float = 20_000.0, n: int = 20) -> float:
+    """Compile ``publish_loop`` (or load it from the cache) with the argument types of
+    pump_node (rows over a bytearray, as its message buffers are), publishing nothing: the
+    wall time it took, s.
+    """
+    began = time.perf_counter()
+    stream = PressureStream(model, sample_rate)
+    rows = [np.frombuffer(bytearray(8 * n * k)).reshape(n, k) for k in (4, 5)]
+    stream.advance_rows(n, 50.0 * math.pi, 0.0, 1e7, *rows)
+    num, den = exact_grid(sample_rate)
+    state = LoopState(0, num, den, n, 1, 1, 1, 0)
+    state.call()  # back at once
+    words = [serialized_message(bytearray(8)) for _ in range(2)]
+    publish_loop(state.ctrl, state.io, state.grid, state.functions, np.zeros(2, np.int64),
+                 np.array([w.ctypes.data for w in words], dtype=np.int64), state.ts,
+                 *stream.rows_kernel_arguments(n, 50.0 * math.pi, 0.0, 1e7), sample_rate,
+                 *rows, np.full(2, math.nan), 0.0)
+    return time.perf_counter() - began
