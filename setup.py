@@ -9,6 +9,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    package_data={package_name: ['nodes/*.xml']},  # Fast DDS reads it from a real file
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -17,7 +18,7 @@ setup(
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
                       'lz4', 'numba>=0.60', 'shapely>=2', 'pyarrow', 'dask[distributed]'],
-    zip_safe=True,
+    zip_safe=False,
     maintainer='igp_sim developers',
     maintainer_email='igp-sim@example.org',
     description='Trapped-oil pressure of an involute internal gear pump as a ROS 2 sensor stream.',

@@ -74,10 +74,17 @@ def pump_command() -> list[str]:
     return [sys.executable, '-m', 'igp_sim.nodes.pump_node']
 
 
-def start(command: list[str], ros_args: list[str]) -> subprocess.Popen:
+#: Environment added to pump_node's (``--pump-env``), not to the baselines'.
+PUMP_ENV: dict[str, str] = {}
+#: Parameters added to pump_node's (``--pump-param``): ``-p`` arguments.
+PUMP_PARAMS: list[str] = []
+
+
+def start(command: list[str], ros_args: list[str],
+          extra_env: dict[str, str] | None = None) -> subprocess.Popen:
     return subprocess.Popen([*command, '--ros-args', *ros_args], stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True, env=dict(os.environ))
+                            start_new_session=True, env={**os.environ, **(extra_env or {})})
 
 
 class Stream:
@@ -230,8 +237,8 @@ def run_configuration(client: Client, name: str, rate: float, publish_rate: floa
     if volume:  # subscribed as a recorder would (not counted); every publisher alike
         for space in spaces.values():
             client.add(f'/{space}/volume', 5, n)
-    pump = start(pump_command(), [*rates, '-p', f'speed:={rpm * RPM!r}', '-r',
-                                  f'__ns:=/{name}'])
+    pump = start(pump_command(), [*rates, '-p', f'speed:={rpm * RPM!r}', *PUMP_PARAMS, '-r',
+                                  f'__ns:=/{name}'], PUMP_ENV)
     baselines = {who: start([sys.executable, str(ROOT / 'benchmarks' / 'plain_publisher.py'),
                              '--sample-rate', repr(rate), '--publish-rate', repr(publish_rate),
                              '--mode', 'timer' if who == 'plain' else 'floor'],
@@ -263,7 +270,8 @@ def run_configuration(client: Client, name: str, rate: float, publish_rate: floa
 
 def run_many(client: Client, count: int, duration: float) -> dict[str, Any]:
     """``count`` pump_nodes at the defaults, in namespaces /pump0 ...; CPU and missing."""
-    procs = {f'pump{i}': start(pump_command(), ['-r', f'__ns:=/pump{i}'])
+    procs = {f'pump{i}': start(pump_command(), [*PUMP_PARAMS, '-r', f'__ns:=/pump{i}'],
+                               PUMP_ENV)
              for i in range(count)}
     streams = {name: client.add(f'/{name}/pressure', 4, 200) for name in procs}
     try:
@@ -300,8 +308,23 @@ def main() -> int:
     parser.add_argument('--volume', action='store_true',
                         help='subscribe to volume as well (this process must keep up)')
     parser.add_argument('--skip-many', action='store_true', help='no many-node case')
+    parser.add_argument('--pump-env', action='append', default=[], metavar='NAME=VALUE',
+                        help="pump_node's environment only (A/B trials of a middleware "
+                             'setting, say); repeatable')
+    parser.add_argument('--pump-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help="a parameter of every pump_node (compiled_loop:=false, say); "
+                             'repeatable')
     parser.add_argument('--json', action='store_true', help='print JSON')
     args = parser.parse_args()
+    for item in args.pump_param:
+        if ':=' not in item:
+            parser.error(f'--pump-param {item!r}: expected NAME:=VALUE')
+        PUMP_PARAMS.extend(['-p', item])
+    for item in args.pump_env:
+        name, sep, value = item.partition('=')
+        if not sep or not name:
+            parser.error(f'--pump-env {item!r}: expected NAME=VALUE')
+        PUMP_ENV[name] = value
     os.environ.setdefault('ROS_DOMAIN_ID', '90')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 

@@ -85,9 +85,17 @@ def help_text() -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM (exit 0)."""
+    from igp_sim.nodes.dds_profile import use_writer_profile
     from igp_sim.nodes.runner import run_node
 
-    return run_node('managed_pump_node', ManagedPumpNode, args, help_text=help_text)
+    note = use_writer_profile()  # (before rclpy.init: Fast DDS reads it then)
+
+    def make() -> ManagedPumpNode:
+        node = ManagedPumpNode()
+        node.get_logger().info(note)
+        return node
+
+    return run_node('managed_pump_node', make, args, help_text=help_text)
 
 
 if __name__ == '__main__':

@@ -103,9 +103,17 @@ def help_text() -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM (exit 0); a bad parameter exits with 2."""
+    from igp_sim.nodes.dds_profile import use_writer_profile
     from igp_sim.nodes.runner import run_node
 
-    return run_node('pump_node', PumpNode, args, help_text=help_text)
+    note = use_writer_profile()  # (before rclpy.init: Fast DDS reads it then)
+
+    def make() -> PumpNode:
+        node = PumpNode()
+        node.get_logger().info(note)
+        return node
+
+    return run_node('pump_node', make, args, help_text=help_text)
 
 
 if __name__ == '__main__':

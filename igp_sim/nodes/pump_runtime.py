@@ -208,6 +208,7 @@ class PumpRuntime:
 
         # counters for diagnostics
         self.messages = 0
+        self.loop_messages = 0  # of them, published by the compiled loop
         self.samples = 0  # produced since the node started, over every (re)start
         self._rejected = dict.fromkeys(INPUTS, 0)
         self._rejected_window = 0
@@ -245,6 +246,7 @@ class PumpRuntime:
             hold_nonfinite(p_rows, v_rows, np.full(2, math.nan), 0.0)
         self._loop = self._make_loop(values['compiled_loop'], scratch)
         self._loop_args: tuple = ()
+        self._reading = 0  # the production thread's last clock reading, ns
         self._in_loop = False
         self._count_lock = threading.Lock()  # the counters while the loop runs
         self._fence_lock = threading.Lock()  # (see _call_loop)
@@ -358,7 +360,7 @@ class PumpRuntime:
         """Produce what is due at the current reading of the clock (``handle``; sim time
         if ``sim_active``); seconds until the next message is due.
         """
-        now = handle.get_now().nanoseconds
+        now = self._reading = handle.get_now().nanoseconds
         read_at = time.perf_counter()
         decision = self._clock.observe(now, sim_active, self._next)
         if decision.action == 'wait':
@@ -470,11 +472,14 @@ class PumpRuntime:
             last = self._last_t
         return last if math.isfinite(last) else self._offset / self.sample_rate
 
-    def _progress(self) -> tuple[int, int]:
-        """Messages and samples produced so far (those of a running loop included)."""
+    def _progress(self) -> tuple[int, int, int]:
+        """Messages and samples produced so far, and the messages of the compiled loop (a
+        running loop's included).
+        """
         with self._count_lock:
             done = int(self._loop.io[loop.MESSAGES]) if self._in_loop else 0
-            return self.messages + done, self.samples + done * self.n
+            return (self.messages + done, self.samples + done * self.n,
+                    self.loop_messages + done)
 
     # --- the compiled publishing loop (production thread) --------------------------------
 
@@ -492,9 +497,17 @@ class PumpRuntime:
             self._log.info(f'compiled_loop: sample_rate {self.sample_rate!r} is not a short '
                            'enough fraction for its integer clock; publishing from Python')
             return None
-        state = loop.LoopState(0, *exact, self.n, self._clock.tolerance_ns,
+        # late by up to half the backlog, the loop catches up itself (as Python would);
+        # beyond, Python's skip rule decides
+        try:
+            publish = rcl_publish_address()
+        except (OSError, RuntimeError, AttributeError) as exc:
+            self._log.warning(f'compiled_loop: rcl_publish_serialized_message not found '
+                              f'({exc}); publishing from Python')
+            return None
+        state = loop.LoopState(0, *exact, self.n, round(MAX_BACKLOG_S / 2 * 1e9),
                                max(1, round(LOOP_S / self.message_period)),
-                               round(MAX_SLEEP_S * 1e9), rcl_publish_address())
+                               round(MAX_SLEEP_S * 1e9), publish)
         self._loop_publishers = np.array([self.pressure.publisher.handle.pointer,
                                           self.volume.publisher.handle.pointer], dtype=np.int64)
         self._loop_messages = np.array([self.pressure.serialized.ctypes.data,
@@ -560,7 +573,7 @@ class PumpRuntime:
         io[:] = 0
         io[loop.NEXT] = self._next
         io[loop.FIRST] = first = stream.samples_produced
-        io[loop.LAST_NOW] = self._clock.last_now_ns
+        io[loop.LAST_NOW] = self._reading  # (the loop returns on any reading before it)
         state.grid[loop.START_NS] = self._clock.grid.start_ns
         code = loop.LIMIT
         with self._count_lock:
@@ -580,6 +593,7 @@ class PumpRuntime:
                 stream.rows_kernel_done(int(io[loop.FIRST]) - first, *last)
                 messages = int(io[loop.MESSAGES])
                 self.messages += messages
+                self.loop_messages += messages
                 self.samples += messages * n
                 self._next = int(io[loop.NEXT])
                 if messages:
@@ -697,7 +711,7 @@ class PumpRuntime:
         """The stream's status now; counters over the window since the last call."""
         now_ns = self.node.get_clock().now().nanoseconds
         wall, cpu, produced0, compute0, sim_now0 = self._window
-        messages, produced = self._progress()
+        messages, produced, loop_messages = self._progress()
         wall1, cpu1 = time.monotonic(), time.process_time()
         sim_now = now_ns * 1e-9
         d_sim = (produced - produced0) / self.sample_rate
@@ -747,6 +761,7 @@ class PumpRuntime:
             'lag_s': lag,
             'samples_produced': produced,
             'messages_published': messages,
+            'messages_from_compiled_loop': loop_messages,
             'samples_per_message': self.n,
             'sample_rate_hz': self.sample_rate,
             'inputs_rejected': sum(self._rejected.values()),

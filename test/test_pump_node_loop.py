@@ -1,0 +1,86 @@
+"""pump_node's compiled publishing loop over real DDS (PumpRuntime in this process, 1 kHz
+messages): the samples are those of the offline stream, bit for bit, with the loop on or off,
+and an input set while the loop runs applies from the first sample after it was set."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import Listener
+from rclpy.parameter import Parameter
+
+from igp_sim.core import jit
+from igp_sim.core.stream import PressureStream
+from igp_sim.parameters import ModelParameters
+
+ROS_DOMAIN_ID = 75
+RATE = 20_000.0
+N = 20
+SPEED = 157.08
+
+
+def offline(samples: int, change: tuple[int, float] | None = None) -> tuple[np.ndarray, ...]:
+    """The first ``samples`` pressure and volume rows of pump_node's stream (speed switched
+    at sample ``change[0]`` to ``change[1]``), computed as the node computes them."""
+    stream = PressureStream(ModelParameters(), RATE)
+    p, v = np.zeros((samples, 4)), np.zeros((samples, 5))
+    for first in range(0, samples, N):
+        cut = first + N
+        if change is not None and first < change[0] < first + N:
+            cut = change[0]
+        speed = SPEED if change is None or first < change[0] else change[1]
+        stream.advance_rows(cut - first, speed, 0.0, 1e7, p[first:first + N],
+                            v[first:first + N], 0, first)
+        if cut < first + N:
+            stream.advance_rows(first + N - cut, change[1], 0.0, 1e7, p[first:first + N],
+                                v[first:first + N], cut - first, cut)
+    return p, v
+
+
+@pytest.fixture(params=[True, False], ids=['compiled_loop', 'python'])
+def runtime(request, rclpy_context):
+    import rclpy
+
+    from igp_sim.nodes.pump_runtime import PumpRuntime
+
+    node = rclpy.create_node(f'loop_pump_{request.param}', context=rclpy_context,
+                             parameter_overrides=[
+                                 Parameter('sample_rate', value=RATE),
+                                 Parameter('publish_rate', value=RATE / N),
+                                 Parameter('compiled_loop', value=request.param)])
+    rt = PumpRuntime(node)
+    yield rt, request.param
+    rt.destroy()
+    node.destroy_node()
+
+
+def test_samples_and_an_input_set_while_running(runtime, rclpy_context):
+    rt, compiled = runtime
+    lis = Listener(rclpy_context, f'loop_listener_{compiled}', topics=('pressure', 'volume'),
+                   diag_prefix=None)
+    try:
+        assert lis.spin_until(lambda: all(s.get_publisher_count() for s in lis.subs), 10)
+        rt.start()
+        assert lis.spin_until(lambda: len(lis.streams['volume']) >= 150, 15)
+        before = rt.due_now()
+        rt.node.set_parameters([Parameter('speed', value=300.0)])
+        after = rt.due_now()
+        assert lis.spin_until(lambda: len(lis.streams['volume']) >= 300, 15)
+        rt.stop()
+        lis.spin_for(0.2)
+        p, v = lis.rows('pressure'), lis.rows('volume')
+        assert np.array_equal(p[:, 0], np.arange(len(p)) / RATE)  # every sample, in order
+        # where the speed changed: the angle (mod 2 pi) steps by speed / rate
+        step = np.mod(np.diff(p[:, 1]), 2 * np.pi)
+        change = int(np.argmax(np.abs(step - 300.0 / RATE) < 1e-9)) + 1
+        assert np.allclose(step[:change - 1], SPEED / RATE, rtol=1e-9, atol=1e-9)
+        assert before <= change <= after  # from the first sample after it was set
+        ref_p, ref_v = offline(len(p), (change, 300.0))
+        np.testing.assert_array_equal(p, ref_p)
+        np.testing.assert_array_equal(v[:len(p)], ref_v[:len(v)])
+        if compiled and jit.ENABLED:  # most messages came from the loop
+            assert rt.loop_messages > 0.8 * rt.messages
+        else:
+            assert rt.loop_messages == 0
+    finally:
+        lis.node.destroy_node()
