@@ -234,3 +234,13 @@ def test_diagnostics(listener, node):
     assert logged == [diag['stream_start_s']]
     assert abs(float(diag['sim_time_s']) - time.time()) < 1.0
     assert 0 < float(diag['sim_time_s']) - float(diag['stream_start_s']) < 3600
+
+
+def test_writes_through_the_compiled_loop_with_the_writer_profile(listener, node):
+    diag = diagnostic_after(listener, time.monotonic())
+    # after its first message the node publishes from the compiled loop (inputs changed by
+    # the tests above go through Python for a message or so)
+    assert int(diag['messages_from_compiled_loop']) > 0.5 * int(diag['messages_published'])
+    output = node.output()
+    assert 'Fast DDS writer profile' in output and 'NACK suppression 5 ms' in output
+    assert 'XMLPARSER' not in output and 'Error' not in output, output
