@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import array
 import ctypes
+import gc
 import math
 import threading
 import time
@@ -276,9 +277,18 @@ class PumpRuntime:
     # --- life cycle ----------------------------------------------------------------------
 
     def start(self) -> None:
-        """Start producing (a new stream at the next clock reading)."""
+        """Start producing (a new stream at the next clock reading).
+
+        First moves every object of the process so far out of the cyclic garbage collector's
+        sight (``gc.freeze``, process-wide): numba, scipy and the model are some 150 000
+        objects that live as long as the process, and a full collection over them held the
+        GIL for 20-120 ms, stalling the production thread (messages up to 0.3 s late on a
+        loaded machine); after it, a full collection takes about a millisecond.
+        """
         if self._thread is not None:
             return
+        gc.collect()
+        gc.freeze()
         self._clock.grid = None
         self._stream = None
         self._stop.clear()
