@@ -48,10 +48,36 @@ def usage_text(name: str, description: str, table: str) -> str:
 
 
 def default_spin(node: Any, executor: Any, stop: threading.Event) -> int:
+    """Spin ``executor`` until ``stop`` is set (by the signal handlers) or rclpy shuts down.
+
+    The executor blocks in its wait set on a thread of its own, with no time-out: polling
+    with a 0.1 s time-out woke it ten times a second, 0.6 % of a core on a 2-core machine,
+    more than the rest of an idle node. The main thread waits for ``stop`` (a signal's handler
+    runs there) and then wakes the executor through a guard condition. An exception of a
+    callback ends the spin and is raised here.
+    """
     import rclpy
 
-    while not stop.is_set() and rclpy.ok():
-        executor.spin_once(timeout_sec=0.1)
+    wake = node.create_guard_condition(lambda: None)
+    failure: list[BaseException] = []
+
+    def spin() -> None:
+        try:
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once()
+        except BaseException as exc:  # noqa: BLE001 - handed to the main thread
+            failure.append(exc)
+        finally:
+            stop.set()
+
+    thread = threading.Thread(target=spin, name='executor', daemon=True)
+    thread.start()
+    stop.wait()
+    wake.trigger()
+    thread.join(10.0)
+    node.destroy_guard_condition(wake)
+    if failure:
+        raise failure[0]
     return 0
 
 
