@@ -84,3 +84,32 @@ def test_samples_and_an_input_set_while_running(runtime, rclpy_context):
             assert rt.loop_messages == 0
     finally:
         lis.node.destroy_node()
+
+
+def test_a_reading_taken_as_use_sim_time_switches_is_read_again(rclpy_context):
+    """The sim-time flag is read before the clock; if the switch falls between the two, the
+    reading is of the other clock: it must not count as a jump (two restarts), only be
+    taken again."""
+    import rclpy
+
+    from igp_sim.nodes.pump_runtime import PumpRuntime
+
+    node = rclpy.create_node('switch_pump', context=rclpy_context, parameter_overrides=[
+        Parameter('sample_rate', value=RATE), Parameter('publish_rate', value=RATE / N)])
+    rt = PumpRuntime(node)  # not started: the test calls the production step itself
+    try:
+        clock = node.get_clock()
+        rt._step(clock.handle, False, clock)  # the stream starts on system time
+        assert rt._clock.grid is not None and rt._clock.jumps_back == 0
+
+        class SwitchingHandle:  # use_sim_time set just before the clock is read
+            def get_now(self):
+                clock._set_ros_time_is_active(True)
+                return type('Time', (), {'nanoseconds': 5_000_000_000})()
+
+        assert rt._step(SwitchingHandle(), False, clock) == 0.0  # read again at once
+        assert rt._clock.jumps_back == 0 and rt._clock.source_changes == 0
+        clock._set_ros_time_is_active(False)
+    finally:
+        rt.destroy()
+        node.destroy_node()

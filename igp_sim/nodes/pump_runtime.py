@@ -351,7 +351,7 @@ class PumpRuntime:
             self._wake.clear()
             sim_active = clock.ros_time_is_active  # once per wake-up (2-3 us a read)
             try:
-                wait = self._step(handle, sim_active)
+                wait = self._step(handle, sim_active, clock)
                 if wait > 0 and not sim_active and self._loop_ready():
                     self._run_loop()  # sleeps, produces and publishes until told otherwise
                     continue
@@ -366,11 +366,15 @@ class PumpRuntime:
             else:
                 time.sleep(wait)  # system time: nothing to wait for but the due time
 
-    def _step(self, handle: Any, sim_active: bool) -> float:
-        """Produce what is due at the current reading of the clock (``handle``; sim time
-        if ``sim_active``); seconds until the next message is due.
+    def _step(self, handle: Any, sim_active: bool, clock: Any) -> float:
+        """Produce what is due at the current reading of the clock (``handle`` of
+        ``clock``; sim time if ``sim_active``); seconds until the next message is due.
         """
         now = self._reading = handle.get_now().nanoseconds
+        if clock.ros_time_is_active != sim_active:
+            # use_sim_time switched between the flag and the reading: the reading is of the
+            # other clock (observed as a jump, it would restart the stream twice); read again
+            return 0.0
         read_at = time.perf_counter()
         decision = self._clock.observe(now, sim_active, self._next)
         if decision.action == 'wait':
