@@ -5,6 +5,8 @@
                                              # "rest" (speeds near 0, rad/s), "alternating",
                                              # "messages"
     python benchmarks/integrator.py --messages-only   # only "messages" (about 30 s)
+    python benchmarks/integrator.py --peak-table      # only the per-cycle peak errors of
+                                                      # seven cases at 1000-6000 rpm
 
 For each speed (paper case iii, the default parameters: backlash 0.06 mm, grooves at 0.5 pi m;
 20 kHz, every sample produced, chunks of 200 samples as pump_node asks for them):
@@ -59,6 +61,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from igp_sim.core import kernel as K  # noqa: E402
+from igp_sim.core.cycle import simulate_cycle  # noqa: E402
 from igp_sim.core.pressure import PressureModel  # noqa: E402
 from igp_sim.core.stream import PressureStream  # noqa: E402
 from igp_sim.paper_reference import PAPER_CASES  # noqa: E402
@@ -253,6 +256,60 @@ def peak_error(model: PressureModel, fast: dict[str, np.ndarray],
     return worst
 
 
+def cycle_peak_errors(model: PressureModel, rpm: float, periods: float = 4.0
+                      ) -> tuple[float, int]:
+    """Largest relative per-cycle peak error of p1 and p2 of the stream at constant speed and
+    the model's port pressures against ``cycle.simulate_cycle`` (Radau, rtol 1e-10) read at
+    the same angles, and the number of cycles compared."""
+    w = rpm * RPM
+    period = model.geometry.mesh_period
+    prm = model.params
+    fast, _ = stream_run(model, constant(rpm, periods * period / w, p_in=prm.inlet_pressure,
+                                         p_out=prm.outlet_pressure))
+    ref = simulate_cycle(model, speed=w, rtol=1e-10, atol=1e-3, points=40001)
+    worst, cycles = 0.0, 0
+    for name, (birth, _) in (('p1', model.life1), ('p2', model.life2)):
+        pair = np.floor((fast['phi'] - birth) / period)
+        exact = np.interp(fast['phi'] - pair * period, ref.phi, getattr(ref, name))
+        a = cycle_peaks(fast['phi'], fast[name], birth, period)
+        b = cycle_peaks(fast['phi'], exact, birth, period)
+        if a.keys() != b.keys():
+            raise RuntimeError(f'{name}: the stream has peaks in cycles {sorted(a)}, the '
+                               f'reference in {sorted(b)}')
+        cycles += len(b)
+        worst = max([worst] + [abs(a[k] - b[k]) / abs(b[k]) for k in b])
+    return worst, cycles
+
+
+#: The accuracy table's cases (ModelParameters fields over the defaults) and speeds, rpm.
+PEAK_TABLE_CASES = {
+    'i: backlash 0, no grooves (sealed, 1.1 GPa)':
+        dict(backlash=0.0, groove_outlet_edge=-1.0, groove_inlet_edge=-1.0),
+    'ii: backlash 0.06 mm, no grooves (0.39 GPa)':
+        dict(backlash=6e-5, groove_outlet_edge=-1.0, groove_inlet_edge=-1.0),
+    'iii: defaults (grooves at 0.5 pi m)': dict(),
+    'z 17/23, x 0.3/0.4, m 2 mm, grooves 0.5 pi m':
+        dict(teeth_pinion=17, teeth_ring=23, shift_pinion=0.3, shift_ring=0.4, module=0.002,
+             groove_outlet_edge=0.5 * math.pi * 0.002, groove_inlet_edge=0.5 * math.pi * 0.002),
+    'iii at 2 MPa outlet': dict(outlet_pressure=2e6),
+    'iii at 0.2 MPa inlet': dict(inlet_pressure=2e5),
+    'iii, grooves at 0.4 pi m':
+        dict(groove_outlet_edge=0.4 * math.pi * 0.003, groove_inlet_edge=0.4 * math.pi * 0.003),
+}
+PEAK_TABLE_RPM = (1000, 2000, 3000, 4500, 6000)
+
+
+def print_peak_table(periods: float) -> None:
+    """The markdown table of ``cycle_peak_errors`` over PEAK_TABLE_CASES x PEAK_TABLE_RPM."""
+    print('| case | ' + ' | '.join(f'{rpm} rpm' for rpm in PEAK_TABLE_RPM) + ' |')
+    print('|---|' + '---|' * len(PEAK_TABLE_RPM))
+    for label, fields in PEAK_TABLE_CASES.items():
+        model = PressureModel.build(ModelParameters().replace(**fields))
+        errors = [cycle_peak_errors(model, rpm, periods)[0] for rpm in PEAK_TABLE_RPM]
+        print(f'| {label} | ' + ' | '.join(f'{e * 100:.2f} %' for e in errors) + ' |',
+              flush=True)
+
+
 def best_rtf(model: PressureModel, segments: Sequence[Segment], repeats: int) -> float:
     """Simulated seconds per CPU second of the stream, best of ``repeats``."""
     seconds = (sum(n for n, *_ in segments) - 1) / SAMPLE_RATE
@@ -392,7 +449,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='samples of the alternating-input case (default 400; 0: skip)')
     parser.add_argument('--messages-only', action='store_true',
                         help='only the per-message CPU of advance_rows ("messages")')
+    parser.add_argument('--peak-table', action='store_true',
+                        help='only the per-cycle peak errors against simulate_cycle over '
+                             'seven cases and five speeds, as a markdown table (about 1 min)')
     args = parser.parse_args(argv)
+    if args.peak_table:
+        print_peak_table(periods=6.0)
+        return 0
     if args.messages_only:
         costs = message_costs()
         if args.json:

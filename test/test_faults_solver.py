@@ -158,9 +158,8 @@ def test_near_zero_speeds_settle(model: PressureModel, speed: float) -> None:
 def test_at_rest_the_pressures_reach_equilibrium_and_steps_grow_long(
         model: PressureModel) -> None:
     """At speed 0 the cells keep their volume: a cell open to one port only relaxes to that
-    port's pressure, and once settled each pair's last step reaches further past the sample
-    than the whole rest so far (0.1 s, 2000 samples): a standing pump costs almost nothing
-    per sample."""
+    port's pressure, and once settled each pair's steps are longer than the whole rest so far
+    (0.1 s, 2000 samples): a standing pump costs almost nothing per sample."""
     s = PressureStream(model, RATE)
     s.advance(300, 150.0, 0.0, 1e7)
     rest = s.advance(2000, 0.0, 0.0, 1e7)
@@ -171,8 +170,11 @@ def test_at_rest_the_pressures_reach_equilibrium_and_steps_grow_long(
             assert np.min(np.abs(p[-1] - np.array([0.0, 1e7]))) < 1e4 or \
                 abs(p[-1] - p[-2]) < 1.0  # at a port pressure, or sealed and still
     active = s._ints[:, 0] == 1
-    ahead = s._state[active, S.S_END]
-    assert (ahead > 0.1).all(), ahead
+    # the last step reaches past the sample, and the next is longer than the rest so far
+    # (where the last one ends depends on where the rest began in its step sequence)
+    assert (s._state[active, S.S_END] > 0.0).all()
+    steps = s._state[active, S.S_STEP_TIME]
+    assert (steps > 0.1).all(), steps
     # and a new speed cuts those long steps back: the stream moves on as before
     moving = s.advance(200, 150.0, 0.0, 1e7)
     assert s.failures == 0 and np.isfinite(moving.p1).any()

@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from igp_sim.core.cycle import simulate_cycle
 from igp_sim.core.pressure import PressureModel
 from igp_sim.parameters import ModelParameters
 
@@ -47,30 +46,10 @@ def model(case: str) -> PressureModel:
     return _models[case]
 
 
-def stream_peak_errors(m: PressureModel, rpm: float, periods: float = 4.0
-                       ) -> tuple[float, int]:
-    """Largest relative per-cycle peak error of the stream against ``simulate_cycle`` (Radau,
-    rtol 1e-10) read at the same angles, and the number of cycles compared."""
-    w = rpm * bench.RPM
-    period = m.geometry.mesh_period
-    fast, _ = bench.stream_run(m, bench.constant(rpm, periods * period / w))
-    ref = simulate_cycle(m, speed=w, rtol=1e-10, atol=1e-3, points=40001)
-    worst, cycles = 0.0, 0
-    for name, (birth, _) in (('p1', m.life1), ('p2', m.life2)):
-        pair = np.floor((fast['phi'] - birth) / period)
-        exact = np.interp(fast['phi'] - pair * period, ref.phi, getattr(ref, name))
-        a = bench.cycle_peaks(fast['phi'], fast[name], birth, period)
-        b = bench.cycle_peaks(fast['phi'], exact, birth, period)
-        assert a.keys() == b.keys()
-        cycles += len(b)
-        worst = max([worst] + [abs(a[k] - b[k]) / abs(b[k]) for k in b])
-    return worst, cycles
-
-
 @pytest.mark.parametrize('rpm', [3000, 6000])
 @pytest.mark.parametrize('case', list(CASES))
 def test_peaks_match_the_radau_reference(case: str, rpm: int) -> None:
-    error, cycles = stream_peak_errors(model(case), rpm)
+    error, cycles = bench.cycle_peak_errors(model(case), rpm)
     print(f'case {case} {rpm} rpm: peak error {error:.2e} over {cycles} cycles')
     assert cycles >= 4
     assert error < PEAK_TOLERANCE

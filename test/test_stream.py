@@ -155,9 +155,11 @@ def test_standing_still_and_starting_again(model: PressureModel) -> None:
 def test_a_standing_pump_settles_each_cell_onto_its_equilibrium(model: PressureModel, stop: int,
                                                                settled: str) -> None:
     """At rest (free air, the default) each cell relaxes to the pressure its passages hold it
-    at, and stays there: no drift beyond the integrator's tolerance (RTOL x the pressure scale,
-    40 kPa at 10 MPa), no NaN, no failed step."""
-    from igp_sim.core.stream import RTOL
+    at, and stays there: no NaN, no failed step, and no drift beyond the cell's own error
+    tolerance (RTOL (|p| + P_SCALE), 4.8 kPa at 0.2 MPa). A cell on the inlet holds the inlet
+    pressure to 1 %: with the tolerance scaled by the outlet pressure (40 kPa) it wandered
+    0.193-0.204 MPa."""
+    from igp_sim.core.stream import P_SCALE, RTOL
     p_in, p_out = 2e5, 1e7
     s = PressureStream(model, RATE)
     moving = s.advance(stop, W, p_in, p_out)
@@ -165,7 +167,7 @@ def test_a_standing_pump_settles_each_cell_onto_its_equilibrium(model: PressureM
     assert s.status == 'ok'
     p1, p2 = rest['p1'][-20_000:], rest['p2'][-20_000:]  # the third second at rest
     assert np.isfinite(p1).all() and np.isfinite(p2).all()
-    tolerance = RTOL * p_out
+    tolerance = RTOL * (p_in + P_SCALE)
     if settled == 'outlet':
         assert abs(moving.p1[-1] - p_out) > 5e5  # it had somewhere to go
         np.testing.assert_allclose([p1[-1], p2[-1]], p_out, rtol=1e-6)
@@ -175,8 +177,8 @@ def test_a_standing_pump_settles_each_cell_onto_its_equilibrium(model: PressureM
         assert np.ptp(p1) < 1e-6 * p1[0]  # and held: nothing leaks to a port
     else:
         np.testing.assert_allclose(p1[-1], p_out, rtol=1e-6)
-        assert abs(p2[-1] - p_in) < tolerance
-        assert np.ptp(p2) < tolerance
+        assert np.max(np.abs(p2 - p_in)) < min(tolerance, 0.01 * p_in)
+        assert np.ptp(p2) < 0.005 * p_in
 
 
 def backward_reference(model: PressureModel, omega: float, p_in: float, p_out: float

@@ -62,13 +62,16 @@ from igp_sim.parameters import ModelParameters
 PRESSURE_CHANNELS = ('t', 'angle', 'p1', 'p2')
 VOLUME_CHANNELS = ('t', 'angle', 'V1', 'V2', 'V')
 
-#: Local error tolerance of a step, relative to |p| + the port pressure scale (see ``_p_ref``).
+#: Local error tolerance of a step, relative to |p| + ``P_SCALE`` of the cell.
 RTOL = 4e-3
 #: Largest drive-angle step of the integrator, rad.
 MAX_STEP_ANGLE = 0.05
 TWO_PI = 2.0 * math.pi
-#: Smallest pressure scale of the error tolerance, Pa.
-P_REF_MIN = 1e6
+#: Pressure scale of the error tolerance, Pa: a cell's local error per step is at most
+#: RTOL (|p| + P_SCALE), 4 kPa near 0 and 0.4 % of a high pressure. It is the cell's own, not
+#: the ports': scaled by the outlet pressure, a cell on the inlet at 0.2 MPa was allowed 40 kPa
+#: (20 % of its pressure) and wandered 7 kPa at rest.
+P_SCALE = 1e6
 #: Speeds below this (rad/s) are taken as 0: the pump would turn less than 1e-80 rad in
 #: the age of the universe, and the integrator divides by the speed.
 REST_SPEED = 1e-100
@@ -642,11 +645,6 @@ def _advance_rows(n: int, first: int, start_time: float, dt: float, omega: float
 rows_kernel = _advance_rows
 
 
-def _p_ref(p_in: float, p_out: float) -> float:
-    """Pressure scale of the error tolerance, Pa."""
-    return max(abs(p_in), abs(p_out), P_REF_MIN)
-
-
 class PressureStream:
     """Advance the pump from sample to sample at piecewise-constant speed and port pressures.
 
@@ -681,7 +679,7 @@ class PressureStream:
         self._warm = False
         self._inputs: tuple[float, float, float] | None = None
         self._given: tuple | None = None  # arguments of the inputs in force (_inputs_for)
-        self._in_force = (0.0, 0.0, 0.0, P_REF_MIN)
+        self._in_force = (0.0, 0.0, 0.0, P_SCALE)
         self._scratch = np.empty((7, 0))  # advance_rows' samples before they go into rows
         self._record = np.zeros((RECORD_ROWS, R_SIZE))  # a pair's life (see _record_slot)
         if not replay:
@@ -908,13 +906,13 @@ class PressureStream:
             old_omega, old_p_in, old_p_out = self._inputs
             _truncate(self.angle, old_omega, old_p_in, old_p_out, self._period, self._ints,
                       self._state, self._counters, self._consts, self._tables,
-                      self._lengths, self._kinks, RTOL, _p_ref(old_p_in, old_p_out),
+                      self._lengths, self._kinks, RTOL, P_SCALE,
                       MAX_STEP_ANGLE)
             self._inputs = inputs
         if n > 0:
             self._given = given
-            self._in_force = inputs + (_p_ref(p_in, p_out),)
-        return inputs + (_p_ref(p_in, p_out),)
+            self._in_force = inputs + (P_SCALE,)
+        return inputs + (P_SCALE,)
 
     def _produced(self, count: int, wanted: int) -> bool:
         """Account for ``count`` samples of a compiled call asked for ``wanted``; True when
@@ -942,7 +940,7 @@ class PressureStream:
         self._inputs = (omega, p_in, p_out)
         while not _warm_start(self.angle, omega, p_in, p_out, self._period, self._ints,
                               self._state, self._counters, self._consts, self._tables,
-                              self._lengths, self._kinks, RTOL, _p_ref(p_in, p_out),
+                              self._lengths, self._kinks, RTOL, P_SCALE,
                               MAX_STEP_ANGLE):
             self._ints[:] = 0
             self._counters[N_FULL] = 0

@@ -23,7 +23,7 @@ import numpy as np
 from igp_sim.core import stepping as S
 from igp_sim.core.jit import jit
 from igp_sim.core.pressure import PressureModel
-from igp_sim.core.stream import MAX_STEP_ANGLE, P_REF_MIN, RTOL
+from igp_sim.core.stream import MAX_STEP_ANGLE, P_SCALE, RTOL
 
 __all__ = ['pair_life', 'LIFE_POINTS']
 
@@ -74,9 +74,8 @@ def pair_life(model: PressureModel, points: int = LIFE_POINTS
     phi = np.linspace(lo, hi, points)
     kinks = S.area_kinks(model.constants, *model.tables)
     out = np.empty((2, points))
-    p_ref = max(abs(prm.inlet_pressure), abs(prm.outlet_pressure), P_REF_MIN)
     failures = _life(model.constants, *model.tables, kinks, phi, omega,
-                     float(prm.inlet_pressure), float(prm.outlet_pressure), RTOL, p_ref,
+                     float(prm.inlet_pressure), float(prm.outlet_pressure), RTOL, P_SCALE,
                      MAX_STEP_ANGLE, np.zeros(S.S_SIZE), out)
     (b1, d1), (b2, d2) = model.life1, model.life2
     p1 = np.where((phi >= b1) & (phi <= d1), out[0], np.nan)
