@@ -9,7 +9,7 @@ import pytest
 from igp_sim.core import kernel as K
 from igp_sim.core.cycle import simulate_cycle
 from igp_sim.core.pressure import PressureModel
-from igp_sim.core.stream import PressureStream
+from igp_sim.core.stream import P_SCALE, PressureStream
 from igp_sim.parameters import ModelParameters
 from igp_sim.study.grooves import ModelCache
 from igp_sim.study.life import pair_life
@@ -92,9 +92,9 @@ def test_peaks_within_half_a_percent_of_radau(changes):
         assert row[f'{name}_peak'] == pytest.approx(peak, rel=5e-3)
         assert row[f'{name}_peak_angle'] == pytest.approx(angle, abs=0.01)
     # the minimum (a sharp dip as a cell opens to the inlet) to 1 % of the pressure scale of
-    # the integrator's tolerance, |p| + p_out (0.9 % off at 400 rad/s, 20 MPa)
+    # the integrator's tolerance there, |p| + P_SCALE (11 kPa; 0.1-0.4 kPa off in these cases)
     low = min(ref.peak('p1')[2], ref.peak('p2')[2])
-    assert row['p_min'] == pytest.approx(low, abs=1e-2 * max(abs(low), params.outlet_pressure))
+    assert row['p_min'] == pytest.approx(low, abs=1e-2 * (abs(low) + P_SCALE))
 
 
 def test_passage_flows_balance_the_kernel_rates():
