@@ -16,6 +16,7 @@ import pytest
 from igp_sim.core import jit
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PressureStream
+from igp_sim.instrument import Instrument, TransducerSettings, parse_faults
 from igp_sim.nodes import publishing_loop as L
 from igp_sim.nodes.schedule import SampleGrid
 from igp_sim.parameters import ModelParameters
@@ -67,6 +68,14 @@ class Setup:
         self.state.io[L.FIRST] = self.stream.samples_produced
         self.words = [L.serialized_message(b) for b in self.buffers]
         self.last_good = np.full(2, math.nan)
+        self.sensor = L.NO_SENSOR
+
+    def use_sensor(self, instrument: Instrument, first: int) -> None:
+        """Run ``instrument``'s transducer in the loop (``grid[SENSE]``), on its state."""
+        end = first + N * int(self.state.grid[L.MAX_MESSAGES])
+        self.sensor = instrument.loop_sensor(first, end)
+        assert self.sensor is not None
+        self.state.grid[L.SENSE] = 1
 
     def run(self) -> int:
         s = self.state
@@ -74,7 +83,7 @@ class Setup:
             s.ctrl, s.io, s.grid, s.functions, np.array([0, 1]),
             np.array([w.ctypes.data for w in self.words], dtype=np.int64), s.ts,
             *self.stream.rows_kernel_arguments(N, SPEED, P_IN, P_OUT), RATE, *self.rows,
-            self.last_good, P_IN)
+            self.last_good, P_IN, *self.sensor)
 
 
 def reference(model: PressureModel, messages: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -118,6 +127,54 @@ def test_messages_are_advance_rows_bytes_published_once_due(model: PressureModel
         assert due <= sent < due + 50_000_000
     done = setup.stream.rows_kernel_done(int(io[L.FIRST]) - setup.stream.samples_produced, 0, 0)
     assert done and setup.stream.samples_produced == 11 * N
+
+
+SENSOR = TransducerSettings(bandwidth=1500.0, damping=0.6, noise=2e4, seed=11, resolution=500.0,
+                            range_min=-1e5, range_max=2.5e7, offset=3e3, gain=1.02)
+
+
+def test_with_a_transducer_the_messages_are_the_instruments_readings(model) -> None:
+    """The loop runs the transducer on p1, p2 after the hold, on the instrument's own filter
+    state: the bytes the Python path publishes (advance_rows, then Instrument.process), and
+    the instrument's state goes on from where the loop left it."""
+    live = Instrument(SENSOR, RATE)
+    python = Instrument(SENSOR, RATE)
+    messages = reference(model, 12)
+    # message 0 went out from Python before the loop (as in the node); message 11 after it
+    first = np.zeros((N, 4))
+    PressureStream(model, RATE).advance_rows(N, SPEED, P_IN, P_OUT, first, np.zeros((N, 5)),
+                                             0, 0)
+    live.process(0, first[:, 2:4])
+    python.process(0, first[:, 2:4])
+    recorder = Recorder()
+    setup = Setup(model, recorder)
+    setup.use_sensor(live, N)
+    assert setup.run() == L.LIMIT
+    for m, (p_rows, v_rows) in enumerate(messages[:10]):
+        p_rows[:, 2:4] = python.process((m + 1) * N, p_rows[:, 2:4])
+        (_, _, p_bytes), (_, _, v_bytes) = recorder.calls[2 * m:2 * m + 2]
+        assert p_bytes == p_rows.tobytes() and v_bytes == v_rows.tobytes()
+    # (readings, not the ideal pressures: whole counts of 500 Pa, and not the ideal values)
+    readings = np.frombuffer(recorder.calls[-2][2]).reshape(N, 4)[:, 2:4]
+    ideal = reference(model, 10)[9][0][:, 2:4]
+    assert np.all(np.isfinite(readings)) and np.all(np.fmod(readings, 500.0) == 0.0)
+    assert np.max(np.abs(readings - ideal)) > 1e4
+    p_rows = messages[10][0]
+    np.testing.assert_array_equal(live.process(11 * N, p_rows[:, 2:4].copy()),
+                                  python.process(11 * N, p_rows[:, 2:4].copy()))
+
+
+def test_a_fault_or_a_change_ahead_keeps_the_transducer_out_of_the_loop() -> None:
+    """loop_sensor says no while a fault's window or a scheduled change falls in the run."""
+    fault = '[{kind: offset, channel: p1, value: 100000, start: 0.5, duration: 0.1}]'
+    instrument = Instrument(SENSOR, RATE, parse_faults(fault, 0.0))
+    k0, k1 = round(0.5 * RATE), round(0.6 * RATE)
+    assert instrument.loop_sensor(0, k0) is not None  # before the fault
+    assert instrument.loop_sensor(k0 - 1, k0 + 1) is None
+    assert instrument.loop_sensor(k1, k1 + 100) is not None  # after it
+    instrument.schedule(k1 + 50, TransducerSettings())
+    assert instrument.loop_sensor(k1, k1 + 50) is not None
+    assert instrument.loop_sensor(k1, k1 + 51) is None
 
 
 def test_a_call_from_another_thread_returns_before_the_next_message(model) -> None:

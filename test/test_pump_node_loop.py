@@ -1,6 +1,7 @@
 """pump_node's compiled publishing loop over real DDS (PumpRuntime in this process, 1 kHz
 messages): the samples are those of the offline stream, bit for bit, with the loop on or off,
-and an input set while the loop runs applies from the first sample after it was set."""
+an input set while the loop runs applies from the first sample after it was set, and a real
+transducer reads the same in the loop as in Python."""
 
 from __future__ import annotations
 
@@ -84,6 +85,58 @@ def test_samples_and_an_input_set_while_running(runtime, rclpy_context):
             assert rt.loop_messages == 0
     finally:
         lis.node.destroy_node()
+
+
+SENSOR = {'sensor_bandwidth': 1500.0, 'sensor_damping': 0.6, 'sensor_noise': 2e4,
+          'sensor_seed': 5, 'sensor_resolution': 500.0, 'sensor_offset': 3e3,
+          'sensor_gain': 1.02}
+
+
+@pytest.mark.parametrize('compiled', [True, False], ids=['compiled_loop', 'python'])
+def test_a_transducer_reads_the_same_in_the_loop_and_in_python(compiled, rclpy_context):
+    """With a real transducer (filter, noise, quantisation, gain and offset) the loop runs it
+    itself: the readings are the instrument's, bit for bit, across a speed change that sends
+    the stream back to Python and the loop taking over again (the filter state carried)."""
+    import rclpy
+
+    from igp_sim.instrument import Instrument, TransducerSettings
+    from igp_sim.nodes.pump_node import build_runtime
+
+    node = rclpy.create_node(f'sensor_pump_{compiled}', context=rclpy_context,
+                             parameter_overrides=[
+                                 Parameter('sample_rate', value=RATE),
+                                 Parameter('publish_rate', value=RATE / N),
+                                 Parameter('compiled_loop', value=compiled),
+                                 *(Parameter(k, value=v) for k, v in SENSOR.items())])
+    rt = build_runtime(node)
+    lis = Listener(rclpy_context, f'sensor_listener_{compiled}', topics=('pressure',),
+                   diag_prefix=None)
+    try:
+        assert lis.spin_until(lambda: all(s.get_publisher_count() for s in lis.subs), 10)
+        rt.start()
+        assert lis.spin_until(lambda: len(lis.streams['pressure']) >= 150, 15)
+        rt.node.set_parameters([Parameter('speed', value=300.0)])
+        assert lis.spin_until(lambda: len(lis.streams['pressure']) >= 300, 15)
+        rt.stop()
+        lis.spin_for(0.2)
+        p = lis.rows('pressure')
+        assert np.array_equal(p[:, 0], np.arange(len(p)) / RATE)
+        step = np.mod(np.diff(p[:, 1]), 2 * np.pi)
+        change = int(np.argmax(np.abs(step - 300.0 / RATE) < 1e-9)) + 1
+        ref, _ = offline(len(p), (change, 300.0))
+        instrument = Instrument(TransducerSettings.from_parameters(SENSOR), RATE)
+        for first in range(0, len(p), N):
+            ref[first:first + N, 2:4] = instrument.process(first, ref[first:first + N, 2:4])
+        np.testing.assert_array_equal(p, ref)
+        assert np.all(np.fmod(p[:, 2:4], 500.0) == 0.0)  # readings, not pressures
+        if compiled and jit.ENABLED:
+            assert rt.loop_messages > 0.8 * rt.messages
+        else:
+            assert rt.loop_messages == 0
+    finally:
+        lis.node.destroy_node()
+        rt.destroy()
+        node.destroy_node()
 
 
 def test_a_reading_taken_as_use_sim_time_switches_is_read_again(rclpy_context):

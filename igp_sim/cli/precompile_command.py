@@ -35,7 +35,10 @@ def run(args: argparse.Namespace) -> int:
     from igp_sim.parameters import ModelParameters
 
     model = PressureModel.build(ModelParameters())
-    needed = startup.needs_compiling() or not jit.is_cached([publishing_loop.publish_loop])
+    from igp_sim.instrument import sensor_kernel
+    needed = startup.needs_compiling() or not jit.is_cached(
+        [publishing_loop.publish_loop, sensor_kernel.respond, sensor_kernel.add_noise,
+         sensor_kernel.digitise])
     if not jit.ENABLED:
         limit = startup.realtime_speed_limit(model, 20_000.0)
         report = {'compiled': False, 'needed': False, 'seconds': 0.0, 'cache_dir': '',

@@ -37,10 +37,11 @@ from typing import Any, TypeVar
 F = TypeVar('F', bound=Callable)
 
 #: Sources of every compiled function (relative to this folder): they key the one cache, so a
-#: change to any of them (the design studies' pair life in ``study/life.py`` and pump_node's
-#: publishing loop in ``nodes/publishing_loop.py`` included) compiles afresh.
-SOURCES = ('jit.py', 'kernel.py', 'stepping.py', 'stream.py', 'hold.py', '../study/life.py',
-           '../nodes/publishing_loop.py')
+#: change to any of them (the design studies' pair life in ``study/life.py``, the transducer's
+#: ``instrument/sensor_kernel.py`` and pump_node's publishing loop in
+#: ``nodes/publishing_loop.py`` included) compiles afresh.
+SOURCES = ('jit.py', 'ccall.py', 'kernel.py', 'stepping.py', 'stream.py', 'hold.py',
+           '../study/life.py', '../instrument/sensor_kernel.py', '../nodes/publishing_loop.py')
 
 ENABLED = os.environ.get('IGP_SIM_NO_JIT', '0') != '1'
 #: Why the compiled integrator is not in use ('' when it is).

@@ -18,7 +18,7 @@ from igp_sim.instrument.faults import ADDITIVE_KINDS, Fault
 from igp_sim.instrument.noise import standard_normal, stream_id, uniform
 from igp_sim.instrument.transducer import Transducer, TransducerSettings
 
-__all__ = ['Instrument']
+__all__ = ['Instrument', 'warm_up']
 
 _IDEAL = TransducerSettings()
 
@@ -110,6 +110,21 @@ class Instrument:
                 return False
         return self.ideal
 
+    def loop_sensor(self, first: int, end: int
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The transducer's ``(coefficients, state, key)`` when the samples ``first ..
+        end - 1`` need nothing else: no change is scheduled before ``end`` and no fault's
+        window touches them (``sensor_kernel.sense`` on them, on that state, then gives what
+        ``process`` would); else None.
+        """
+        with self._lock:
+            if self._pending and self._pending[0][0] < end:
+                return None
+        if any(k0 < end and k1 > first for _, (k0, k1) in self._windows):
+            return None
+        t = self._transducer
+        return t.coefficients, t.state, t.key
+
     def times(self, first: int, n: int) -> np.ndarray:
         """Stream times of samples ``first .. first + n - 1``, s (k / sample_rate exactly)."""
         return np.arange(first, first + n) / self.sample_rate
@@ -141,9 +156,7 @@ class Instrument:
             if fault.kind in ADDITIVE_KINDS:
                 for c in fault.channels:
                     self._add(fault, mask, out[:, c], t, seed, c, first)
-        noise = self._transducer.noise(first, n, out.shape[1])
-        if noise is not None:
-            out += noise
+        self._transducer.add_noise(out, first)
         self._transducer.digitise(out)
         for fault, mask in windows:
             for c in fault.channels:
@@ -194,3 +207,11 @@ class Instrument:
         """Labels (``kind:channel``) of the faults in force at stream time ``t``, sorted."""
         k = self._index(t)
         return sorted({fault.label for fault, (k0, k1) in self._windows if k0 <= k < k1})
+
+
+def warm_up() -> None:
+    """Compile the transducer's kernels now (or load them from the cache: milliseconds), so
+    that the first message with a real transducer does not wait for the compiler.
+    """
+    settings = TransducerSettings(bandwidth=1000.0, noise=1.0, resolution=1.0)
+    Instrument(settings, 20_000.0).process(0, np.ones((4, 4))[:, 2:4])

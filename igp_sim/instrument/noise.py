@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import ndtri
 
-__all__ = ['uniform', 'standard_normal', 'stream_id']
+__all__ = ['uniform', 'standard_normal', 'stream_id', 'key']
 
 _M64 = (1 << 64) - 1
 _GOLDEN_INT = 0x9E3779B97F4A7C15
@@ -45,14 +45,15 @@ def stream_id(*parts: int) -> int:
     return x
 
 
-def _key(seed: int, stream: int) -> np.uint64:
-    return np.uint64(_splitmix_int(_splitmix_int(seed + _GOLDEN_INT) ^ (stream & _M64)))
+def key(seed: int, stream: int) -> int:
+    """The 64-bit key of (seed, stream) that the sample indices are hashed with."""
+    return _splitmix_int(_splitmix_int(seed + _GOLDEN_INT) ^ (stream & _M64))
 
 
 def uniform(seed: int, stream: int, first: int, n: int) -> np.ndarray:
     """``n`` uniform deviates in (0, 1) for sample indices ``first .. first + n - 1``."""
     index = np.arange(first + 1, first + n + 1, dtype=np.uint64)
-    bits = _splitmix(index * _GOLDEN ^ _key(seed, stream))
+    bits = _splitmix(index * _GOLDEN ^ np.uint64(key(seed, stream)))
     return ((bits >> _S11).astype(np.float64) + 0.5) * _MASK53
 
 

@@ -7,8 +7,8 @@ grouped into messages. The chain, in the order a sensor and its electronics appl
 
 1. the sensing element's dynamics: ``wn^2 / (s^2 + 2 zeta wn s + wn^2)`` with
    ``wn = 2 pi sensor_bandwidth`` (0 = ideal), discretised exactly for a zero-order-hold input
-   (the matrix exponential of the state-space form) and run as a biquad
-   (``scipy.signal.lfilter`` with its state carried);
+   (the matrix exponential of the state-space form) and run as a biquad with its state
+   carried (``sensor_kernel.respond``: the arithmetic of ``scipy.signal.lfilter``);
 2. ``sensor_gain * p + sensor_offset``;
 3. additive signal faults (``igp_sim.instrument.faults``), then white noise of
    ``sensor_noise`` Pa rms, a function of ``sensor_seed`` and the sample index;
@@ -29,9 +29,10 @@ from typing import Any
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.signal import lfilter
 
-from igp_sim.instrument.noise import standard_normal
+from igp_sim.core import ccall
+from igp_sim.core.jit import ENABLED
+from igp_sim.instrument import sensor_kernel
 from igp_sim.parameters import ParameterError, validate_value
 
 __all__ = ['TransducerSettings', 'Transducer', 'SETTING_PARAMETERS', 'biquad']
@@ -102,12 +103,16 @@ def biquad(bandwidth: float, damping: float, sample_rate: float
 
 class Transducer:
     """The transducers of a stream's channels (the columns of the arrays it is given), all
-    with the same settings, stateful across chunks (see the module docstring).
+    with the same settings, stateful across chunks (see the module docstring). The arithmetic
+    is ``sensor_kernel``'s, which pump_node's compiled loop runs too: ``coefficients``,
+    ``state`` and ``key`` are the arrays it is given.
     """
 
-    def __init__(self, settings: TransducerSettings, sample_rate: float) -> None:
+    def __init__(self, settings: TransducerSettings, sample_rate: float,
+                 channels: int = 2) -> None:
         self._sample_rate = float(sample_rate)
-        self._zi: np.ndarray | None = None  # filter state; None = at rest on the next input
+        #: filter state (2 x channels); NaN = at rest on the next finite input
+        self.state = np.full((2, channels), np.nan)
         self.settings = settings
 
     @property
@@ -120,78 +125,51 @@ class Transducer:
         old = getattr(self, '_settings', None)
         self._settings = settings
         if old is None or (settings.bandwidth, settings.damping) != (old.bandwidth, old.damping):
-            self._ba = (biquad(settings.bandwidth, settings.damping, self._sample_rate)
-                        if settings.bandwidth > 0 else None)
-            self._zi = None
+            if settings.bandwidth > 0:
+                b, a = biquad(settings.bandwidth, settings.damping, self._sample_rate)
+                self._filter = (b, a, _steady_state(b, a))
+            else:
+                self._filter = (None, None, None)
+            self.state[:] = np.nan
+        self.coefficients = sensor_kernel.coefficients(
+            *self._filter, settings.gain, settings.offset, settings.noise, settings.resolution,
+            settings.range_min, settings.range_max)
+        self.key = sensor_kernel.seed_key(settings.seed)
 
     def reset(self) -> None:
         """Forget the filter state (a power cycle)."""
-        self._zi = None
+        self.state[:] = np.nan
+
+    def _columns(self, x: np.ndarray) -> np.ndarray:
+        """``x`` as n x channels (a view), the state sized to match."""
+        columns = x.reshape(len(x), -1)
+        if columns.shape[1] != self.state.shape[1]:
+            self.state = np.full((2, columns.shape[1]), np.nan)
+        return columns
 
     def respond(self, ideal: np.ndarray) -> np.ndarray:
         """Steps 1-2: the sensing element's dynamics, gain and offset, Pa; ``ideal`` is
         n samples (x channels); a new array of the same shape.
         """
-        s = self._settings
         out = np.array(ideal, dtype=np.float64, copy=True)
-        if self._ba is not None and len(out):
-            finite = np.isfinite(out)
-            if finite.all():
-                out = self._filter(out, slice(None))
-            else:  # runs of finite samples; the filter restarts at rest after each gap
-                columns = out.reshape(len(out), -1)
-                ok = finite.reshape(len(out), -1)
-                if self._zi is None:
-                    self._zi = np.full((2, columns.shape[1]), np.nan)
-                for c in range(columns.shape[1]):
-                    edges = np.flatnonzero(np.diff(np.concatenate(([0], ok[:, c], [0]))))
-                    for begin, end in zip(edges[::2], edges[1::2], strict=True):
-                        if begin > 0:
-                            self._zi[:, c] = np.nan
-                        columns[begin:end, c] = self._filter(columns[begin:end, c], c)
-                    if not ok[-1, c]:
-                        self._zi[:, c] = np.nan
-        if s.gain != 1.0:
-            out *= s.gain
-        if s.offset != 0.0:
-            out += s.offset
+        if len(out):
+            sensor_kernel.respond(self._columns(out), self.coefficients, self.state)
         return out
 
-    def _filter(self, x: np.ndarray, column: int | slice) -> np.ndarray:
-        """Filter ``x`` (all columns, or the 1-D ``column``) from the carried state; a state
-        of NaN (or none) starts at rest at the first value.
+    def add_noise(self, reading: np.ndarray, first: int) -> np.ndarray:
+        """Step 3's white noise for stream samples ``first ..``, added to ``reading`` (n x
+        channels) in place. Channel c of sample k is deviate ``k * channels + c`` of the
+        seed's sequence.
         """
-        b, a = self._ba
-        if self._zi is None:
-            self._zi = np.full((2,) + x.shape[1:], np.nan)
-        whole = isinstance(column, slice)
-        zi = self._zi if whole else self._zi[:, column]
-        if np.isnan(zi).any():  # at rest at the first value: the steady state of a step
-            zi = np.where(np.isnan(zi), np.multiply.outer(_steady_state(b, a), x[0]), zi)
-        y, zf = lfilter(b, a, x, axis=0, zi=zi)
-        if whole:
-            self._zi = zf
-        else:
-            self._zi[:, column] = zf
-        return y
-
-    def noise(self, first: int, n: int, channels: int) -> np.ndarray:
-        """Step 3's white noise for sample indices ``first ..`` (n x channels), Pa; None if
-        off. Channel c of sample k is deviate ``k * channels + c`` of the seed's sequence.
-        """
-        s = self._settings
-        if s.noise == 0.0:
-            return None
-        draws = standard_normal(s.seed, 0, first * channels, n * channels)
-        return s.noise * draws.reshape(n, channels)
+        if len(reading):
+            sensor_kernel.add_noise(self._columns(reading), first, self.coefficients, self.key,
+                                    ndtri_address())
+        return reading
 
     def digitise(self, reading: np.ndarray) -> np.ndarray:
         """Step 4: quantise and saturate, in place; NaN stays NaN."""
-        s = self._settings
-        if s.resolution > 0.0:
-            np.round(reading / s.resolution, out=reading)
-            reading *= s.resolution
-        np.clip(reading, s.range_min, s.range_max, out=reading)
+        if len(reading):
+            sensor_kernel.digitise(self._columns(reading), self.coefficients)
         return reading
 
 
@@ -205,3 +183,9 @@ def _steady_state_cached(b: tuple[float, ...], a: tuple[float, ...]) -> np.ndarr
 def _steady_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
     """Filter state (transposed direct form II, as lfilter) at rest for a unit input."""
     return _steady_state_cached(tuple(b), tuple(a))
+
+
+@functools.cache
+def ndtri_address() -> int:
+    """Address of scipy's ndtri for ``sensor_kernel.add_noise`` (0 without numba: unused)."""
+    return ccall.ndtri_address() if ENABLED else 0

@@ -27,6 +27,7 @@ from igp_sim import ros_params
 from igp_sim.core.stream import PRESSURE_CHANNELS
 from igp_sim.instrument import Instrument, TransducerSettings, parse_faults
 from igp_sim.instrument.delay import DelayLine
+from igp_sim.instrument.instrument import warm_up
 from igp_sim.nodes.pump_runtime import ArrayPublisher, PumpRuntime
 from igp_sim.parameters import INSTRUMENT_PARAMETERS, ParameterError
 
@@ -55,6 +56,7 @@ class BenchInstrument:
         if values is None:
             values = declare(node)
         settings = TransducerSettings.from_parameters(values)
+        warm_up()  # (compiled once per version of the source; then loaded in milliseconds)
         self._settings = settings  # the latest accepted (may not have reached the stream yet)
         self._faults_text: str = values['faults']
         self.instrument = Instrument(settings, runtime.sample_rate,
@@ -143,6 +145,16 @@ class BenchInstrument:
         """
         return (self._true is None and not len(self._delay) and
                 self.instrument.passes_through(first_index + n))
+
+    def loop_sensor(self, first_index: int, n: int
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The transducer's arrays for the compiled loop when the samples ``first_index ..
+        first_index + n - 1`` need nothing but the transducer: no fault acts on them, no
+        change is due among them, none is held back and no ``pressure_true`` goes out.
+        """
+        if self._true is not None or len(self._delay):
+            return None
+        return self.instrument.loop_sensor(first_index, first_index + n)
 
     def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
                 ) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -1,15 +1,18 @@
 """pump_node's steady state as one compiled loop: sleep until a message is due, write its
 samples straight into the serialized messages, publish them, again, with no Python in between.
 
-In steady state (system time, constant inputs, a processor that passes the messages through)
-pump_node's production thread hands the stream to ``publish_loop``, a numba function that
-releases the GIL and runs up to ``max_messages`` messages (about 0.1 s) on its own: it reads
-``CLOCK_REALTIME`` (the clock of ROS system time), sleeps with ``clock_nanosleep`` until the
-last sample of the next message is due on the node's sample grid, calls the stream's compiled
-kernel (``PressureStream.rows_kernel``) into the message buffers, holds non-finite pressures
-(``hold_nonfinite``) and publishes both messages through a C function pointer
-(``rcl_publish_serialized_message``). Per message that is the work and the middleware's call,
-nothing else: no interpreter, no GIL, no executor.
+In steady state (system time, constant inputs, a processor that passes the messages through
+or applies only its transducer) pump_node's production thread hands the stream to
+``publish_loop``, a numba function that releases the GIL and runs up to ``max_messages``
+messages (about 0.1 s) on its own. For each message it reads ``CLOCK_REALTIME`` (the clock of
+ROS system time), sleeps with ``clock_nanosleep`` until the last sample is due on the node's
+sample grid, calls the stream's compiled kernel (``PressureStream.rows_kernel``) into the
+message buffers, holds non-finite pressures (``hold_nonfinite``), runs the bench's transducer
+on p1, p2 if it has one (``grid[SENSE]``: ``sensor_kernel.sense``, the arithmetic
+``Transducer`` runs in Python, on the same state) and publishes both messages through a C
+function pointer (``rcl_publish_serialized_message``). Per message that is the work and the
+middleware's call, nothing else: no interpreter, no GIL, no executor. Faults, ``pressure_true``
+and held-back messages stay with Python.
 
 It returns to Python, which does everything else exactly as before, whenever anything is not
 steady: ``LIMIT`` (max_messages done: Python's bookkeeping runs), ``ATTENTION`` (another thread
@@ -26,8 +29,8 @@ grid's exact rational rate NUM / DEN samples per ns, computed as ``(k // NUM) * 
 ceil((k % NUM) * DEN / NUM)`` so that it cannot overflow while NUM * DEN < 2**62:
 ``exact_grid`` gives the pair, or None for a rate whose fraction is too long).
 
-No rclpy here: C functions are called by address (``c_call3``, ``c_call4``), so the loop runs
-and is tested with any C function of the same signature, and it is cached like the rest of the
+No rclpy here: C functions are called by address (``core.ccall``), so the loop runs and is
+tested with any C function of the same signature, and it is cached like the rest of the
 compiled code (an address is an argument, never a constant).
 """
 
@@ -45,6 +48,10 @@ from igp_sim.core.hold import hold_nonfinite
 from igp_sim.core.jit import ENABLED, jit
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import N_RECORD_GROW, PressureStream, rows_kernel
+from igp_sim.instrument import sensor_kernel
+from igp_sim.instrument.instrument import warm_up
+from igp_sim.instrument.sensor_kernel import sense
+from igp_sim.instrument.transducer import ndtri_address
 
 # ctrl: written by any thread
 ATTENTION = 0
@@ -67,12 +74,14 @@ TOLERANCE_NS = 3
 N = 4
 MAX_MESSAGES = 5
 MAX_SLEEP_NS = 6
-GRID_SIZE = 7
+SENSE = 7  # 1: run the transducer (``sensor_kernel.sense``) on p1, p2 of each message
+GRID_SIZE = 8
 # functions: C addresses
 PUBLISH = 0  # int publish(void *publisher, void *serialized_message, void *allocation)
 GET_TIME = 1  # int clock_gettime(clockid_t, struct timespec *)
 SLEEP = 2  # int clock_nanosleep(clockid_t, int flags, const struct timespec *, ...)
-FUNCTIONS_SIZE = 3
+NDTRI = 3  # double ndtri(double, int): the transducer's noise
+FUNCTIONS_SIZE = 4
 # return codes
 LIMIT, CALLED, CLOCK_BACK, LATE, SLOTS, HOLD, PUBLISH_FAILED = range(7)
 STATUS_NAMES = ('limit', 'attention', 'clock went back', 'late', 'slots', 'held',
@@ -84,38 +93,7 @@ _TIMER_ABSTIME = 1
 _NS = 1_000_000_000
 
 if ENABLED:
-    from llvmlite import ir
-    from numba import types
-    from numba.core.extending import intrinsic
-
-    def _int_type(t: types.Type) -> ir.IntType:
-        if not isinstance(t, types.Integer):
-            raise TypeError(f'C calls take integers (addresses as int64), not {t}')
-        return ir.IntType(t.bitwidth)
-
-    def _c_call(typingctx: object, address: types.Type, *args: types.Type) -> tuple:
-        sig = types.int32(address, *args)
-
-        def codegen(context: object, builder: ir.IRBuilder, signature: object,
-                    values: list) -> ir.Value:
-            fnty = ir.FunctionType(ir.IntType(32), [_int_type(a) for a in args])
-            return builder.call(builder.inttoptr(values[0], fnty.as_pointer()), values[1:])
-        return sig, codegen
-
-    @intrinsic
-    def c_call2(typingctx, address, a, b):  # noqa: ANN001, ANN201 - numba typing
-        """``int f(a, b)`` at ``address``."""
-        return _c_call(typingctx, address, a, b)
-
-    @intrinsic
-    def c_call3(typingctx, address, a, b, c):  # noqa: ANN001, ANN201
-        """``int f(a, b, c)`` at ``address``."""
-        return _c_call(typingctx, address, a, b, c)
-
-    @intrinsic
-    def c_call4(typingctx, address, a, b, c, d):  # noqa: ANN001, ANN201
-        """``int f(a, b, c, d)`` at ``address``."""
-        return _c_call(typingctx, address, a, b, c, d)
+    from igp_sim.core.ccall import c_call2, c_call3, c_call4
 
 
 @jit(inline=True)
@@ -140,11 +118,14 @@ def publish_loop(ctrl: np.ndarray, io: np.ndarray, grid: np.ndarray, functions: 
                  lengths: np.ndarray, kinks: np.ndarray, rtol: float, p_ref: float,
                  max_step_angle: float, record: np.ndarray, scratch: np.ndarray, rate: float,
                  p_rows: np.ndarray, v_rows: np.ndarray, last_good: np.ndarray,
-                 fallback: float) -> int:
+                 fallback: float, sensor: np.ndarray, sensor_state: np.ndarray,
+                 sensor_key: np.ndarray) -> int:
     """Publish messages at their due times until something needs Python (the module
     docstring); the return code says what. The stream's arguments are those of
     ``PressureStream.rows_kernel_arguments``; ``messages`` holds the addresses of the two
-    serialized messages whose data sections ``p_rows`` and ``v_rows`` are.
+    serialized messages whose data sections ``p_rows`` and ``v_rows`` are. With
+    ``grid[SENSE]`` the transducer (``Transducer``'s coefficients, filter state and noise key)
+    turns p1, p2 into readings after the hold, as the bench instrument does in Python.
     """
     n = grid[N]
     done = 0
@@ -176,6 +157,8 @@ def publish_loop(ctrl: np.ndarray, io: np.ndarray, grid: np.ndarray, functions: 
             io[COMPUTE_NS] += _read(functions, _CLOCK_MONOTONIC, ts) - began
             return SLOTS
         held = hold_nonfinite(p_rows, v_rows, last_good, fallback)
+        if grid[SENSE]:
+            sense(p_rows[:, 2:4], k, sensor, sensor_state, sensor_key, functions[NDTRI])
         io[COMPUTE_NS] += _read(functions, _CLOCK_MONOTONIC, ts) - began
         io[NEXT] = k + n
         io[HELD] += held
@@ -192,6 +175,10 @@ def publish_loop(ctrl: np.ndarray, io: np.ndarray, grid: np.ndarray, functions: 
         if held:
             return HOLD
     return LIMIT
+
+
+#: ``publish_loop``'s sensor arguments when ``grid[SENSE]`` is 0 (not read)
+NO_SENSOR = (np.zeros(sensor_kernel.SIZE), np.full((2, 2), math.nan), np.zeros(2, np.uint64))
 
 
 def exact_grid(sample_rate: float) -> tuple[int, int] | None:
@@ -235,7 +222,8 @@ class LoopState:
         self.grid = np.zeros(GRID_SIZE, dtype=np.int64)
         self.grid[[START_NS, NUM, DEN, TOLERANCE_NS, N, MAX_MESSAGES, MAX_SLEEP_NS]] = (
             start_ns, num, den, tolerance_ns, n, max_messages, max_sleep_ns)
-        self.functions = np.array((publish, *libc_functions()), dtype=np.int64)
+        self.functions = np.array((publish, *libc_functions(), ndtri_address()),
+                                  dtype=np.int64)
         self.ts = np.zeros(2, dtype=np.int64)
         self.io[LAST_NOW] = -2 ** 62
 
@@ -246,11 +234,12 @@ class LoopState:
 
 
 def exercise(model: PressureModel, sample_rate: float = 20_000.0, n: int = 20) -> float:
-    """Compile ``publish_loop`` (or load it from the cache) with the argument types of
-    pump_node (rows over a bytearray, as its message buffers are), publishing nothing: the
-    wall time it took, s.
+    """Compile ``publish_loop`` and the transducer's kernels (or load them from the cache)
+    with the argument types of pump_node (rows over a bytearray, as its message buffers are),
+    publishing nothing: the wall time it took, s.
     """
     began = time.perf_counter()
+    warm_up()  # the bench instrument's transducer in Python
     stream = PressureStream(model, sample_rate)
     rows = [np.frombuffer(bytearray(8 * n * k)).reshape(n, k) for k in (4, 5)]
     stream.advance_rows(n, 50.0 * math.pi, 0.0, 1e7, *rows)
@@ -261,5 +250,5 @@ def exercise(model: PressureModel, sample_rate: float = 20_000.0, n: int = 20) -
     publish_loop(state.ctrl, state.io, state.grid, state.functions, np.zeros(2, np.int64),
                  np.array([w.ctypes.data for w in words], dtype=np.int64), state.ts,
                  *stream.rows_kernel_arguments(n, 50.0 * math.pi, 0.0, 1e7), sample_rate,
-                 *rows, np.full(2, math.nan), 0.0)
+                 *rows, np.full(2, math.nan), 0.0, *NO_SENSOR)
     return time.perf_counter() - began

@@ -142,10 +142,14 @@ class MessageProcessor(Protocol):
     publish now: ``[(rows, volume)]`` (possibly changed in place), ``[]`` to drop the message,
     or several to release held ones. ``restart(first_index)`` is called whenever the stream
     starts, restarts or skips ahead. Both run on the production thread. An optional
-    ``diagnostics() -> (level, problems, values)`` adds to the node's diagnostic status, and an
+    ``diagnostics() -> (level, problems, values)`` adds to the node's diagnostic status, an
     optional ``passes_through(first_index, n) -> bool`` (production thread) says that the
     message of samples ``first_index ..`` would be published unchanged and at once: then the
-    samples are written straight into the message buffers and ``process`` is not called.
+    samples are written straight into the message buffers and ``process`` is not called. An
+    optional ``loop_sensor(first_index, n)`` returns, when the samples ``first_index ..
+    first_index + n - 1`` would only pass through a transducer and be published at once, that
+    transducer's ``(coefficients, state, key)`` (``Transducer``'s arrays): the compiled loop
+    then applies it itself, on that state; else None.
     """
 
     def process(self, rows: np.ndarray, first_index: int, volume: np.ndarray
@@ -247,6 +251,7 @@ class PumpRuntime:
             hold_nonfinite(p_rows, v_rows, np.full(2, math.nan), 0.0)
         self._loop = self._make_loop(values['compiled_loop'], scratch)
         self._loop_args: tuple = ()
+        self._loop_sensor: tuple = loop.NO_SENSOR
         self._reading = 0  # the production thread's last clock reading, ns
         self._in_loop = False
         self._count_lock = threading.Lock()  # the counters while the loop runs
@@ -535,7 +540,7 @@ class PumpRuntime:
         loop.publish_loop(state.ctrl, state.io, state.grid, state.functions,
                           self._loop_publishers, self._loop_messages, state.ts, *args,
                           self.sample_rate, self.pressure.rows, self.volume.rows,
-                          np.full(2, math.nan), 0.0)
+                          np.full(2, math.nan), 0.0, *loop.NO_SENSOR)
         return state
 
     def _attend(self) -> None:
@@ -568,14 +573,21 @@ class PumpRuntime:
         if self._schedule.next_index(end) < end or self._clock.restart_requested:
             return False
         check = getattr(self.processor, 'passes_through', None)
-        if check is None or not check(self._next, end - self._next):
-            return False
+        if check is not None and check(self._next, end - self._next):
+            sensor = None
+        else:
+            sensing = getattr(self.processor, 'loop_sensor', None)
+            sensor = sensing(self._next, end - self._next) if sensing is not None else None
+            if sensor is None:
+                return False
         inputs = self._schedule.inputs
         args = stream.rows_kernel_arguments(self.n, inputs['speed'], inputs['inlet_pressure'],
                                             inputs['outlet_pressure'])
         if args is None:
             return False
         self._loop_args = args
+        self._loop_sensor = loop.NO_SENSOR if sensor is None else sensor
+        state.grid[loop.SENSE] = sensor is not None
         return True
 
     def _run_loop(self) -> None:
@@ -599,7 +611,7 @@ class PumpRuntime:
                     state.ctrl, io, state.grid, state.functions, self._loop_publishers,
                     self._loop_messages, state.ts, *self._loop_args, self.sample_rate,
                     self.pressure.rows, self.volume.rows, self._last_good,
-                    self._schedule.inputs['inlet_pressure'])
+                    self._schedule.inputs['inlet_pressure'], *self._loop_sensor)
         finally:
             with self._count_lock:
                 short = code == loop.SLOTS and io[loop.LAST_COUNT] < n
