@@ -257,3 +257,59 @@ def test_a_params_file_campaign_loads_and_validates():
     faults = parse_faults(values['faults'])
     assert [f.kind for f in faults] == ['stuck', 'drift', 'dropout', 'spike', 'saturate']
     assert TransducerSettings.from_parameters(values).noise > 0
+
+
+SENSE_SETTINGS = TransducerSettings(bandwidth=1500.0, damping=0.6, noise=2e4, seed=7,
+                                    resolution=1e3, range_min=-1e5, range_max=4e7,
+                                    offset=2e3, gain=1.01)
+
+
+def scipy_chain(x: np.ndarray, first: int, s: TransducerSettings) -> np.ndarray:
+    """The transducer written with scipy and numpy (lfilter per run of finite samples from
+    rest, ndtri noise, np.round, np.clip): an independent statement of the chain."""
+    from scipy.signal import lfilter, lfilter_zi
+
+    from igp_sim.instrument.transducer import biquad
+    b, a = biquad(s.bandwidth, s.damping, FS)
+    out = x.copy()
+    for c in range(out.shape[1]):
+        ok = np.isfinite(out[:, c])
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], ok, [0]))))
+        for begin, end in zip(edges[::2], edges[1::2], strict=True):
+            out[begin:end, c], _ = lfilter(b, a, out[begin:end, c],
+                                           zi=lfilter_zi(b, a) * out[begin, c])
+    out = out * s.gain + s.offset
+    out += s.noise * standard_normal(s.seed, 0, 2 * first, 2 * len(out)).reshape(-1, 2)
+    return np.clip(np.round(out / s.resolution) * s.resolution, s.range_min, s.range_max)
+
+
+def test_the_compiled_transducer_gives_the_bits_of_the_scipy_chain():
+    """``sensor_kernel`` (which pump_node's compiled loop runs too) computes what lfilter,
+    ndtri and numpy compute, to the bit, with a gap of missing cells in one channel."""
+    x = np.random.default_rng(3).normal(1e7, 3e6, (3000, 2))
+    x[100:130, 0] = np.nan
+    x[-1, 1] = np.nan
+    out = Instrument(SENSE_SETTINGS, FS).process(500, x)
+    np.testing.assert_array_equal(out, scipy_chain(x, 500, SENSE_SETTINGS))
+
+
+def test_the_numpy_twin_without_numba_gives_the_same_bits(tmp_path):
+    """IGP_SIM_NO_JIT=1 runs ``sensor_kernel``'s numpy twins: the same readings."""
+    import os
+    import subprocess
+    import sys
+    x = np.random.default_rng(4).normal(1e7, 3e6, (2000, 2))
+    x[50:60, 1] = np.nan
+    np.save(tmp_path / 'x.npy', x)
+    code = ('import numpy as np, sys; from test_instrument import SENSE_SETTINGS, FS; '
+            'from igp_sim.instrument import Instrument; '
+            f'x = np.load({str(tmp_path / "x.npy")!r}); '
+            'i = Instrument(SENSE_SETTINGS, FS); '
+            'y = np.concatenate([i.process(0, x[:777]), i.process(777, x[777:])]); '
+            f'np.save({str(tmp_path / "y.npy")!r}, y)')
+    env = dict(os.environ, IGP_SIM_NO_JIT='1',
+               PYTHONPATH=os.pathsep.join([os.path.dirname(__file__),
+                                           os.environ.get('PYTHONPATH', '')]))
+    subprocess.run([sys.executable, '-c', code], env=env, check=True, timeout=120)
+    compiled = Instrument(SENSE_SETTINGS, FS).process(0, x)
+    np.testing.assert_array_equal(np.load(tmp_path / 'y.npy'), compiled)
