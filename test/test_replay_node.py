@@ -88,12 +88,23 @@ def synthetic_file(path: Path, seconds: float = 2.0, chunk_size: int = 100_000) 
 
 
 def assert_timing(received: list[int], recorded_times: list[int], rate: float = 1.0) -> None:
-    """Receive times follow the recorded log times (scaled by 1/rate) within a few ms."""
+    """Receive times follow the recorded log times (scaled by 1/rate): the median within 3 ms,
+    nine messages in ten within 10 ms, none 0.1 s off, and the last ten within 3 ms at the
+    median (a stall is caught up; the schedule does not drift).
+
+    A bound on the maximum alone would test the machine: the host deschedules this VM's vCPUs
+    for 10-30 ms at idle (a thread sleeping 1 ms wakes that late, and so is every message due
+    meanwhile; ``benchmarks/replay_timing.py`` prints both) and once for 62 ms in a full
+    suite, when the messages due in it arrived 62, 53, 43, 34, ... ms late as the player caught
+    up, and the rest on time.
+    """
     got = (np.asarray(received) - received[0]) / 1e9
     want = (np.asarray(recorded_times) - recorded_times[0]) / 1e9 / rate
-    error = got - want
-    assert np.median(np.abs(error)) < 0.003, error
-    assert np.max(np.abs(error)) < 0.05, error
+    error = np.abs(got - want)
+    assert np.median(error) < 0.003, error
+    assert np.mean(error < 0.010) >= 0.9, error
+    assert np.max(error) < 0.1, error
+    assert np.median(error[-10:]) < 0.003, error
 
 
 @pytest.fixture()
