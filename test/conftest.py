@@ -202,3 +202,29 @@ class Listener:
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
+
+
+def tick(publisher: Any, ns: int) -> None:
+    """Publish ``rosgraph_msgs/Clock`` = ``ns`` on ``publisher``."""
+    from rosgraph_msgs.msg import Clock
+
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = divmod(ns, 10**9)
+    publisher.publish(msg)
+
+
+def hold_clock(listener: Listener, publisher: Any, node: NodeProcess, ns: int,
+               timeout: float = 20.0) -> None:
+    """Publish /clock = ``ns`` until ``node`` logs that a stream started (again).
+
+    A pump_node with ``use_sim_time`` starts its stream at the first clock time it reads, and
+    it logs "ready:" before it spins: a time held for a guessed while (0.25 s) was, on a loaded
+    machine, not yet seen when the next tick came, and the stream started there instead.
+    """
+    before = node.output().count('stream started')
+
+    def started() -> bool:
+        tick(publisher, ns)
+        return node.output().count('stream started') > before
+
+    assert listener.spin_until(started, timeout), node.output()

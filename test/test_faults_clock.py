@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import Listener
+from conftest import Listener, hold_clock, tick
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -22,12 +22,6 @@ N = 100  # samples per message at 50 messages/s
 ARGS = ('-p', f'sample_rate:={RATE}', '-p', f'publish_rate:={RATE / N}')
 T0_NS = 100 * 10**9
 TICK_NS = 20 * 10**6  # one message period
-
-
-def tick(publisher, ns):
-    msg = Clock()
-    msg.clock.sec, msg.clock.nanosec = divmod(ns, 10**9)
-    publisher.publish(msg)
 
 
 def t_of(stream):
@@ -51,9 +45,7 @@ def sim_pump(launch_node, rclpy_context):
         Clock, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     assert lis.spin_until(lambda: clock.get_subscription_count() and all(
         s.get_publisher_count() for s in lis.subs), 20)
-    for _ in range(5):
-        tick(clock, T0_NS)
-        lis.spin_for(0.05)
+    hold_clock(lis, clock, node, T0_NS)
     yield node, lis, clock
     lis.close()
     assert node.stop() == 0

@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import Listener
+from conftest import Listener, hold_clock, tick
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -38,13 +38,6 @@ FAULTS = ('[{channel: p1, kind: stuck, start: 0.02, duration: 0.015}, '
           '{channel: p2, kind: spike, value: 1e6, rate: 500}]')
 FAULTS_AT = (6, '[{channel: both, kind: drift, value: 1e7}, {channel: p2, kind: noise, '
                 'value: 5e4, start: 0.09}]')
-
-
-def tick(publisher, ns):
-    """Publish /clock = ``ns``."""
-    msg = Clock()
-    msg.clock.sec, msg.clock.nanosec = divmod(ns, 10**9)
-    publisher.publish(msg)
 
 
 def set_faults(lis, text):
@@ -78,9 +71,7 @@ def drive(launch_node, context, name, bench=False):
         assert lis.spin_until(lambda: clock.get_subscription_count() and all(
             p.get_subscription_count() for p in pubs.values()) and all(
             s.get_publisher_count() for s in lis.subs), 20)
-        for _ in range(5):  # hold the start time until the node has surely seen it
-            tick(clock, T0_NS)
-            lis.spin_for(0.05)
+        hold_clock(lis, clock, node, T0_NS)
         stream = lis.streams['pressure']
         for i in range(1, TICKS + 1):
             tick(clock, T0_NS + i * TICK_NS)
@@ -188,15 +179,11 @@ def test_clock_jump_back_restarts_the_stream_from_t_0(launch_node, rclpy_context
     try:
         assert lis.spin_until(lambda: clock.get_subscription_count() and all(
             s.get_publisher_count() for s in lis.subs), 20)
-        for _ in range(5):
-            tick(clock, T0_NS)
-            lis.spin_for(0.05)
+        hold_clock(lis, clock, node, T0_NS)
         for i in (1, 2):
             tick(clock, T0_NS + i * TICK_NS)
             assert lis.spin_until(lambda i=i: len(stream) == i, 10), node.output()
-        for _ in range(5):  # back by 50 s, held until the node has surely seen it
-            tick(clock, jump_ns)
-            lis.spin_for(0.05)
+        hold_clock(lis, clock, node, jump_ns)  # back by 50 s: the stream restarts there
         for i in (1, 2):
             tick(clock, jump_ns + i * TICK_NS)
             assert lis.spin_until(lambda i=i: len(stream) == 2 + i, 10), node.output()
