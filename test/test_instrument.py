@@ -313,3 +313,35 @@ def test_the_numpy_twin_without_numba_gives_the_same_bits(tmp_path):
     subprocess.run([sys.executable, '-c', code], env=env, check=True, timeout=120)
     compiled = Instrument(SENSE_SETTINGS, FS).process(0, x)
     np.testing.assert_array_equal(np.load(tmp_path / 'y.npy'), compiled)
+
+
+def test_the_filter_rest_state_is_lfilter_zi_to_the_bit():
+    """``transducer.steady_state`` solves lfilter_zi's system the same way: equal arrays for
+    the biquads of many bandwidths, dampings and rates, and for a few other filters."""
+    from scipy.signal import butter, lfilter_zi
+
+    from igp_sim.instrument.transducer import biquad, steady_state
+    for bandwidth in (10.0, 300.0, 1500.0, 7000.0):
+        for damping in (0.2, 0.707, 1.0, 3.0):
+            for fs in (2e4, 1e5):
+                b, a = biquad(bandwidth, damping, fs)
+                np.testing.assert_array_equal(steady_state(b, a), lfilter_zi(b, a))
+    for order in (1, 3, 5):
+        b, a = butter(order, 0.1)
+        np.testing.assert_array_equal(steady_state(b, a), lfilter_zi(b, a))
+    b, a = np.array([0.2, 0.3, 0.1]), np.array([2.0, -0.5, 0.25])  # a[0] != 1: normalised
+    np.testing.assert_array_equal(steady_state(b, a), lfilter_zi(b, a))
+
+
+def test_a_filtered_transducer_does_not_import_scipy_signal():
+    """scipy.signal takes about 1 s to import: building the bench instrument (and so
+    pump_node's start) must not need it."""
+    import subprocess
+    import sys
+    code = ('import sys; from igp_sim.instrument import Instrument, TransducerSettings; '
+            'from igp_sim.instrument.instrument import warm_up; warm_up(); '
+            'Instrument(TransducerSettings(bandwidth=1500.0, noise=1e4), 2e4); '
+            'print(sorted(m for m in sys.modules if m.startswith("scipy.signal")))')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, timeout=120).stdout
+    assert out.strip().splitlines()[-1] == '[]', out

@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
 from igp_sim.core.jit import ENABLED, jit
 from igp_sim.instrument.noise import key as noise_key
@@ -160,6 +159,8 @@ if not ENABLED:  # without numba: numpy and scipy, the same numbers
     def respond(x: np.ndarray, coef: np.ndarray, zi: np.ndarray) -> None:  # noqa: F811
         """The sensing element's dynamics, gain and offset, in place (see above)."""
         if coef[FILTER] != 0.0:
+            from scipy.signal import lfilter  # (here: scipy.signal takes about 1 s to import)
+
             b = coef[[B0, B1, B2]]
             a = np.array([1.0, coef[A1], coef[A2]])
             rest = coef[[ZS0, ZS1]]

@@ -175,14 +175,27 @@ class Transducer:
 
 @functools.lru_cache(maxsize=16)
 def _steady_state_cached(b: tuple[float, ...], a: tuple[float, ...]) -> np.ndarray:
-    from scipy.signal import lfilter_zi
-
-    return lfilter_zi(np.array(b), np.array(a))
+    return steady_state(np.array(b), np.array(a))
 
 
 def _steady_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
     """Filter state (transposed direct form II, as lfilter) at rest for a unit input."""
     return _steady_state_cached(tuple(b), tuple(a))
+
+
+def steady_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """``scipy.signal.lfilter_zi(b, a)`` for ``len(b) == len(a) >= 2``, to the bit: the same
+    system ``(I - companion(a)^T) zi = b[1:] - a[1:] b[0]``, solved the same way, without
+    importing scipy.signal (about 1 s, the better part of pump_node's start-up).
+    """
+    b, a = np.asarray(b, dtype=float), np.asarray(a, dtype=float)
+    if a[0] != 1.0:
+        b, a = b / a[0], a / a[0]
+    n = len(a)
+    companion = np.zeros((n - 1, n - 1))
+    companion[0] = -a[1:] / (1.0 * a[0])
+    companion[np.arange(1, n - 1), np.arange(0, n - 2)] = 1.0
+    return np.linalg.solve(np.eye(n - 1) - companion.T, b[1:] - a[1:] * b[0])
 
 
 @functools.cache
