@@ -32,34 +32,13 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from igp_sim.recording import schemas  # noqa: E402
-from igp_sim.recording.bag import BagWriter, OutputLayout  # noqa: E402
-from igp_sim.recording.metadata import TopicMetadata  # noqa: E402
-from igp_sim.recording.synthetic import SyntheticPump  # noqa: E402
+from igp_sim.recording.reader import McapScanner  # noqa: E402
+from igp_sim.recording.synthetic import (  # noqa: E402
+    RECORDING_PERIOD_NS,
+    write_recording,
+)
 
-T0 = 1_700_000_000_000_000_000
-PRESSURE_PERIOD_NS = 10_000_000
 BEHIND = re.compile(r'latest ([0-9.]+) ms behind schedule')
-
-
-def write_recording(path: Path, seconds: float) -> tuple[Path, int]:
-    """Synthetic file of ``seconds``: (its path, the number of messages in it)."""
-    pump = SyntheticPump()
-    bag = BagWriter(OutputLayout.resolve(str(path)))
-    pressure = bag.add_topic(TopicMetadata(
-        '/pressure', 'std_msgs/msg/Float64MultiArray',
-        type_description_hash=schemas.type_hash('std_msgs/msg/Float64MultiArray')))
-    speed = bag.add_topic(TopicMetadata('/speed', 'std_msgs/msg/Float64'))
-    count = 0
-    for i in range(round(seconds * 1e9 / PRESSURE_PERIOD_NS)):
-        log = T0 + i * PRESSURE_PERIOD_NS
-        bag.write(pressure, pump.message_bytes(i), log, log)
-        count += 1
-        if i % 10 == 0:
-            bag.write(speed, pump.speed_bytes(), log + 1, log + 1)
-            count += 1
-    (out,) = bag.close()
-    return out, count
 
 
 class StallProbe:
@@ -100,18 +79,12 @@ def play(context: object, file: Path, expected: int, rate: float) -> dict:
     node = rclpy.create_node('replay_timing', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    got: list[tuple[int, int]] = []  # (recorded log time, reception stamp), ns
+    received: list[int] = []  # reception stamps of the pressure messages, ns
     qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-    period = PRESSURE_PERIOD_NS
-
-    pressures: list[bytes] = []
-
-    def on_pressure(data: bytes, info: dict) -> None:  # message k was logged at T0 + k period
-        got.append((T0 + len(pressures) * period, info['received_timestamp']))
-        pressures.append(data)
-
     speeds: list[int] = []
-    subs = [node.create_subscription(Float64MultiArray, '/pressure', on_pressure, qos, raw=True),
+    subs = [node.create_subscription(
+                Float64MultiArray, '/pressure',
+                lambda data, info: received.append(info['received_timestamp']), qos, raw=True),
             node.create_subscription(Float64, '/speed',
                                      lambda data, info: speeds.append(info['received_timestamp']),
                                      qos, raw=True)]
@@ -121,7 +94,7 @@ def play(context: object, file: Path, expected: int, rate: float) -> dict:
                               text=True, env=os.environ.copy())
     try:
         with StallProbe() as probe:
-            deadline = time.monotonic() + 30 + expected * period / 1e9 / rate
+            deadline = time.monotonic() + 30 + expected * RECORDING_PERIOD_NS / 1e9 / rate
             while player.poll() is None and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.01)
             for _ in range(20):  # what is still in flight
@@ -134,15 +107,16 @@ def play(context: object, file: Path, expected: int, rate: float) -> dict:
             node.destroy_subscription(sub)
         executor.shutdown()
         node.destroy_node()
-    log = np.array([t for t, _ in got], dtype=np.int64)
-    received = np.array([r for _, r in got], dtype=np.int64)
-    error = ((received - received[0]) - (log - log[0]) / rate) / 1e6 if len(got) else np.zeros(1)
+    # pressure message k was logged at RECORDING_START_NS + k RECORDING_PERIOD_NS
+    stamps = np.array(received, dtype=np.int64)
+    log = np.arange(len(stamps)) * RECORDING_PERIOD_NS
+    error = ((stamps - stamps[:1]) - log / rate) / 1e6 if len(stamps) else np.zeros(1)
     stalls = probe.overshoots() * 1e3
     behind = BEHIND.search(output)
     return {
         'rate': rate,
         'messages_expected': expected,
-        'messages_received': len(pressures) + len(speeds),
+        'messages_received': len(received) + len(speeds),
         'error_ms_median': float(np.median(np.abs(error))),
         'error_ms_p99': float(np.percentile(np.abs(error), 99)),
         'error_ms_max': float(np.max(np.abs(error))),
@@ -172,7 +146,8 @@ def main() -> int:
                signal_handler_options=SignalHandlerOptions.NO)
     try:
         with tempfile.TemporaryDirectory() as folder:
-            file, expected = write_recording(Path(folder) / 'timing.mcap', args.duration)
+            file = write_recording(Path(folder) / 'timing.mcap', args.duration)
+            expected = sum(1 for _ in McapScanner(file).messages())
             results = [play(context, file, expected, rate)
                        for rate in args.rates for _ in range(args.runs)]
     finally:

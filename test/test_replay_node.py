@@ -12,17 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from igp_sim.recording import schemas
-from igp_sim.recording.bag import BagWriter, OutputLayout
 from igp_sim.recording.dataset import load_recording
-from igp_sim.recording.metadata import TopicMetadata
 from igp_sim.recording.reader import McapScanner
-from igp_sim.recording.synthetic import SyntheticPump
+from igp_sim.recording.synthetic import RECORDING_START_NS, SyntheticPump, write_recording
 
 ROS_DOMAIN_ID = 55
 REPLAY = 'igp_sim.nodes.replay_node'
 RECORDER = 'igp_sim.nodes.recorder_node'
-T0 = 1_700_000_000_000_000_000
+T0 = RECORDING_START_NS
 
 
 class Sink:
@@ -72,19 +69,7 @@ def recorded(paths) -> dict[str, list[tuple[bytes, int]]]:
 
 def synthetic_file(path: Path, seconds: float = 2.0, chunk_size: int = 100_000) -> Path:
     """100 Hz of pressure and 10 Hz of speed, log times from T0."""
-    pump = SyntheticPump()
-    bag = BagWriter(OutputLayout.resolve(str(path)), chunk_size=chunk_size)
-    pressure = bag.add_topic(TopicMetadata('/pressure', 'std_msgs/msg/Float64MultiArray',
-                                           type_description_hash=schemas.type_hash(
-                                               'std_msgs/msg/Float64MultiArray')))
-    speed = bag.add_topic(TopicMetadata('/speed', 'std_msgs/msg/Float64'))
-    for i in range(round(seconds * 100)):
-        log = T0 + i * 10_000_000
-        bag.write(pressure, pump.message_bytes(i), log, log)
-        if i % 10 == 0:
-            bag.write(speed, pump.speed_bytes(), log + 1, log + 1)
-    (out,) = bag.close()
-    return out
+    return write_recording(path, seconds, chunk_size)
 
 
 def assert_timing(received: list[int], recorded_times: list[int], rate: float = 1.0) -> None:

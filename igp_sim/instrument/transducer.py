@@ -193,7 +193,7 @@ def steady_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
         b, a = b / a[0], a / a[0]
     n = len(a)
     companion = np.zeros((n - 1, n - 1))
-    companion[0] = -a[1:] / (1.0 * a[0])
+    companion[0] = -a[1:]  # (scipy's companion divides by a[0], here 1.0: the same bits)
     companion[np.arange(1, n - 1), np.arange(0, n - 2)] = 1.0
     return np.linalg.solve(np.eye(n - 1) - companion.T, b[1:] - a[1:] * b[0])
 

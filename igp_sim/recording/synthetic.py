@@ -1,4 +1,4 @@
-"""A synthetic pump stream with known peaks, and messages in pump_node's layout.
+"""A synthetic pump stream with known peaks, messages in pump_node's layout, and a recording.
 
 For tests, benchmarks and demonstrations of the recording tools without the physics: within
 each mesh cycle (``2 pi / teeth_pinion`` of drive angle, phase ``u`` in [0, 1)) the pressures
@@ -11,12 +11,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 
+from igp_sim.recording import schemas
+from igp_sim.recording.bag import BagWriter, OutputLayout
 from igp_sim.recording.cdr import Dimension, encode_float64, encode_float64_multi_array
+from igp_sim.recording.metadata import TopicMetadata
+from igp_sim.recording.writer import DEFAULT_CHUNK_SIZE
 
-__all__ = ['SyntheticPump', 'PRESSURE_LABELS', 'VOLUME_LABELS']
+__all__ = ['SyntheticPump', 'PRESSURE_LABELS', 'VOLUME_LABELS', 'write_recording',
+           'RECORDING_START_NS', 'RECORDING_PERIOD_NS']
 
 PRESSURE_LABELS = ('t', 'angle', 'p1', 'p2')
 VOLUME_LABELS = ('t', 'angle', 'V1', 'V2', 'V')
@@ -69,3 +75,29 @@ class SyntheticPump:
     def message_period_ns(self) -> int:
         """Time covered by one message, ns."""
         return round(self.samples_per_message / self.sample_rate * 1e9)
+
+
+#: Log time of ``write_recording``'s first message, ns (2023-11-14), and its pressure period.
+RECORDING_START_NS = 1_700_000_000_000_000_000
+RECORDING_PERIOD_NS = 10_000_000
+
+
+def write_recording(path: str | Path, seconds: float = 2.0,
+                    chunk_size: int = DEFAULT_CHUNK_SIZE) -> Path:
+    """Write an MCAP file of ``seconds``: ``/pressure`` (pump_node's layout) at 100 messages/s,
+    message k logged at ``RECORDING_START_NS + k RECORDING_PERIOD_NS``, and ``/speed`` 1 ns
+    after every tenth; the file written.
+    """
+    pump = SyntheticPump()
+    bag = BagWriter(OutputLayout.resolve(str(path)), chunk_size=chunk_size)
+    pressure = bag.add_topic(TopicMetadata(
+        '/pressure', 'std_msgs/msg/Float64MultiArray',
+        type_description_hash=schemas.type_hash('std_msgs/msg/Float64MultiArray')))
+    speed = bag.add_topic(TopicMetadata('/speed', 'std_msgs/msg/Float64'))
+    for i in range(round(seconds * 1e9 / RECORDING_PERIOD_NS)):
+        log = RECORDING_START_NS + i * RECORDING_PERIOD_NS
+        bag.write(pressure, pump.message_bytes(i), log, log)
+        if i % 10 == 0:
+            bag.write(speed, pump.speed_bytes(), log + 1, log + 1)
+    (out,) = bag.close()
+    return out
