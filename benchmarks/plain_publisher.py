@@ -42,7 +42,7 @@ def main() -> int:
     from std_msgs.msg import Float64MultiArray
 
     from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS
-    from igp_sim.nodes.pump_runtime import ArrayPublisher, layout
+    from igp_sim.nodes.array_publisher import ArrayPublisher, layout
 
     rclpy.init(args=[sys.argv[0], *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()

@@ -17,6 +17,7 @@ from igp_sim.parameters import ParameterError, ParameterSpec, validate_value
 
 __all__ = [
     'as_double',
+    'declare_all',
     'declare_parameters',
     'descriptor',
     'fixed_descriptor',
@@ -112,12 +113,26 @@ def declare_parameters(node: Any, rows: Iterable[ParameterSpec],
                        read_only: Iterable[str] = ()) -> dict[str, Any]:
     """Declare ``rows`` on ``node`` with defaults and descriptors; return validated values.
 
+    Raises ``ParameterError`` listing every override that has the wrong type or is out of
+    range (``declare_all`` declares them all the same and returns the problems instead).
+    """
+    values, errors = declare_all(node, rows, read_only)
+    if errors:
+        raise ParameterError('; '.join(errors.values()))
+    return values
+
+
+def declare_all(node: Any, rows: Iterable[ParameterSpec], read_only: Iterable[str] = ()
+                ) -> tuple[dict[str, Any], dict[str, str]]:
+    """Declare every row on ``node``, whatever the overrides; ``(values, problems)``.
+
     Values come from overrides (``-p``, ``--params-file``) where given; a parameter already
     declared (a managed node configured again) keeps its current value. Integers and numeric
     strings are accepted for every floating-point row, at start-up and when set at run time (a
     pre-set-parameters callback converts them; the ranges are checked on the converted value).
-    Raises ``ParameterError`` listing every override that has the wrong type or is out of
-    range.
+    An override of the wrong type or out of range is not taken: the parameter is declared with
+    its default (so that it exists and can be set right), and ``problems[name]`` says what was
+    wrong; ``values`` then holds the default.
     """
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
@@ -138,31 +153,36 @@ def declare_parameters(node: Any, rows: Iterable[ParameterSpec],
             lambda params: [as_double(p) if p.name in converted else p for p in params])
     converted |= doubles
     values: dict[str, Any] = {}
-    errors = []
+    problems: dict[str, str] = {}
     for row in rows:
+        desc = descriptor(row, row.name in read_only)
         if node.has_parameter(row.name):  # a managed node configured again: keep the value
             param = node.get_parameter(row.name)
+        else:
             try:
-                values[row.name] = validate_value(row.name, param.value)
-            except ParameterError as exc:
-                errors.append(str(exc))
-            continue
-        try:
-            param = node.declare_parameter(row.name, default_value(row),
-                                           descriptor(row, row.name in read_only))
-        except InvalidParameterTypeException as exc:
-            errors.append(f'parameter {row.name!r} must be {_TYPE_NAMES[row.kind]}: {exc}')
-            continue
-        except InvalidParameterValueException as exc:
-            errors.append(f'parameter {row.name!r}: {exc}; valid: {row.valid_text}')
-            continue
+                param = node.declare_parameter(row.name, default_value(row), desc)
+            except InvalidParameterTypeException as exc:
+                problems[row.name] = (f'parameter {row.name!r} must be {_TYPE_NAMES[row.kind]}: '
+                                      f'{_cut(exc)}')
+            except InvalidParameterValueException as exc:
+                problems[row.name] = f'parameter {row.name!r}: {_cut(exc)}; valid: {row.valid_text}'
+            if row.name in problems:
+                param = node.declare_parameter(row.name, default_value(row), desc,
+                                               ignore_override=True)
+                values[row.name] = default_value(row)
+                continue
         try:
             values[row.name] = validate_value(row.name, param.value)
         except ParameterError as exc:
-            errors.append(str(exc))
-    if errors:
-        raise ParameterError('; '.join(errors))
-    return values
+            problems[row.name] = str(exc)
+            values[row.name] = default_value(row)
+    return values, problems
+
+
+def _cut(exc: BaseException, limit: int = 200) -> str:
+    """An exception's text, at most ``limit`` characters (rclpy's quote the value sent)."""
+    text = ' '.join(str(exc).split())
+    return text if len(text) <= limit else text[:limit] + '...'
 
 
 def validate_changes(parameters: Sequence[Any], names: Iterable[str]) -> dict[str, Any]:

@@ -152,16 +152,16 @@ def test_a_reading_taken_as_use_sim_time_switches_is_read_again(rclpy_context):
     rt = PumpRuntime(node)  # not started: the test calls the production step itself
     try:
         clock = node.get_clock()
-        rt._step(clock.handle, False, clock)  # the stream starts on system time
-        assert rt._clock.grid is not None and rt._clock.jumps_back == 0
+        rt.step(clock.handle, False, clock)  # the stream starts on system time
+        assert rt.producer.clock.grid is not None and rt.producer.clock.jumps_back == 0
 
         class SwitchingHandle:  # use_sim_time set just before the clock is read
             def get_now(self):
                 clock._set_ros_time_is_active(True)
                 return type('Time', (), {'nanoseconds': 5_000_000_000})()
 
-        assert rt._step(SwitchingHandle(), False, clock) == 0.0  # read again at once
-        assert rt._clock.jumps_back == 0 and rt._clock.source_changes == 0
+        assert rt.step(SwitchingHandle(), False, clock) == 0.0  # read again at once
+        assert rt.producer.clock.jumps_back == 0 and rt.producer.clock.source_changes == 0
         clock._set_ros_time_is_active(False)
     finally:
         rt.destroy()

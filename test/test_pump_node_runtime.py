@@ -10,6 +10,7 @@ from conftest import Listener
 from rclpy.parameter import Parameter
 
 from igp_sim.core.stream import PressureStream
+from igp_sim.nodes.processor import MessageProcessor
 from igp_sim.parameters import ModelParameters
 
 ROS_DOMAIN_ID = 72
@@ -17,7 +18,7 @@ RATE = 5000.0
 N = 100
 
 
-class HoldEveryThird:
+class HoldEveryThird(MessageProcessor):
     """Holds messages 1, 4, 7, ... (pressure and volume) and releases each with the next;
     adds 1 Pa to p2."""
 

@@ -26,17 +26,26 @@ empty string) clears. Each entry::
 ``dropout`` and ``delay`` act on whole messages (``channel`` omitted or ``both``); the others on
 the samples of their channel. Random draws are functions of ``sensor_seed``, the entry's index
 and the sample index (``igp_sim.instrument.noise``).
+
+Limits (a client may send anything): at most ``MAX_TEXT`` characters and ``MAX_ENTRIES``
+entries, flat mappings of scalars (a list or mapping as a field's value is refused without
+being expanded, so YAML alias bombs cost nothing), and a processing cost (``check_cost``) that
+keeps the stream in real time. A refusal names the entry and field and quotes at most a short
+piece of the value. A text is parsed once (``_entries`` is memoised); ``parse_faults`` only
+resolves omitted starts to ``now``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
 from igp_sim.parameters import ParameterError
 
-__all__ = ['Fault', 'parse_faults', 'KINDS', 'SIGNAL_KINDS', 'MESSAGE_KINDS', 'MAX_DELAY_S']
+__all__ = ['Fault', 'parse_faults', 'check_cost', 'check_saturation', 'cost', 'KINDS',
+           'SIGNAL_KINDS', 'MESSAGE_KINDS', 'MAX_DELAY_S', 'MAX_ENTRIES', 'MAX_TEXT']
 
 #: Kinds that change the samples of a channel, in the order they apply: additive and
 #: multiplicative first (entry order), then those that replace the reading.
@@ -78,24 +87,69 @@ class Fault:
         return f'{self.kind}:{names[self.channels]}'
 
 
-def parse_faults(text: str, now: float = 0.0) -> tuple[Fault, ...]:
-    """Parse and validate the ``faults`` parameter; ``now`` (s) is the start of entries
-    without ``start``. Raises ``ParameterError`` naming the first bad entry and field.
+#: Limits of the ``faults`` parameter: its length in characters, the number of entries, and
+#: the length of a text field. A list within them parses and validates in a few milliseconds
+#: (libyaml), so a parameter set never holds the executor up for long.
+MAX_TEXT = 8192
+MAX_ENTRIES = 64
+MAX_FIELD_TEXT = 32
+#: The processing budget of an accepted list, in seconds of CPU per second of stream: the
+#: estimate (``cost``) of the faults acting at once must stay below it, so the stream keeps
+#: up with the clock whatever list is accepted (a list beyond it is refused, not run late).
+MAX_COST = 0.25
+#: Estimated CPU per channel-sample (s) of a fault kind in force, and per fault and message
+#: (numpy on this 2-core class of machine, with a margin of about 1.5; benchmarks/
+#: instrument.py measures them).
+_SAMPLE_COST = {'noise': 250e-9, 'spike': 300e-9}
+_DEFAULT_SAMPLE_COST = 80e-9
+_MESSAGE_COST = 8e-6
+
+
+def _short(value: Any) -> str:
+    """A client's value as a refusal may quote it: scalars cut to ``MAX_FIELD_TEXT``
+    characters, containers by their kind and size only (never expanded: YAML aliases can make
+    a small text a structure of 10^9 leaves).
+    """
+    if isinstance(value, dict):
+        return f'a mapping of {len(value)} keys'
+    if isinstance(value, list | tuple | set):
+        return f'a list of {len(value)} items'
+    text = repr(value)
+    return text if len(text) <= MAX_FIELD_TEXT else text[:MAX_FIELD_TEXT] + '...'
+
+
+def _load(text: str) -> Any:
+    """The YAML value of ``text`` (libyaml's safe loader where present); ``ParameterError``
+    for text that is too long, not YAML, or nested too deeply.
     """
     import yaml
 
-    if not isinstance(text, str):
-        raise ParameterError(f'parameter faults must be a string holding a YAML list, '
-                             f'not {type(text).__name__}')
-    if not text.strip():
-        return ()
+    if len(text) > MAX_TEXT:
+        raise ParameterError(f'parameter faults: {len(text)} characters, more than the '
+                             f'{MAX_TEXT} allowed (at most {MAX_ENTRIES} entries)')
+    loader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
     try:
-        data = yaml.safe_load(text)
+        return yaml.load(text, Loader=loader)  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         where = getattr(exc, 'problem_mark', None)
         at = f' at line {where.line + 1} column {where.column + 1}' if where else ''
+        problem = ' '.join(str(getattr(exc, 'problem', None) or exc).split())
         raise ParameterError(f'parameter faults: not valid YAML{at}: '
-                             f'{getattr(exc, "problem", None) or exc}') from None
+                             f'{problem[:80]}') from None
+    except RecursionError:
+        raise ParameterError('parameter faults: nested too deeply; expected a list of '
+                             'flat mappings such as "[{channel: p1, kind: stuck}]"') from None
+
+
+@functools.lru_cache(maxsize=8)
+def _entries(text: str) -> tuple[tuple[int, str, tuple[int, ...], float | None, float,
+                                       float, float], ...]:
+    """The validated entries of ``text`` with their start left open where it is omitted
+    (``None``): parsed once per text, however often the list is (re)applied.
+    """
+    if not text.strip():
+        return ()
+    data = _load(text)
     if data is None:
         return ()
     if isinstance(data, dict):
@@ -103,29 +157,90 @@ def parse_faults(text: str, now: float = 0.0) -> tuple[Fault, ...]:
     if not isinstance(data, list):
         raise ParameterError(
             f'parameter faults: expected a YAML list of fault entries such as '
-            f'"[{{channel: p1, kind: stuck, duration: 1.0}}]", got {data!r}')
-    return tuple(_entry(i, item, now) for i, item in enumerate(data))
+            f'"[{{channel: p1, kind: stuck, duration: 1.0}}]", got {_short(data)}')
+    if len(data) > MAX_ENTRIES:
+        raise ParameterError(f'parameter faults: {len(data)} entries, more than the '
+                             f'{MAX_ENTRIES} allowed')
+    return tuple(_entry(i, item) for i, item in enumerate(data))
 
 
-def _entry(index: int, item: Any, now: float) -> Fault:
+def parse_faults(text: str, now: float = 0.0) -> tuple[Fault, ...]:
+    """Parse and validate the ``faults`` parameter; ``now`` (s) is the start of entries
+    without ``start``. Raises ``ParameterError`` naming the first bad entry and field (the
+    refusal quotes at most a short piece of a value, never the input itself).
+    """
+    if not isinstance(text, str):
+        raise ParameterError(f'parameter faults must be a string holding a YAML list, '
+                             f'not {type(text).__name__}')
+    return tuple(Fault(index, kind, channels, now if start is None else start,
+                       (now if start is None else start) + duration, value, rate)
+                 for index, kind, channels, start, duration, value, rate in _entries(text))
+
+
+def cost(faults: tuple[Fault, ...], sample_rate: float, message_rate: float) -> float:
+    """Estimated CPU (s per s of stream) of ``faults`` all in force at once: per channel and
+    sample for the signal faults, per message for each entry.
+    """
+    samples = sum(_SAMPLE_COST.get(f.kind, _DEFAULT_SAMPLE_COST) * len(f.channels)
+                  for f in faults if f.kind in SIGNAL_KINDS)
+    return samples * sample_rate + _MESSAGE_COST * len(faults) * message_rate
+
+
+def check_cost(faults: tuple[Fault, ...], sample_rate: float, message_rate: float) -> None:
+    """``ParameterError`` if ``faults`` together could cost more than ``MAX_COST`` of a core
+    at this sample and message rate (the stream would fall behind the clock).
+    """
+    estimate = cost(faults, sample_rate, message_rate)
+    if estimate > MAX_COST:
+        random = sum(f.kind in _SAMPLE_COST for f in faults)
+        raise ParameterError(
+            f'parameter faults: {len(faults)} entries ({random} of them noise or spike) would '
+            f'take about {100 * estimate:.0f} % of a core at {sample_rate:g} samples/s and '
+            f'{message_rate:g} messages/s, more than the {100 * MAX_COST:.0f} % that keeps the '
+            f'stream in real time; use fewer entries (or channel both instead of two), or a '
+            f'lower sample_rate')
+
+
+def check_saturation(faults: tuple[Fault, ...], range_min: float, range_max: float) -> None:
+    """``ParameterError`` if a ``saturate`` fault would read a range bound left at its default
+    (+-1e12 Pa, "no range"): a saturating sensor reads the end of its range, so it needs one.
+    """
+    for f in faults:
+        if f.kind != 'saturate':
+            continue
+        name, bound = (('sensor_range_min', range_min) if f.value < 0 else
+                       ('sensor_range_max', range_max))
+        if abs(bound) >= NO_RANGE:
+            raise ParameterError(
+                f'parameter faults: entry {f.index} (saturate) reads {name}, which is not set '
+                f'({bound:g} Pa, no range): set {name} to the transducer\'s range'
+                + ('' if f.value < 0 else ' (or give value < 0 to read sensor_range_min)'))
+
+
+#: A range bound at or beyond this (Pa) is "no range" (the table's default).
+NO_RANGE = 1e12
+
+
+def _entry(index: int, item: Any) -> tuple[int, str, tuple[int, ...], float | None, float,
+                                            float, float]:
     where = f'parameter faults: entry {index}'
 
     def bad(field: str, value: Any, allowed: str) -> ParameterError:
-        return ParameterError(f'{where} ({item!r}): field {field!r}: invalid value {value!r}; '
+        return ParameterError(f'{where}: field {field!r}: invalid value {_short(value)}; '
                               f'valid: {allowed}')
 
     if not isinstance(item, dict):
         raise ParameterError(f'{where}: expected a mapping such as {{channel: p1, kind: '
-                             f'stuck}}, got {item!r}')
+                             f'stuck}}, got {_short(item)}')
     unknown = [k for k in item if k not in FIELDS]
     if unknown:
-        raise ParameterError(f'{where} ({item!r}): unknown field {unknown[0]!r}; fields: '
+        raise ParameterError(f'{where}: unknown field {_short(unknown[0])}; fields: '
                              f'{", ".join(FIELDS)}')
     if 'kind' not in item:
-        raise ParameterError(f'{where} ({item!r}): field \'kind\' is missing; one of '
+        raise ParameterError(f'{where}: field \'kind\' is missing; one of '
                              f'{", ".join(KINDS)}')
     kind = item['kind']
-    if kind not in KINDS:
+    if not isinstance(kind, str) or kind not in KINDS:
         raise bad('kind', kind, 'one of ' + ', '.join(KINDS))
     if kind in MESSAGE_KINDS:
         channel = item.get('channel', 'both')
@@ -133,10 +248,10 @@ def _entry(index: int, item: Any, now: float) -> Fault:
             raise bad('channel', channel, f"'both' or omitted ({kind} acts on whole messages)")
     else:
         if 'channel' not in item:
-            raise ParameterError(f'{where} ({item!r}): field \'channel\' is missing; one of '
+            raise ParameterError(f'{where} ({kind}): field \'channel\' is missing; one of '
                                  f'{", ".join(CHANNELS)}')
         channel = item['channel']
-        if channel not in CHANNELS:
+        if not isinstance(channel, str) or channel not in CHANNELS:
             raise bad('channel', channel, 'one of ' + ', '.join(CHANNELS))
     channels = {'p1': (0,), 'p2': (1,), 'both': (0, 1)}[channel]
 
@@ -145,8 +260,8 @@ def _entry(index: int, item: Any, now: float) -> Fault:
         value = item.get(field, default)
         if value is None and field in item:
             value = default
-        if isinstance(value, str):  # YAML 1.1 reads 1e5 (no dot) as a string
-            try:
+        if isinstance(value, str) and len(value) <= MAX_FIELD_TEXT:
+            try:  # YAML 1.1 reads 1e5 (no dot) as a string
                 value = float(value)
             except ValueError:
                 pass
@@ -159,13 +274,13 @@ def _entry(index: int, item: Any, now: float) -> Fault:
             raise bad(field, item.get(field), f'a number in {lo}{low:g}, {high:g}]')
         return value
 
-    start = number('start', now, 0.0, 1e9)
+    start = number('start', 0.0, 0.0, 1e9) if item.get('start') is not None else None
     duration = number('duration', math.inf, 0.0, 1e9, low_open=True) \
         if item.get('duration') is not None else math.inf
     if kind in _NO_VALUE and item.get('value') is not None:
         raise bad('value', item['value'], f'omitted ({kind} takes no value)')
     if kind in _NEEDS_VALUE and item.get('value') is None:
-        raise ParameterError(f'{where} ({item!r}): field \'value\' is missing; {kind} needs '
+        raise ParameterError(f'{where} ({kind}): field \'value\' is missing; {kind} needs '
                              + _VALUE_TEXT[kind])
     if kind == 'noise':
         value = number('value', 0.0, 0.0, MAX_VALUE)
@@ -176,7 +291,7 @@ def _entry(index: int, item: Any, now: float) -> Fault:
     if 'rate' in item and kind != 'spike':
         raise bad('rate', item['rate'], 'omitted (only spike takes a rate)')
     rate = number('rate', 1.0, 0.0, 1e6, low_open=True) if kind == 'spike' else 0.0
-    return Fault(index, kind, channels, start, start + duration, value, rate)
+    return index, kind, channels, start, duration, value, rate
 
 
 _VALUE_TEXT = {

@@ -1,34 +1,36 @@
 """The bench instrument on a pump node: transducer, faults, ``pressure_true`` and ``~/reset``.
 
 A thin ROS adapter over ``igp_sim.instrument`` that plugs into ``PumpRuntime`` as its message
-processor. It declares the instrument's rows of the parameter table on the node, validates
-changes to them (a bad ``faults`` list is refused whole, with the entry and field named) and
-schedules them from the first sample after the clock time they arrive at, like every input. On
-each message it publishes the ideal p1/p2 on ``pressure_true`` (if ``publish_true_pressure``),
-turns p1/p2 into transducer readings with the faults in force, and drops (``dropout``) or
-holds back (``delay``) whole ``pressure``/``volume`` messages. ``~/reset``
-(``std_srvs/Trigger``) restarts the stream at t = 0 with fresh cells and a sensor at rest.
-Diagnostics gain ``active_faults`` (WARN while one is in force), message and reset counters.
+processor (``MessageProcessor``). Its parameters are rows of the node's one table, checked by
+the node's ``ParameterGate`` (a bad ``faults`` list is refused whole, with the entry and field
+named); accepted changes are scheduled from the first sample after the clock time they arrive
+at, like every input. On each message it publishes the ideal p1/p2 on ``pressure_true`` (if
+``publish_true_pressure``), turns p1/p2 into transducer readings with the faults in force, and
+drops (``dropout``) or holds back (``delay``) whole ``pressure``/``volume`` messages.
+``~/reset`` (``std_srvs/Trigger``) restarts the stream at t = 0 with fresh cells and a sensor
+at rest. Diagnostics gain ``active_faults`` (WARN while one is in force), message and reset
+counters.
 """
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticStatus
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from igp_sim import ros_params
 from igp_sim.core.stream import PRESSURE_CHANNELS
 from igp_sim.instrument import Instrument, TransducerSettings, parse_faults
 from igp_sim.instrument.delay import DelayLine
 from igp_sim.instrument.instrument import warm_up
-from igp_sim.nodes.pump_runtime import ArrayPublisher, PumpRuntime
+from igp_sim.nodes.array_publisher import ArrayPublisher
+from igp_sim.nodes.gate import samples_per_message
+from igp_sim.nodes.processor import LoopSensor, MessageProcessor
+from igp_sim.nodes.stream_status import OK, WARN
 from igp_sim.parameters import INSTRUMENT_PARAMETERS, ParameterError
 
 #: Instrument parameters fixed at start.
@@ -36,30 +38,21 @@ READ_ONLY = frozenset(row.name for row in INSTRUMENT_PARAMETERS if not row.live)
 _NAMES = frozenset(row.name for row in INSTRUMENT_PARAMETERS)
 
 
-def declare(node: Node) -> dict[str, Any]:
-    """Declare the instrument's parameters on ``node`` and validate them as a whole (the
-    transducer settings and the fault list); their values. ``ParameterError`` if bad.
+class BenchInstrument(MessageProcessor):
+    """``PumpRuntime``'s message processor for a bench (see the module docstring); ``values``
+    are the node's start-up parameter values (checked by its gate).
     """
-    values = ros_params.declare_parameters(node, INSTRUMENT_PARAMETERS, READ_ONLY)
-    TransducerSettings.from_parameters(values)
-    parse_faults(values['faults'], 0.0)
-    return values
 
-
-class BenchInstrument:
-    """``PumpRuntime``'s message processor for a bench (see the module docstring)."""
-
-    def __init__(self, node: Node, runtime: PumpRuntime,
-                 values: dict[str, Any] | None = None) -> None:
-        self.node, self.runtime = node, runtime
+    def __init__(self, node: Node, values: Mapping[str, Any]) -> None:
+        self.node = node
         self._log = node.get_logger()
-        if values is None:
-            values = declare(node)
+        self.sample_rate = float(values['sample_rate'])
+        n = samples_per_message(self.sample_rate, values['publish_rate'])
         settings = TransducerSettings.from_parameters(values)
         warm_up()  # (compiled once per version of the source; then loaded in milliseconds)
         self._settings = settings  # the latest accepted (may not have reached the stream yet)
         self._faults_text: str = values['faults']
-        self.instrument = Instrument(settings, runtime.sample_rate,
+        self.instrument = Instrument(settings, self.sample_rate,
                                      parse_faults(self._faults_text, 0.0))
         self._lock = threading.Lock()
         self._delay = DelayLine()
@@ -68,55 +61,44 @@ class BenchInstrument:
         self._true = None
         if values['publish_true_pressure']:
             qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-            self._true = ArrayPublisher(node, 'pressure_true', PRESSURE_CHANNELS, runtime.n, qos)
+            self._true = ArrayPublisher(node, 'pressure_true', PRESSURE_CHANNELS, n, qos)
         self._reset_service = node.create_service(Trigger, '~/reset', self._on_reset)
         if self.instrument.faults:
             self._log.info('faults: ' + ', '.join(
                 f'{f.label} from t={f.start:g} s' for f in self.instrument.faults))
-        node.add_on_set_parameters_callback(self._validate)
-        node.add_post_set_parameters_callback(self._apply)
 
     def release(self) -> None:
         """Remove everything this created on the node (a managed node's cleanup)."""
-        self.node.remove_on_set_parameters_callback(self._validate)
-        self.node.remove_post_set_parameters_callback(self._apply)
         self.node.destroy_service(self._reset_service)
         if self._true is not None:
             self.node.destroy_publisher(self._true.publisher)
 
     # --- parameters and reset (executor thread) ----------------------------------------
 
-    def _changes(self, parameters: list[Any], due: int) -> tuple[TransducerSettings, Any]:
-        """The new settings and fault list (None if unchanged) from sample ``due`` on (the
-        start of entries without one); ``ParameterError`` if bad.
+    def check(self, changes: Mapping[str, Any]) -> None:
+        fixed = sorted(READ_ONLY & changes.keys())
+        if fixed:
+            raise ParameterError(f'parameter {fixed[0]!r} is fixed while the pump is '
+                                 f'configured; a managed node takes it after cleanup')
+
+    def apply(self, changes: Mapping[str, Any]) -> None:
+        """Schedule new transducer settings and fault list from the first sample after now
+        (the start of entries without one).
         """
-        changes = ros_params.validate_changes(parameters, _NAMES)
+        if not _NAMES & changes.keys():
+            return
+        due = self.timing.due_now()
         settings = TransducerSettings.from_parameters(changes, self._settings)
         faults = None
         if 'faults' in changes:
-            faults = parse_faults(changes['faults'], due / self.runtime.sample_rate)
-        return settings, faults
-
-    def _validate(self, parameters: list[Any]) -> SetParametersResult:
-        try:
-            self._changes(parameters, self.runtime.due_now())
-        except ParameterError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
-    def _apply(self, parameters: list[Any]) -> None:
-        if not any(p.name in _NAMES for p in parameters):
-            return
-        due = self.runtime.due_now()
-        settings, faults = self._changes(parameters, due)  # validated just before
-        with self._lock:
-            if faults is not None:
-                self._faults_text = next(p.value for p in parameters if p.name == 'faults')
+            faults = parse_faults(changes['faults'], due / self.sample_rate)
+            with self._lock:
+                self._faults_text = changes['faults']
         self._settings = settings
         self.instrument.schedule(due, settings, faults)
         if faults is not None:
             labels = ', '.join(f.label for f in faults) or 'none'
-            self._log.info(f'faults from t={due / self.runtime.sample_rate:.6f} s: {labels}')
+            self._log.info(f'faults from t={due / self.sample_rate:.6f} s: {labels}')
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -124,7 +106,7 @@ class BenchInstrument:
         self._reset_window += 1
         self._log.info('~/reset: restarting the stream at t = 0 with fresh cells '
                        '(a power cycle of the sensor)')
-        self.runtime.restart('~/reset')
+        self.timing.restart('~/reset')
         response.success = True
         response.message = 'the stream restarts at t = 0 with fresh cells'
         return response
@@ -136,7 +118,7 @@ class BenchInstrument:
         with self._lock:
             text = self._faults_text
         self.instrument.reset()
-        self.instrument.faults = parse_faults(text, first_index / self.runtime.sample_rate)
+        self.instrument.faults = parse_faults(text, first_index / self.sample_rate)
         self._delay.clear()
 
     def passes_through(self, first_index: int, n: int) -> bool:
@@ -146,8 +128,7 @@ class BenchInstrument:
         return (self._true is None and not len(self._delay) and
                 self.instrument.passes_through(first_index + n))
 
-    def loop_sensor(self, first_index: int, n: int
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    def loop_sensor(self, first_index: int, n: int) -> LoopSensor | None:
         """The transducer's arrays for the compiled loop when the samples ``first_index ..
         first_index + n - 1`` need nothing but the transducer: no fault acts on them, no
         change is due among them, none is held back and no ``pressure_true`` goes out.
@@ -176,10 +157,10 @@ class BenchInstrument:
 
     def diagnostics(self) -> tuple[int, list[str], dict[str, Any]]:
         """``(level, problems, values)`` for the node's diagnostic status."""
-        active = self.instrument.active(self.runtime.last_t)
-        level, problems = DiagnosticStatus.OK, []
+        active = self.instrument.active(self.timing.last_t)
+        level, problems = OK, []
         if active:
-            level = DiagnosticStatus.WARN
+            level = WARN
             problems.append('faults active: ' + ', '.join(active))
         if self._reset_window:
             problems.append('reset: the stream restarted at t = 0')

@@ -35,6 +35,7 @@ from rclpy.node import Node
 from igp_sim import ros_params
 from igp_sim.nodes import bench_instrument
 from igp_sim.nodes.bench_instrument import BenchInstrument
+from igp_sim.nodes.node_parameters import NodeParameters
 from igp_sim.nodes.pump_runtime import ALL_PARAMETERS as RUNTIME_PARAMETERS
 from igp_sim.nodes.pump_runtime import (
     INPUTS,
@@ -50,14 +51,15 @@ READ_ONLY = RUNTIME_READ_ONLY | bench_instrument.READ_ONLY
 _MODEL_NAMES = frozenset(p.name for p in MODEL_PARAMETERS)
 
 
-def build_runtime(node: Node) -> PumpRuntime:
-    """The pump runtime on ``node`` with the bench instrument as its message processor (the
-    instrument's parameters are checked first: a bad one fails before the model is built).
+def build_runtime(node: Node, parameters: NodeParameters | None = None) -> PumpRuntime:
+    """The pump runtime on ``node`` with the bench instrument as its message processor, on
+    ``parameters`` (default: pump_node's, declared here); ``ParameterError`` listing every bad
+    start-up value (before the model is built).
     """
-    values = bench_instrument.declare(node)
-    runtime = PumpRuntime(node)
-    runtime.processor = BenchInstrument(node, runtime, values)
-    return runtime
+    if parameters is None:
+        parameters = NodeParameters(node, ALL_PARAMETERS, READ_ONLY)
+    values = parameters.start_values()
+    return PumpRuntime(node, BenchInstrument(node, values), parameters)
 
 
 class PumpNode(Node):

@@ -5,7 +5,8 @@
   clock reading, and when the next one falls due.
 - ``StreamClock``: what to do at a clock reading: wait for ``/clock``, start, restart (the clock
   jumped back, or switched between system and sim time), skip ahead (the clock leapt forward
-  beyond ``max_backlog_s``), or produce the samples that are due.
+  beyond ``max_backlog_s``, or the producer fell that far behind), or produce the samples
+  that are due.
 - ``InputSchedule``: inputs and model changes stamped with the index of the first sample after
   their arrival, shared between the thread that receives them and the one that produces.
 """
@@ -62,9 +63,11 @@ class StreamClock:
 
     A backward jump by more than ``tolerance_ns`` restarts the stream (t from 0 again); a
     switch between system and sim time (``use_sim_time`` set at run time) restarts it at the
-    new clock's time; a forward leap that leaves more than ``max_backlog_s`` of samples to
-    produce skips ahead to the message of ``samples_per_message`` samples that holds the
-    current time, on the same grid (a gap in t), instead of producing every skipped sample.
+    new clock's time; a backlog of more than ``max_backlog_s`` of samples to produce skips
+    ahead (logged as a leap of the clock when the clock itself moved that far since the last
+    reading, else as the producer falling behind) to the message of ``samples_per_message``
+    samples that holds the current time, on the same grid (a gap in t), instead of producing
+    every skipped sample.
     """
 
     def __init__(self, sample_rate: float, samples_per_message: int, tolerance_ns: int,
@@ -77,11 +80,13 @@ class StreamClock:
         self.last_now_ns = 0
         self.sim_active = False
         self.restart_requested = ''
-        #: counters: restarts after a backward jump, clock-source switches, forward skips,
-        #: samples skipped in all
+        #: counters: restarts after a backward jump, clock-source switches, forward skips
+        #: (of them, after the producer fell behind a clock that moved on as usual), samples
+        #: skipped in all
         self.jumps_back = 0
         self.source_changes = 0
         self.skips = 0
+        self.falls_behind = 0
         self.samples_skipped = 0
 
     def observe(self, now_ns: int, sim_active: bool, next_index: int) -> Decision:
@@ -106,6 +111,7 @@ class StreamClock:
             return self._start('restart', now_ns, sim_active,
                                f'the clock jumped back by '
                                f'{(self.last_now_ns - now_ns) / NS:.6f} s')
+        advance_ns = now_ns - self.last_now_ns
         self.last_now_ns = max(self.last_now_ns, now_ns)
         due = self.grid.due(now_ns)
         if due - next_index > self.max_backlog:
@@ -113,8 +119,13 @@ class StreamClock:
             skipped = skip_to - next_index
             self.skips += 1
             self.samples_skipped += skipped
-            return Decision('skip', due=due, skip_to=skip_to, skipped=skipped,
-                            reason=f'the clock leapt ahead by {skipped / self.sample_rate:.6f} s')
+            if advance_ns * self.sample_rate > self.max_backlog * NS:
+                reason = f'the clock leapt ahead by {skipped / self.sample_rate:.6f} s'
+            else:  # the clock moved on as usual: the producer could not keep up with it
+                self.falls_behind += 1
+                reason = (f'the stream fell {(due - next_index) / self.sample_rate:.6f} s '
+                          f'behind the clock (producing slower than real time)')
+            return Decision('skip', due=due, skip_to=skip_to, skipped=skipped, reason=reason)
         return Decision('run', due=due)
 
     def _start(self, action: str, now_ns: int, sim_active: bool, reason: str) -> Decision:
