@@ -78,3 +78,22 @@ def test_inputs_apply_from_their_index_never_inside_committed_samples():
     s.add(0, 'model', '', 'M')
     assert s.reset(0) == [(200, 'model', '', 'M')]
     assert s.inputs == {'speed': 3.0, 'inlet_pressure': 0.0, 'outlet_pressure': 5e6}
+
+
+def test_a_producer_falling_behind_is_not_reported_as_a_clock_leap():
+    """A backlog that grew while each reading moved on by a little (the producer was slow)
+    skips ahead like a leap, but says that the stream fell behind; a real leap says so."""
+    c = clock()
+    c.observe(100 * NS, False, 0)
+    now, decision = 100 * NS, None
+    for _ in range(30):  # readings 50 ms apart, nothing produced meanwhile
+        now += NS // 20
+        decision = c.observe(now, False, 0)
+        if decision.action == 'skip':
+            break
+    assert decision.action == 'skip' and 'fell' in decision.reason
+    assert 'behind the clock (producing slower than real time)' in decision.reason
+    assert 'leapt' not in decision.reason and c.falls_behind == 1 and c.skips == 1
+    d = c.observe(now + 3600 * NS, False, decision.skip_to)
+    assert d.action == 'skip' and d.reason.startswith('the clock leapt ahead by')
+    assert c.falls_behind == 1 and c.skips == 2
