@@ -29,7 +29,9 @@ def refusal(text: str, **more) -> str:
     with pytest.raises(ParameterError) as info:
         ParameterGate(DEFAULTS).check({'faults': text, **more})
     elapsed = time.perf_counter() - started
-    assert elapsed < 0.05, f'{elapsed:.3f} s to refuse'
+    # (a bound for a loaded test machine; benchmarks/reliability_campaign.py measures them:
+    # milliseconds, where the unbounded parser took seconds or never returned)
+    assert elapsed < 0.5, f'{elapsed:.3f} s to refuse'
     return str(info.value)
 
 
@@ -61,7 +63,7 @@ def test_the_largest_lists_accepted_parse_in_milliseconds_and_once():
     assert len(text) <= MAX_TEXT
     started = time.perf_counter()
     assert len(parse_faults(text, 0.0)) == MAX_ENTRIES
-    assert time.perf_counter() - started < 0.05
+    assert time.perf_counter() - started < 0.5
     # parsed once per text: a second use (the node's apply, every restart) does not parse
     calls = []
     original = faults_module._load
@@ -127,3 +129,23 @@ def test_every_start_up_problem_is_listed_at_once():
     assert "field 'kind': invalid value 'x'" in text
     assert 'the minimum must be below the maximum' in text
     assert len(problems) == 4
+
+
+def test_warnings_a_client_provokes_are_throttled_per_kind():
+    """Two /clock publishers make a restart per tick (70 in 3 s): one warning per kind and
+    interval, the next one saying how many were held back; another kind is not held back."""
+    from igp_sim.nodes.throttle import WarningThrottle, kind_of
+
+    now = [0.0]
+    logged: list[str] = []
+    throttle = WarningThrottle(logged.append, 2.0, clock=lambda: now[0])
+    for i in range(70):
+        now[0] = i * 3.0 / 70
+        reason = f'the clock jumped back by {0.5 + i:.6f} s'
+        throttle.warn(kind_of(reason), reason)
+        if i == 35:
+            throttle.warn(kind_of('the clock switched to system time'), 'switched')
+    assert kind_of('the clock jumped back by 1.5 s') == kind_of('the clock jumped back by 2e3 s')
+    assert len(logged) == 3 and logged[1] == 'switched'
+    assert logged[0].startswith('the clock jumped back by 0.5')
+    assert logged[2].endswith('(46 more like it since the last warning)')

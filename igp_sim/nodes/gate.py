@@ -116,19 +116,19 @@ class ParameterGate:
             yield (f'parameter \'hardware_id\': {len(values["hardware_id"])} characters, '
                    f'more than the {MAX_ID} allowed')
         sensor = any(name.startswith('sensor_') for name in changed)
-        if sensor:
+        settings = None
+        if sensor or 'faults' in changed:
             try:
                 settings = TransducerSettings.from_parameters(values)
             except ParameterError as exc:
-                yield str(exc)
-                return
+                if sensor:
+                    yield str(exc)
         if 'faults' in values and (sensor or changed & {'faults', 'sample_rate',
                                                         'publish_rate'}):
             try:
                 faults = parse_faults(values['faults'])
-                if not sensor:
-                    settings = TransducerSettings.from_parameters(values)
-                check_saturation(faults, settings.range_min, settings.range_max)
+                if settings is not None:
+                    check_saturation(faults, settings.range_min, settings.range_max)
                 if 'sample_rate' in values and 'publish_rate' in values:
                     rate = values['sample_rate']
                     n = samples_per_message(rate, values['publish_rate'])

@@ -32,6 +32,7 @@ from igp_sim.nodes.array_publisher import ArrayPublisher, rcl_publish_address
 from igp_sim.nodes.processor import MessageProcessor
 from igp_sim.nodes.schedule import InputSchedule, StreamClock
 from igp_sim.nodes.stream_status import StreamCounters, clock_text
+from igp_sim.nodes.throttle import WarningThrottle, kind_of
 
 __all__ = ['INPUTS', 'LOOP_S', 'MAX_BACKLOG_S', 'MAX_SLEEP_S', 'StreamProducer']
 
@@ -77,7 +78,7 @@ class StreamProducer:
         self._last_good = np.full(2, math.nan)  # last finite p1, p2 (for the hold)
         self._last_t = math.nan  # t of the last published sample, s since the stream start
         self.waiting = False  # sim time and no /clock yet
-        self._warned: dict[str, tuple[float, int]] = {}  # clock warnings: (last, suppressed)
+        self._clock_warnings = WarningThrottle(log.warning, CLOCK_WARN_S)
 
         self._pressure_rows = np.zeros_like(pressure.rows)
         self._volume_rows = np.zeros_like(volume.rows)
@@ -203,18 +204,9 @@ class StreamProducer:
         wait = (next_due - now) * 1e-9 - (time.perf_counter() - read_at)
         return min(MAX_SLEEP_S, max(0.0, wait))
 
-    def _warn(self, kind: str, text: str) -> None:
-        """Log a clock warning at most once per ``CLOCK_WARN_S`` for each kind, with how many
-        were held back since the last.
-        """
-        now = time.monotonic()
-        last, suppressed = self._warned.get(kind, (-math.inf, 0))
-        if now - last < CLOCK_WARN_S:
-            self._warned[kind] = (last, suppressed + 1)
-            return
-        more = f' ({suppressed} more like it since the last warning)' if suppressed else ''
-        self._log.warning(text + more)
-        self._warned[kind] = (now, 0)
+    def _warn(self, reason: str, text: str) -> None:
+        """A clock warning, throttled per kind of ``reason`` (its text without the figures)."""
+        self._clock_warnings.warn(kind_of(reason), text)
 
     def _new_stream(self, first: int) -> None:
         """A stream whose sample 0 is stream index ``first``: from t = 0 with the shaft at

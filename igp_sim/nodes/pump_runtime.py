@@ -61,6 +61,7 @@ from igp_sim.nodes.stream_status import (
     stream_status,
     value_text,
 )
+from igp_sim.nodes.throttle import WarningThrottle
 from igp_sim.parameters import (
     MODEL_PARAMETERS,
     NODE_PARAMETERS,
@@ -147,7 +148,8 @@ class PumpRuntime:
                                         for name in INPUTS})
         self.counters = StreamCounters(INPUTS)
         self._rates = RateWindow()
-        self._warned: dict[str, tuple[float, int]] = {}  # name -> (last warning, suppressed)
+        self._rejections = WarningThrottle(self._log.warning, WARN_THROTTLE_S,
+                                           'more rejected since the last warning')
 
         log = self.node.get_logger()
         self._model = warm_up(self._params, self.sample_rate, self.n,
@@ -334,16 +336,9 @@ class PumpRuntime:
 
     def _reject(self, name: str, value: Any, reason: str) -> None:
         self.counters.reject(name)
-        now = time.monotonic()
-        last, suppressed = self._warned.get(name, (-math.inf, 0))
-        if now - last < WARN_THROTTLE_S:
-            self._warned[name] = (last, suppressed + 1)
-            return
-        more = f' ({suppressed} more rejected since the last warning)' if suppressed else ''
-        self._log.warning(
-            f'{self._subs[name].topic_name}: rejected {value!r}: {reason}; keeping '
-            f'{self._schedule.latest(name):g} {spec(name).unit}{more}')
-        self._warned[name] = (now, 0)
+        self._rejections.warn(name, f'{self._subs[name].topic_name}: rejected {value!r}: '
+                              f'{reason}; keeping {self._schedule.latest(name):g} '
+                              f'{spec(name).unit}')
 
     def check(self, changes: Mapping[str, Any]) -> None:
         """Refuse what a running pump cannot take: a parameter fixed at start, ``allow_reverse``
