@@ -227,11 +227,19 @@ def validate_value(name: str, value: Any) -> Any:
 
 
 def _shown(row: ParameterSpec, value: Any) -> str:
-    """``value`` as the user meant it: an integral float of an integer parameter as ``3``."""
+    """``value`` as the user meant it: an integral float of an integer parameter as ``3``; a
+    long value cut to ``SHOWN_MAX`` characters (a refusal never echoes a whole input back).
+    """
     if (row.kind is int and isinstance(value, float) and math.isfinite(value)
             and value == int(value)):
         return repr(int(value))
-    return repr(value)
+    text = repr(value) if not isinstance(value, list | tuple | dict) else \
+        f'a {type(value).__name__} of {len(value)} items'
+    return text if len(text) <= SHOWN_MAX else f'{text[:SHOWN_MAX]}... ({len(text)} characters)'
+
+
+#: Longest piece of a refused value that a refusal quotes, characters.
+SHOWN_MAX = 60
 
 
 @dataclasses.dataclass(frozen=True)

@@ -149,3 +149,10 @@ def test_warnings_a_client_provokes_are_throttled_per_kind():
     assert len(logged) == 3 and logged[1] == 'switched'
     assert logged[0].startswith('the clock jumped back by 0.5')
     assert logged[2].endswith('(46 more like it since the last warning)')
+
+
+def test_a_refused_value_is_quoted_short():
+    gate = ParameterGate(DEFAULTS)
+    with pytest.raises(ParameterError) as info:
+        gate.check({'sample_rate': 'x' * 10**6})
+    assert len(str(info.value)) < 300 and '(1000002 characters)' in str(info.value)

@@ -130,3 +130,27 @@ def test_memory_stays_flat_over_cleanup_configure_cycles(listener, node):
     # before the collector was given the released runtimes back: about 25 MB a cycle
     grown = sizes[-1] - sizes[2]
     assert grown < 2.5 * (CYCLES - 3), sizes
+
+
+def test_every_bad_start_up_value_is_named_at_once(rclpy_context):
+    """In-process: pump_node's parameters with three bad overrides of three kinds (out of
+    range, across two values, a fault list) refuse the start with all three named."""
+    import rclpy
+    from rclpy.parameter import Parameter as Value
+
+    from igp_sim.nodes.pump_node import build_runtime
+    from igp_sim.parameters import ParameterError
+
+    node = rclpy.create_node('bad_start', context=rclpy_context, parameter_overrides=[
+        Value('speed', value=5000.0), Value('sensor_range_min', value=5.0),
+        Value('sensor_range_max', value=1.0), Value('faults', value='[{kind: stuck}]')])
+    try:
+        with pytest.raises(ParameterError) as info:
+            build_runtime(node)
+        text = str(info.value)
+        assert "'speed'" in text and '5000' in text
+        assert 'the minimum must be below the maximum' in text
+        assert "entry 0 (stuck): field 'channel' is missing" in text
+        assert node.has_parameter('speed')  # declared all the same, settable
+    finally:
+        node.destroy_node()
