@@ -299,3 +299,33 @@ _VALUE_TEXT = {
     'noise': 'a noise level in Pa rms (>= 0)', 'spike': 'a spike height in Pa',
     'delay': f'a delay in s, [0, {MAX_DELAY_S:g}]',
 }
+
+
+#: What each kind does (``pump_node --help``; the docstring's table says the same).
+EFFECTS = {
+    'stuck': 'holds the reading of the fault\'s first sample (no value)',
+    'offset': 'adds value Pa',
+    'gain': 'multiplies by value',
+    'drift': 'adds value Pa/s times (t - start)',
+    'noise': 'adds white noise of value Pa rms',
+    'spike': 'adds value Pa at random samples, rate per s on average (default 1)',
+    'saturate': 'reads sensor_range_max (sensor_range_min if value < 0); needs that range set',
+    'nan': 'reads NaN (no value)',
+    'dropout': 'no pressure/volume messages: the samples are lost, t continues',
+    'delay': f'pressure/volume messages held back by value s (<= {MAX_DELAY_S:g})',
+}
+
+
+def help_text() -> str:
+    """The fault list's syntax, kinds and limits, for ``--help``."""
+    width = max(map(len, KINDS))
+    kinds = '\n'.join(f'  {kind:<{width}}  {EFFECTS[kind]}' for kind in KINDS)
+    return (
+        'faults (a YAML list, one string parameter; [] clears):\n'
+        '  [{channel: p1|p2|both, kind: KIND, start: s, duration: s, value: V, rate: 1/s}, ...]\n'
+        '  start: stream time t, s (omitted: the first sample after the list is set);\n'
+        '  duration: s (omitted: until cleared); acts on start <= t < start + duration;\n'
+        '  dropout and delay act on whole messages (channel omitted or both).\n'
+        f'kinds:\n{kinds}\n'
+        f'limits: {MAX_TEXT} characters, {MAX_ENTRIES} entries, flat mappings; the faults '
+        f'together at most {100 * MAX_COST:.0f} % of a core if all in force\n')

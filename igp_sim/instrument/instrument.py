@@ -79,6 +79,7 @@ class Instrument:
         self._windows = tuple((f, (self._index(f.start), self._index(f.end))) for f in faults)
         self._faults = faults
         self._held: dict[tuple[int, int], float] = {}  # (entry, channel) -> stuck reading
+        self._seen: set[str] = set()  # labels of faults that acted since take_seen
 
     def _index(self, t: float) -> float:
         """The first sample index k with k / sample_rate >= t (t within 1e-9 of a sample
@@ -150,6 +151,9 @@ class Instrument:
         k = np.arange(first, first + n)
         windows = [(fault, (k >= k0) & (k < k1))
                    for fault, (k0, k1) in self._windows if k0 < first + n and k1 > first]
+        if windows:
+            with self._lock:
+                self._seen.update(fault.label for fault, _ in windows)
         seed = self._settings.seed
         out = self._transducer.respond(ideal)
         for fault, mask in windows:
@@ -201,7 +205,19 @@ class Instrument:
                 dropped = True
             elif fault.kind == 'delay' and k0 <= last < k1:
                 delay = max(delay, fault.value)
+            else:
+                continue
+            with self._lock:
+                self._seen.add(fault.label)
         return dropped, delay
+
+    def take_seen(self) -> list[str]:
+        """Labels of the faults that acted on a sample or message since the last call, sorted
+        (a fault shorter than the diagnostics period is reported though it is over by then).
+        """
+        with self._lock:
+            seen, self._seen = self._seen, set()
+        return sorted(seen)
 
     def active(self, t: float) -> list[str]:
         """Labels (``kind:channel``) of the faults in force at stream time ``t``, sorted."""

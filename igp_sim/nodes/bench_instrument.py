@@ -56,7 +56,7 @@ class BenchInstrument(MessageProcessor):
                                      parse_faults(self._faults_text, 0.0))
         self._lock = threading.Lock()
         self._delay = DelayLine()
-        self.dropped = self.delayed = self.resets = 0
+        self.dropped = self.delayed = self.resets = self.lost_at_restart = 0
         self._reset_window = 0
         self._true = None
         if values['publish_true_pressure']:
@@ -119,7 +119,7 @@ class BenchInstrument(MessageProcessor):
             text = self._faults_text
         self.instrument.reset()
         self.instrument.faults = parse_faults(text, first_index / self.sample_rate)
-        self._delay.clear()
+        self.lost_at_restart += self._delay.clear()  # held back by a delay: never published
 
     def passes_through(self, first_index: int, n: int) -> bool:
         """The message goes out as produced: ideal sensor, no fault or change due in it, none
@@ -158,15 +158,22 @@ class BenchInstrument(MessageProcessor):
     def diagnostics(self) -> tuple[int, list[str], dict[str, Any]]:
         """``(level, problems, values)`` for the node's diagnostic status."""
         active = self.instrument.active(self.timing.last_t)
+        seen = self.instrument.take_seen()
         level, problems = OK, []
         if active:
             level = WARN
             problems.append('faults active: ' + ', '.join(active))
+        over = [label for label in seen if label not in active]
+        if over:
+            level = WARN
+            problems.append('faults since the last status: ' + ', '.join(over))
         if self._reset_window:
             problems.append('reset: the stream restarted at t = 0')
             self._reset_window = 0
         values = {
             'active_faults': ', '.join(active) if active else 'none',
+            'faults_seen': ', '.join(seen) if seen else 'none',
+            'messages_lost_at_restart': self.lost_at_restart,
             'faults_listed': len(self.instrument.faults),
             'messages_dropped': self.dropped,
             'messages_delayed': self.delayed,

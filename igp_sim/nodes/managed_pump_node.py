@@ -136,10 +136,11 @@ def guard_transitions(node: LifecycleNode) -> None:
 def help_text() -> str:
     """``managed_pump_node --help``: usage and the parameter table."""
     from igp_sim import ros_params
+    from igp_sim.instrument import faults
     from igp_sim.nodes.runner import usage_text
 
     return usage_text('managed_pump_node', __doc__.split('\n\n')[0],
-                      ros_params.text_table(ALL_PARAMETERS, READ_ONLY))
+                      ros_params.text_table(ALL_PARAMETERS, READ_ONLY)) + '\n' + faults.help_text()
 
 
 def main(args: list[str] | None = None) -> int:

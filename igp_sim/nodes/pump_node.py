@@ -97,10 +97,11 @@ def parameters_markdown() -> str:
 
 def help_text() -> str:
     """``pump_node --help``: usage and the parameter table (from the one table)."""
+    from igp_sim.instrument import faults
     from igp_sim.nodes.runner import usage_text
 
     return usage_text('pump_node', __doc__.split('\n\n')[0],
-                      ros_params.text_table(ALL_PARAMETERS, READ_ONLY))
+                      ros_params.text_table(ALL_PARAMETERS, READ_ONLY)) + '\n' + faults.help_text()
 
 
 def main(args: list[str] | None = None) -> int:
