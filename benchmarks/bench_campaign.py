@@ -83,6 +83,9 @@ class Campaign:
 
     def call(self, srv_type: Any, name: str, request: Any, what: str) -> Any:
         """The response, or None (counted as a hang or a crash)."""
+        if not self.alive():  # no waiting for a service that cannot come back
+            self._lost(what)
+            return None
         client = self._clients.get(name)
         if client is None:
             client = self._clients[name] = self.node.create_client(srv_type,
@@ -104,7 +107,8 @@ class Campaign:
     def _lost(self, what: str) -> None:
         kind = 'hang' if self.alive() else 'crash'
         self.tally[kind] += 1
-        self.wrong.append(f'{kind}: {what}')
+        if kind == 'hang' or not any(w.startswith('crash') for w in self.wrong):
+            self.wrong.append(f'{kind}: {what}')  # (the first case after a crash is the cause)
 
     def judge(self, what: str, successful: bool, reason: str, valid: bool | None) -> None:
         """Count one answer; ``valid`` None: either answer is right."""
