@@ -77,6 +77,9 @@ class Campaign:
         return self.proc.poll() is None
 
     def rss_mb(self) -> float:
+        """Resident memory of the node, MB (NaN once it has ended)."""
+        if not self.alive():
+            return math.nan
         with open(f'/proc/{self.proc.pid}/status') as status:
             return next(int(line.split()[1]) for line in status
                         if line.startswith('VmRSS')) / 1024
