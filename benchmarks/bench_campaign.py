@@ -116,8 +116,7 @@ class Campaign:
     def judge(self, what: str, successful: bool, reason: str, valid: bool | None) -> None:
         """Count one answer; ``valid`` None: either answer is right."""
         if not self.alive():
-            self.tally['crash'] += 1
-            self.wrong.append(f'crash: {what}')
+            self._lost(what)
         elif valid is not None and successful != valid:
             self.tally['wrong'] += 1
             self.wrong.append(f'{"taken" if successful else "refused"}: {what}: {reason[:120]}')
