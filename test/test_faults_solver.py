@@ -77,29 +77,30 @@ def test_fast_input_changes_stay_near_a_converged_reference(model: PressureModel
 STARVED = '''
 import json, sys
 from igp_sim.core import stepping as S
+from igp_sim.core import trbdf2 as T
 from igp_sim.core.stream import PressureStream
 from igp_sim.parameters import ModelParameters
 calls = [0, 0]
-trbdf2 = S._trbdf2
+trbdf2 = T.trbdf2_step
 def counted(*args):
     out = trbdf2(*args)
     calls[0] += 1
     calls[1] += not out[5]
     return out
-S._trbdf2 = counted
+T.trbdf2_step = counted
 mode = sys.argv[1]
 if mode == 'starved':  # Newton gets 2 iterations: most long stages fail
-    S.NEWTON_ITERATIONS = 2
+    T.NEWTON_ITERATIONS = 2
 elif mode == 'broken':  # no retry shorter is possible and Newton has 1 iteration
     S.MIN_STEP_TIME = 1.0
-    S.NEWTON_ITERATIONS = S.LAYER_ITERATIONS = 1
+    T.NEWTON_ITERATIONS = T.LAYER_ITERATIONS = 1
 s = PressureStream(ModelParameters(), 20000.0)
 rows = []
 for i in range(6):
     c = s.advance(20, 200.0 if i % 2 else 150.0, 0.0, 1e7)
     rows += [[float(x) for x in row] for row in c.pressure_rows()]
 out = {'failures': s.failures, 'status': s.status, 'calls': calls, 'rows': rows}
-S.MIN_STEP_TIME, S.NEWTON_ITERATIONS, S.LAYER_ITERATIONS = 1e-10, 12, 60
+S.MIN_STEP_TIME, T.NEWTON_ITERATIONS, T.LAYER_ITERATIONS = 1e-10, 12, 60
 s.advance(20, 150.0, 0.0, 1e7)
 out['status_after'] = s.status
 out['failures_after'] = s.failures
@@ -169,11 +170,11 @@ def test_at_rest_the_pressures_reach_equilibrium_and_steps_grow_long(
         if np.isfinite(p[-1]):
             assert np.min(np.abs(p[-1] - np.array([0.0, 1e7]))) < 1e4 or \
                 abs(p[-1] - p[-2]) < 1.0  # at a port pressure, or sealed and still
-    active = s._ints[:, 0] == 1
+    active = s._slots.ints[:, 0] == 1
     # the last step reaches past the sample, and the next is longer than the rest so far
     # (where the last one ends depends on where the rest began in its step sequence)
-    assert (s._state[active, S.S_END] > 0.0).all()
-    steps = s._state[active, S.S_STEP_TIME]
+    assert (s._slots.state[active, S.S_END] > 0.0).all()
+    steps = s._slots.state[active, S.S_STEP_TIME]
     assert (steps > 0.1).all(), steps
     # and a new speed cuts those long steps back: the stream moves on as before
     moving = s.advance(200, 150.0, 0.0, 1e7)

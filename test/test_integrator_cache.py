@@ -30,6 +30,7 @@ before = startup.needs_compiling()
 startup.precompile()
 stats = [f.stats for f in startup.ENTRY_POINTS]
 print(json.dumps({'file': stream.__file__, 'before': before, 'cache_dir': jit.CACHE_DIR,
+                  'kernels_dir': jit.cache_dir('igp_sim.core.stream_kernels'),
                   'hits': sum(sum(s.cache_hits.values()) for s in stats),
                   'misses': sum(sum(s.cache_misses.values()) for s in stats)}))
 '''
@@ -57,17 +58,22 @@ def test_the_same_source_elsewhere_loads_the_compiled_code(tmp_path: Path) -> No
         got = probe(root)
         assert got['file'].startswith(str(root))
         assert got['cache_dir'] == jit.CACHE_DIR
+        assert got['kernels_dir'] == jit.cache_dir('igp_sim.core.stream_kernels')
         assert got['before'] is False
         assert got['hits'] >= len(startup.ENTRY_POINTS) and got['misses'] == 0
-    # a changed source is a new cache: never code compiled from other sources
+    # a changed source is a new cache for the code compiled from it and for every module that
+    # calls into it (stream_kernels calls kernel through stepping), never code compiled from
+    # other sources; a module that does not call into it keeps its cache
     kernel = copy / 'igp_sim' / 'core' / 'kernel.py'
     kernel.write_text(kernel.read_text() + '\n# changed\n')
+    names = ('igp_sim.core.kernel', 'igp_sim.core.stream_kernels', 'igp_sim.core.hold')
     changed = subprocess.run(
         [sys.executable, '-c', 'from igp_sim.core import jit, startup; '
-         'print(jit.CACHE_DIR, startup.needs_compiling())'],
+         f'print(*(jit.cache_dir(n) for n in {names!r}), startup.needs_compiling())'],
         cwd=copy, env=dict(os.environ, PYTHONPATH=str(copy)), capture_output=True, text=True,
         timeout=300, check=True).stdout.split()
-    assert changed[0] != jit.CACHE_DIR and changed[1] == 'True'
+    assert changed[0] != jit.cache_dir(names[0]) and changed[1] != jit.cache_dir(names[1])
+    assert changed[2] == jit.cache_dir(names[2]) and changed[3] == 'True'
 
 
 def test_warm_up_says_when_it_compiles(monkeypatch: pytest.MonkeyPatch) -> None:

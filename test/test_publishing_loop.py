@@ -68,22 +68,19 @@ class Setup:
         self.state.io[L.FIRST] = self.stream.samples_produced
         self.words = [L.serialized_message(b) for b in self.buffers]
         self.last_good = np.full(2, math.nan)
-        self.sensor = L.NO_SENSOR
+        self.sensor: tuple | None = None
 
     def use_sensor(self, instrument: Instrument, first: int) -> None:
         """Run ``instrument``'s transducer in the loop (``grid[SENSE]``), on its state."""
         end = first + N * int(self.state.grid[L.MAX_MESSAGES])
         self.sensor = instrument.loop_sensor(first, end)
         assert self.sensor is not None
-        self.state.grid[L.SENSE] = 1
 
     def run(self) -> int:
-        s = self.state
-        return L.publish_loop(
-            s.ctrl, s.io, s.grid, s.functions, np.array([0, 1]),
-            np.array([w.ctypes.data for w in self.words], dtype=np.int64), s.ts,
-            *self.stream.rows_kernel_arguments(N, SPEED, P_IN, P_OUT), RATE, *self.rows,
-            self.last_good, P_IN, *self.sensor)
+        return self.state.run(self.stream.hand_over(N, SPEED, P_IN, P_OUT),
+                              L.Messages.of((0, 1), [w.ctypes.data for w in self.words],
+                                            *self.rows),
+                              self.last_good, P_IN, self.sensor)
 
 
 def reference(model: PressureModel, messages: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -125,7 +122,7 @@ def test_messages_are_advance_rows_bytes_published_once_due(model: PressureModel
         assert p_bytes == p_rows.tobytes() and v_bytes == v_rows.tobytes()
         due = grid.time_ns((m + 2) * N - 1)  # its last sample
         assert due <= sent < due + 50_000_000
-    done = setup.stream.rows_kernel_done(int(io[L.FIRST]) - setup.stream.samples_produced, 0, 0)
+    done = setup.stream.take_back(int(io[L.FIRST]) - setup.stream.samples_produced, 0, 0)
     assert done and setup.stream.samples_produced == 11 * N
 
 

@@ -270,11 +270,12 @@ def test_running_out_of_pair_slots_grows_them_without_changing_the_samples(
         a = concat([PressureStream(model, RATE, start_angle=start).advance(400, W, 0.0, 1e7)])
         s = PressureStream(model, RATE, start_angle=start)
         chunks = [s.advance(first, W, 0.0, 1e7)]
-        s._ints, s._state = s._ints[:1].copy(), s._state[:1].copy()
+        s._slots = s._slots._replace(ints=s._slots.ints[:1].copy(),
+                                     state=s._slots.state[:1].copy())
         if first == 0:
             s._warm = False  # redo the warm start with the single slot
         chunks.append(s.advance(400 - first, W, 0.0, 1e7))
         b = concat(chunks)
-        assert s._ints.shape[0] > 1
+        assert s._slots.ints.shape[0] > 1
         for name in a:
             np.testing.assert_array_equal(a[name], b[name])

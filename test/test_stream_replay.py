@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from igp_sim.core import stepping as S
-from igp_sim.core import stream as M
+from igp_sim.core import stream_layout as M
+from igp_sim.core.bundles import Inputs, PairModel, Tolerance
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PressureStream
 from igp_sim.parameters import ModelParameters
@@ -46,8 +47,9 @@ def run(model: PressureModel, rate: float, plan: list, replay: bool = True,
         c = s.advance(*item)
         out.append(np.vstack([c.p1, c.p2, c.V1, c.V2, c.V]))
         if watch is not None:
-            active = s._ints[:, M.I_ACTIVE] == 1
-            watch.append(int(((s._ints[:, M.I_REPLAY] >= 0) & active).sum()))
+            ints = s._slots.ints
+            active = ints[:, M.I_ACTIVE] == 1
+            watch.append(int(((ints[:, M.I_REPLAY] >= 0) & active).sum()))
     return np.hstack(out)
 
 
@@ -113,7 +115,7 @@ def test_a_record_too_short_grows(model: PressureModel, monkeypatch: pytest.Monk
     chunks = [s.advance(*item) for item in plan]
     fast = np.vstack([np.concatenate([c.p1 for c in chunks]),
                       np.concatenate([c.p2 for c in chunks])])
-    assert s._record.shape[0] >= 32 and s._counters[M.N_RECORD] == M.REC_DONE
+    assert s._slots.record.shape[0] >= 32 and s._slots.counters[M.N_RECORD] == M.REC_DONE
     slow = run(model, 20_000.0, plan, replay=False)[:2]
     np.testing.assert_array_equal(np.isnan(fast), np.isnan(slow))
     assert np.nanmax(np.abs(fast - slow)) <= RELATIVE * P_OUT
@@ -151,8 +153,8 @@ def test_a_pair_life_takes_the_same_steps_on_any_sample_grid() -> None:
         def life(phi: np.ndarray, _m: PressureModel = model, _k: np.ndarray = kinks,
                  _w: float = speed) -> np.ndarray:
             out = np.empty((2, len(phi)))
-            L._life(_m.constants, *_m.tables, _k, phi, _w, 0.0, P_OUT, M.RTOL, P_OUT,
-                    M.MAX_STEP_ANGLE, np.zeros(S.S_SIZE), out)
+            L._life(PairModel(_m.constants, *_m.tables, _k), phi, Inputs(_w, 0.0, P_OUT),
+                    Tolerance(M.RTOL, P_OUT, M.MAX_STEP_ANGLE), np.zeros(S.S_SIZE), out)
             return out
 
         coarse = np.linspace(lo, hi, 201)

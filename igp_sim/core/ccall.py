@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import ctypes
 
+from igp_sim.core import jit as _jit
 from igp_sim.core.jit import ENABLED
 
 __all__ = ['capsule_address', 'ndtri_address']
+
+_jit.register(__name__)
 
 if ENABLED:
     from llvmlite import ir

@@ -13,7 +13,10 @@ import math
 
 import numpy as np
 
+from igp_sim.core import jit as _jit
 from igp_sim.core.jit import ENABLED, jit
+
+_jit.register(__name__)
 
 
 @jit

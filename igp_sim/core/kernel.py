@@ -19,7 +19,10 @@ import math
 
 import numpy as np
 
+from igp_sim.core import jit as _jit
 from igp_sim.core.jit import jit
+
+_jit.register(__name__)
 
 # --- layout of the constant vector c -----------------------------------------------------------
 C_FACE_WIDTH = 0

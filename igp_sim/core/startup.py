@@ -20,12 +20,13 @@ import numpy as np
 
 from igp_sim.core import hold, jit
 from igp_sim.core import stream as _stream
+from igp_sim.core import stream_kernels as _kernels
 from igp_sim.core.pressure import PressureModel
 from igp_sim.parameters import ModelParameters
 
 #: The compiled functions ``PressureStream`` calls from Python (they compile their callees).
-ENTRY_POINTS = (_stream._advance_chunk, _stream._advance_rows, _stream._warm_start,
-                _stream._truncate, hold.hold_nonfinite)
+ENTRY_POINTS = (_kernels.advance_chunk, _kernels.advance_rows, _kernels.warm_start,
+                _kernels.truncate, hold.hold_nonfinite)
 #: Speed of the exercise and of the reference measurement, rad/s (1500 rpm).
 REFERENCE_SPEED = 50.0 * math.pi
 

@@ -1,20 +1,10 @@
-"""Adaptive L-stable integration of one tooth pair's pressures (TR-BDF2, Newton on 2x2).
+"""The adaptive stepper of one tooth pair's pressures: which steps to take, and reading them.
 
-TR-BDF2 (gamma = 2 - sqrt 2): a trapezoidal stage to t + gamma h, then a BDF2 stage to t + h;
-second order, L-stable and stiffly accurate, so steps far longer than the cells'
-sub-microsecond time constants stay stable and land on the slow (quasi-static) solution. Both
-stages solve y = r + d h f(y) (d = gamma/2) by Newton's method with the analytic 2x2 Jacobian
-of ``kernel``; the flow areas and volumes of a stage are evaluated once
-(``kernel.cell_geometry``), the iterations only re-evaluate the orifice flows. The rates at
-the stage points come from the stage equations themselves (no extra evaluation), and give the
-embedded third-order error estimate of Hosea and Shampine (1996), filtered through
-(I - d h J)^-1 for the stiff components.
-
-A birth or a switch of flow paths leaves the state far from the slow solution (a newborn cell
-at the port pressure, a cell suddenly opened to a port): one backward Euler step (L-stable,
-no ringing) crosses that layer, then TR-BDF2 resumes with short steps. Newton is damped
-(a correction that raises the residual is halved: the orifice law q ~ sqrt(dp) overshoots the
-port pressure) and stops early when its quadratic error bound is below tolerance.
+Each step is an implicit one of ``trbdf2`` (TR-BDF2, second order and L-stable, or backward
+Euler across a fast layer); a birth or a switch of flow paths leaves the state far from the
+slow solution (a newborn cell at the port pressure, a cell suddenly opened to a port): one
+backward Euler step crosses that layer, then TR-BDF2 resumes with short steps that the error
+controller grows.
 
 ``advance_pair`` steps one pair until its state reaches (or passes) the next sample time:
 steps are chosen by the error estimate alone, not by the sample grid. They end exactly on the
@@ -42,18 +32,14 @@ import math
 
 import numpy as np
 
+from igp_sim.core import jit as _jit
 from igp_sim.core import kernel as K
+from igp_sim.core import trbdf2 as T
+from igp_sim.core.bundles import Inputs, PairModel, Tolerance
 from igp_sim.core.jit import jit
 
-GAMMA = 2.0 - math.sqrt(2.0)
-#: implicit weight of both stages: y = r + D h f(y)
-D = 0.5 * GAMMA
-_W = 1.0 / (GAMMA * (2.0 - GAMMA))
-_V = (1.0 - GAMMA) ** 2 / (GAMMA * (2.0 - GAMMA))
-#: error estimate y(3rd order) - y(TR-BDF2) = h (E0 f0 + E1 f_gamma + E2 f1)
-E0 = (1.0 - math.sqrt(2.0)) / 3.0
-E1 = 1.0 / 3.0
-E2 = -2.0 * D / 3.0
+__all__ = ['FINAL', 'S_SIZE', 'advance_pair', 'area_kinks', 'layer_sample', 'sample_pair',
+           'shift_pair', 'truncate_pair']
 
 # --- layout of one pair's state vector ----------------------------------------------------------
 # The state holds the pair's last step, from relative time S_START to S_END (s, relative to
@@ -70,38 +56,28 @@ S_START = 8  # start of the step, s (relative)
 S_END = 9  # end of the step, s (relative)
 S_STEP = 10  # suggested step, rad of drive angle
 S_KIND = 11  # interpolant of the step: 0 none (a point), 1 linear, 2 cubic Hermite
-S_TOPOLOGY = 12  # alive1 + 2 alive2 of the step (-1: a cell was just born, -2: new inputs)
+S_TOPOLOGY = 12  # alive1 + 2 alive2 of the step, or TOPOLOGY_BORN / TOPOLOGY_NEW_INPUTS
 S_FVALID = 13  # 1.0 if S_F1, S_F2 belong to the current inputs
 S_STEP_TIME = 14  # suggested step at rest (speed 0), s
 S_SIZE = 15
 
+#: S_KIND: the step is a point (no cell to integrate up to an event): no interpolant.
 KIND_POINT = 0.0
+#: S_KIND: a backward Euler layer step, read by ``layer_sample`` (else linearly).
 KIND_LINEAR = 1.0
+#: S_KIND: a TR-BDF2 step, read on its cubic Hermite interpolant.
 KIND_CUBIC = 2.0
+
+#: S_TOPOLOGY after a cell was just born: the next step is a layer step.
+TOPOLOGY_BORN = -1.0
+#: S_TOPOLOGY after the inputs changed at the current sample (``truncate_pair``): the next
+#: step is a layer step of at most INPUT_LAYER_TIME.
+TOPOLOGY_NEW_INPUTS = -2.0
 
 #: Bit of ``advance_pair``'s births: the pair has no cell and no event ahead (its end).
 FINAL = 4
 
 
-#: Newton iterations before a stage counts as failed (the step is then retried shorter).
-NEWTON_ITERATIONS = 12
-#: Halvings of a Newton correction that did not reduce the residual enough, per stage.
-NEWTON_HALVINGS = 4
-#: A correction is halved unless the residual falls below this fraction of the last one:
-#: across a port pressure the orifice law q ~ sqrt(dp) makes Newton jump from dp to about
-#: -dp, with a residual that hardly falls (this stalled the stream at rest), while a
-#: converging iteration cuts it by far more.
-NEWTON_DECREASE = 0.9
-#: The same for the backward Euler layer step (one per birth or switch; it must not fail).
-LAYER_ITERATIONS = 60
-LAYER_HALVINGS = 40
-#: Safety factor on Newton's quadratic error estimate d^2 / (4 dp) (0: always iterate until
-#: the correction is below tolerance).
-NEWTON_BEND = 1.0
-#: Newton stops when each correction is below NEWTON_FRACTION of the error tolerance.
-NEWTON_FRACTION = 0.3
-#: Stage angles stay this far inside the topology interval, rad (see ``_inside``).
-EVENT_GUARD = 1e-12
 #: The backward Euler step across the fast layer after a birth or a topology switch, rad.
 LAYER_STEP_ANGLE = 3e-3
 #: The same after a change of the inputs (speed, port pressures), s: a far shorter step, as
@@ -126,22 +102,7 @@ _GROW = 4.0
 _SHRINK = 0.2
 _SAFETY = 0.8
 
-
-@jit(inline=True)
-def _inside(phi: float, lo: float, hi: float) -> float:
-    """Phi moved strictly inside [lo, hi] by EVENT_GUARD.
-
-    The kernel's topology tests (e.g. ``phi < birth2``) are exact at an event angle, so a stage
-    that lands on the event would see the next interval's flow paths with this interval's
-    cells (at a V2 birth: V1 sealed for one stage). The guard keeps every stage in the
-    topology of the interval it integrates.
-    """
-    if hi - lo > 4.0 * EVENT_GUARD:
-        if phi < lo + EVENT_GUARD:
-            return lo + EVENT_GUARD
-        if phi > hi - EVENT_GUARD:
-            return hi - EVENT_GUARD
-    return phi
+_jit.register(__name__)
 
 
 @jit(inline=True)
@@ -158,156 +119,6 @@ def _topology_interval(mid: float, b1: float, d1: float, b2: float, d2: float
         if e > mid and e < hi:
             hi = e
     return lo, hi
-
-
-@jit(inline=True)
-def _solve_stage(c: np.ndarray, geo: tuple[float, float, float, float, float, float, float,
-                                           float, float],
-                 a: float, r1: float, r2: float, y1: float, y2: float, alive1: bool,
-                 alive2: bool, p_in: float, p_out: float, tol1: float, tol2: float,
-                 iterations: int, halvings: int
-                 ) -> tuple[float, float, float, float, float, float, bool]:
-    """Solve y = r + a f(y) by damped Newton from the guess y; tolerances tol1, tol2 in Pa.
-
-    A correction that increases the residual is halved (up to ``halvings`` times per solve):
-    the orifice law q ~ sqrt(dp) makes plain Newton overshoot the port pressure when a cell
-    starts far from it. Returns (y1, y2, j11, j12, j21, j22, converged) after at most
-    ``iterations`` iterations, with the Jacobian (1/s) of the last one.
-    """
-    j11 = j12 = j21 = j22 = 0.0
-    d1 = d2 = 0.0
-    last = math.inf
-    quadratic = NEWTON_BEND > 0.0 and c[K.C_AIR_FRACTION] <= 0.0  # else beta(p) bends too
-    dpt = c[K.C_TRANSITION]
-    for _ in range(iterations):
-        f1, f2, j11, j12, j21, j22 = K.geometry_rates(c, geo, y1, y2, p_in, p_out, alive1,
-                                                      alive2)
-        g1 = y1 - r1 - a * f1
-        g2 = y2 - r2 - a * f2
-        residual = abs(g1) * tol2 + abs(g2) * tol1  # |g1|/tol1 + |g2|/tol2, times tol1 tol2
-        if residual > NEWTON_DECREASE * last and halvings > 0:
-            d1 *= 0.5  # back to the middle of the last correction
-            d2 *= 0.5
-            y1 += d1
-            y2 += d2
-            halvings -= 1
-            continue
-        last = residual
-        m11 = 1.0 - a * j11
-        m12 = -a * j12
-        m21 = -a * j21
-        m22 = 1.0 - a * j22
-        det = m11 * m22 - m12 * m21
-        if det == 0.0 or not math.isfinite(det):
-            return y1, y2, j11, j12, j21, j22, False
-        inv = 1.0 / det
-        d1 = (m22 * g1 - m12 * g2) * inv
-        d2 = (m11 * g2 - m21 * g1) * inv
-        y1 -= d1
-        y2 -= d2
-        if abs(d1) <= tol1 and abs(d2) <= tol2:
-            return y1, y2, j11, j12, j21, j22, True
-        if quadratic:
-            # Newton's error after this correction d is about d^2 / (4 dp) for the orifice
-            # law (q'' / q' = -1 / (2 dp)), dp the pressure difference across the most bent
-            # open orifice; accept without another evaluation when that is below tolerance
-            # and no orifice changes sign (its law is not smooth there)
-            step = abs(d1) + abs(d2)
-            bend = _orifice_distance(geo, y1, y2, p_in, p_out, alive1, alive2, dpt)
-            if step < bend and NEWTON_BEND * step * step <= bend * min(tol1, tol2):
-                return y1, y2, j11, j12, j21, j22, True
-    return y1, y2, j11, j12, j21, j22, False
-
-
-@jit(inline=True)
-def _orifice_distance(geo: tuple[float, float, float, float, float, float, float, float,
-                                 float],
-                      y1: float, y2: float, p_in: float, p_out: float, alive1: bool,
-                      alive2: bool, dpt: float) -> float:
-    """Smallest |dp| (Pa, at least the transition pressure dpt) over the open orifices."""
-    a1o, a1i, a12, a2o, a2i = geo[0], geo[1], geo[2], geo[3], geo[4]
-    d = math.inf
-    if alive1:
-        if a1o > 0.0:
-            d = min(d, abs(y1 - p_out))
-        if a1i > 0.0:
-            d = min(d, abs(y1 - p_in))
-    if alive2:
-        if a2o > 0.0:
-            d = min(d, abs(y2 - p_out))
-        if a2i > 0.0:
-            d = min(d, abs(y2 - p_in))
-    if a12 > 0.0:
-        d = min(d, abs(y1 - y2))
-    return max(d, dpt)
-
-
-@jit(inline=True)
-def _trbdf2(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2: float,
-            f1: float, f2: float, alive1: bool, alive2: bool, p_in: float, p_out: float,
-            lo: float, hi: float, tol1: float, tol2: float, g_out1: np.ndarray,
-            g_in1: np.ndarray, g_out2: np.ndarray, g_in2: np.ndarray
-            ) -> tuple[float, float, float, float, float, bool]:
-    """One TR-BDF2 step of h s from drive angle phi, state y with rates f (Pa, Pa/s).
-
-    [lo, hi] is the topology interval (rad); tol1, tol2 the local error tolerances (Pa) of
-    the two cells (a dead cell: y = f = 0, any tolerance). Returns (y1, y2, f1, f2, err, ok):
-    the new state, its rates, the error estimate in units of the tolerance and whether both
-    Newton solves converged.
-    """
-    a = D * h
-    n1 = NEWTON_FRACTION * tol1
-    n2 = NEWTON_FRACTION * tol2
-    q1 = q2 = fg1 = fg2 = z1 = z2 = j11 = j12 = j21 = j22 = 0.0
-    r1 = r2 = 0.0
-    for stage in range(2):  # one loop, so the Newton code is compiled once
-        if stage == 0:
-            # trapezoidal stage to phi + gamma h omega; Euler predictor
-            at = phi + GAMMA * h * omega
-            r1 = y1 + a * f1
-            r2 = y2 + a * f2
-            x1 = y1 + GAMMA * h * f1
-            x2 = y2 + GAMMA * h * f2
-        else:
-            # BDF2 stage to phi + h omega; Euler predictor from the stage point
-            at = phi + h * omega
-            r1 = _W * q1 - _V * y1
-            r2 = _W * q2 - _V * y2
-            x1 = q1 + (1.0 - GAMMA) * h * fg1
-            x2 = q2 + (1.0 - GAMMA) * h * fg2
-        geo = K.cell_geometry(c, _inside(at, lo, hi), omega, alive1, alive2, g_out1, g_in1,
-                              g_out2, g_in2)
-        x1, x2, j11, j12, j21, j22, ok = _solve_stage(c, geo, a, r1, r2, x1, x2, alive1,
-                                                      alive2, p_in, p_out, n1, n2,
-                                                      NEWTON_ITERATIONS, NEWTON_HALVINGS)
-        if not ok:
-            return y1, y2, f1, f2, math.inf, False
-        if stage == 0:
-            q1 = x1
-            q2 = x2
-            fg1 = (q1 - y1) / a - f1  # rates at the stage point, from its equation
-            fg2 = (q2 - y2) / a - f2
-        else:
-            z1 = x1
-            z2 = x2
-    e1 = (z1 - r1) / a  # rates at the new state, from the stage equation
-    e2 = (z2 - r2) / a
-    # embedded estimate, filtered by (I - a J)^-1
-    s1 = h * (E0 * f1 + E1 * fg1 + E2 * e1)
-    s2 = h * (E0 * f2 + E1 * fg2 + E2 * e2)
-    m11 = 1.0 - a * j11
-    m12 = -a * j12
-    m21 = -a * j21
-    m22 = 1.0 - a * j22
-    det = m11 * m22 - m12 * m21
-    err1 = (m22 * s1 - m12 * s2) / det
-    err2 = (m11 * s2 - m21 * s1) / det
-    err = 0.0
-    if alive1:
-        err = abs(err1) / tol1
-    if alive2:
-        err = max(err, abs(err2) / tol2)
-    return z1, z2, e1, e2, err, True
 
 
 def area_kinks(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
@@ -352,25 +163,6 @@ def _floor(c: np.ndarray, p: float) -> float:
     return p
 
 
-@jit
-def euler_step(c: np.ndarray, phi: float, h: float, omega: float, y1: float, y2: float,
-               alive1: bool, alive2: bool, p_in: float, p_out: float, lo: float, hi: float,
-               tol1: float, tol2: float, g_out1: np.ndarray, g_in1: np.ndarray,
-               g_out2: np.ndarray, g_in2: np.ndarray
-               ) -> tuple[float, float, float, float, bool]:
-    """One backward Euler step (L-stable, first order): the layer step after a birth or a
-    topology switch, where the state is far from the slow solution and the TR stage of
-    TR-BDF2 would ring. Returns (y1, y2, f1, f2, converged).
-    """
-    geo = K.cell_geometry(c, _inside(phi + h * omega, lo, hi), omega, alive1, alive2,
-                          g_out1, g_in1, g_out2, g_in2)
-    z1, z2, _, _, _, _, ok = _solve_stage(c, geo, h, y1, y2, y1, y2, alive1, alive2, p_in,
-                                          p_out, NEWTON_FRACTION * tol1,
-                                          NEWTON_FRACTION * tol2, LAYER_ITERATIONS,
-                                          LAYER_HALVINGS)
-    return z1, z2, (z1 - y1) / h, (z2 - y2) / h, ok
-
-
 @jit(inline=True)
 def _accept(st: np.ndarray, h: float, z1: float, z2: float, e1: float, e2: float,
             kind: float) -> None:
@@ -389,23 +181,16 @@ def _accept(st: np.ndarray, h: float, z1: float, z2: float, e1: float, e2: float
 
 
 @jit
-def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
-                 g_in2: np.ndarray, kinks: np.ndarray, st: np.ndarray, local: float,
-                 omega: float, p_in: float,
-                 p_out: float, rtol: float, p_ref: float, max_step_angle: float,
-                 land: bool = False, single: bool = False) -> tuple[int, int]:
-    """Step one tooth pair (state ``st``, layout S_*) until its last step ends at or after the
-    current sample (relative time 0), where its local drive angle is ``local`` (rad); speed
-    omega (rad/s), port pressures p_in, p_out (Pa).
+def advance_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs,
+                 tolerance: Tolerance, land: bool, single: bool) -> tuple[int, int]:
+    """Step one tooth pair until its last step ends at or after the current sample (relative
+    time 0).
 
     A cell that comes into existence is born at the outlet pressure turning forward (at the
     inlet pressure turning backward); a cell outside its life is NaN. Steps end on the angles
-    ``kinks`` (rad, see ``area_kinks``). Local error per step <= rtol (|p| + p_ref) (Pa);
-    steps <= max_step_angle (rad), at omega = 0 <= MAX_REST_STEP_TIME (s); with ``land`` no
-    step reaches past the sample; with ``single`` it returns after one change of the state
-    (an accepted step, or a piece with no cell), even if that ends before the sample (the
-    stream records a pair's steps so). A step whose Newton solve does not converge is
-    rejected and retried shorter, like one whose error is too large. Returns (births,
+    ``model.kinks``. Local error per step <= rtol (|p| + p_ref) (Pa); steps <= max_step_angle
+    (rad), at omega = 0 <= MAX_REST_STEP_TIME (s). A step whose Newton solve does not converge
+    is rejected and retried shorter, like one whose error is too large. Returns (births,
     failures): bit 0/1 of births set if V1/V2 was born, bit 2 (``FINAL``) if the pair has no
     cell and none ahead (its last state: a point at the sample), and the number of steps
     accepted without Newton convergence (only possible at the shortest step, MIN_STEP_TIME,
@@ -413,7 +198,32 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
 
     The compiled callers pass ``land`` and ``single`` as run-time bools (not literals): numba
     compiles a version of this function for every combination of literal flags it is given.
+
+    Parameters
+    ----------
+    model : PairModel
+        The pair's model.
+    st : numpy.ndarray
+        The pair's state (layout ``S_*``), updated.
+    local : float
+        The pair's local drive angle at the current sample, rad.
+    inputs : Inputs
+        Speed and port pressures in force.
+    tolerance : Tolerance
+        Error tolerance and longest step.
+    land : bool
+        No step reaches past the sample (``truncate_pair``'s redo).
+    single : bool
+        Return after one change of the state (an accepted step, or a piece with no cell),
+        even if that ends before the sample (the stream records a pair's steps so).
     """
+    c = model.c
+    omega = inputs.omega
+    p_in = inputs.p_in
+    p_out = inputs.p_out
+    rtol = tolerance.rtol
+    p_ref = tolerance.p_ref
+    max_step_angle = tolerance.max_step_angle
     b1 = c[K.C_BIRTH1]
     d1 = c[K.C_DEATH1]
     b2 = c[K.C_BIRTH2]
@@ -448,13 +258,13 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
         elif math.isnan(st[S_P1]):
             st[S_P1] = born
             births |= 1
-            st[S_TOPOLOGY] = -1.0
+            st[S_TOPOLOGY] = TOPOLOGY_BORN
         if not alive2:
             st[S_P2] = math.nan
         elif math.isnan(st[S_P2]):
             st[S_P2] = born
             births |= 2
-            st[S_TOPOLOGY] = -1.0
+            st[S_TOPOLOGY] = TOPOLOGY_BORN
         if not (alive1 or alive2):  # nothing to integrate up to the next event
             st[S_Q1] = st[S_Q2] = math.nan
             st[S_START] = t
@@ -477,16 +287,15 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
             # inside it is read from a backward Euler step to the sample (``layer_sample``),
             # not interpolated across the layer. After new inputs (a step of microseconds)
             # the step ends on the sample if that comes first.
-            if st[S_TOPOLOGY] == -2.0:
+            if st[S_TOPOLOGY] == TOPOLOGY_NEW_INPUTS:
                 h = min(to_event, INPUT_LAYER_TIME)
             else:
                 h = min(to_event, LAYER_STEP_ANGLE * inv_speed) if speed > 0.0 else -t
-            if 0.0 < -t < h and st[S_TOPOLOGY] == -2.0:
+            if 0.0 < -t < h and st[S_TOPOLOGY] == TOPOLOGY_NEW_INPUTS:
                 h = -t
             while True:
-                z1, z2, e1, e2, ok = euler_step(c, phi, h, omega, y1, y2, alive1, alive2,
-                                                p_in, p_out, lo, hi, tol1, tol2, g_out1,
-                                                g_in1, g_out2, g_in2)
+                z1, z2, e1, e2, ok = T.euler_step(model, phi, h, inputs, y1, y2, alive1,
+                                                  alive2, lo, hi, tol1, tol2)
                 if ok or h <= MIN_STEP_TIME:
                     break
                 h *= _SHRINK
@@ -504,9 +313,9 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
             f1 = st[S_F1]
             f2 = st[S_F2]
         else:
-            f1, f2, _, _, _, _ = K.pressure_rates(c, _inside(phi, lo, hi), y1, y2, omega, p_in,
-                                                  p_out, alive1, alive2, g_out1, g_in1,
-                                                  g_out2, g_in2)
+            f1, f2, _, _, _, _ = K.pressure_rates(c, T.inside(phi, lo, hi), y1, y2, omega,
+                                                  p_in, p_out, alive1, alive2, model.g_out1,
+                                                  model.g_in1, model.g_out2, model.g_in2)
             st[S_F1] = f1
             st[S_F2] = f2
             st[S_FVALID] = 1.0
@@ -514,7 +323,7 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
         # or past the sample)
         to_end = to_event
         if omega != 0.0:
-            for e in kinks:
+            for e in model.kinks:
                 te = (e - phi) * inv
                 if te > 1e-15 and te < to_end and abs(e - phi) > EVENT_REACHED:
                     to_end = te
@@ -532,9 +341,9 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
                 h = left
             elif left < 4.0 * h:  # the last few steps to the end of the piece: equal ones
                 h = left / math.ceil(left / h)
-            z1, z2, e1, e2, err, ok = _trbdf2(c, local + omega * t, h, omega, y1, y2, f1, f2,
-                                              alive1, alive2, p_in, p_out, lo, hi, tol1, tol2,
-                                              g_out1, g_in1, g_out2, g_in2)
+            z1, z2, e1, e2, err, ok = T.trbdf2_step(model, local + omega * t, h, inputs, y1,
+                                                    y2, f1, f2, alive1, alive2, lo, hi, tol1,
+                                                    tol2)
             if (not ok or err > 1.0) and h > MIN_STEP_TIME:
                 h_try = h * (_SHRINK if not ok else max(_SHRINK, _SAFETY / _root(err)))
                 if speed > 0.0:
@@ -545,9 +354,8 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
             if not ok:
                 # the shortest step still fails: once more with the robust solver of the
                 # layer step (backward Euler, more iterations and halvings)
-                z1, z2, e1, e2, ok = euler_step(c, local + omega * t, h, omega, y1, y2,
-                                                alive1, alive2, p_in, p_out, lo, hi, tol1,
-                                                tol2, g_out1, g_in1, g_out2, g_in2)
+                z1, z2, e1, e2, ok = T.euler_step(model, local + omega * t, h, inputs, y1,
+                                                  y2, alive1, alive2, lo, hi, tol1, tol2)
                 err = 1.0
                 if not ok:
                     failures += 1
@@ -586,16 +394,32 @@ def advance_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
 
 
 @jit
-def layer_sample(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
-                 g_in2: np.ndarray, st: np.ndarray, local: float, omega: float, p_in: float,
-                 p_out: float, rtol: float, p_ref: float) -> tuple[float, float, bool]:
-    """(p1, p2, ok) at the current sample (local drive angle ``local``) inside a layer step
-    (``S_KIND`` linear, relative time S_START < 0 < S_END, speed omega != 0): the backward
-    Euler step of the layer from its start to the sample, as the layer step itself is taken
-    (the same stage angle guard, tolerances and solver), so a sample inside the fast layer
-    sees the state across it rather than a line from the state before it. Nothing in ``st``
-    changes. ok is False if the solve did not converge (then read ``sample_pair``).
+def layer_sample(model: PairModel, st: np.ndarray, local: float, inputs: Inputs,
+                 tolerance: Tolerance) -> tuple[float, float, bool]:
+    """(p1, p2, ok) at the current sample inside a layer step (``S_KIND`` linear, relative
+    time S_START < 0 < S_END, speed omega != 0): the backward Euler step of the layer from its
+    start to the sample, as the layer step itself is taken (the same stage angle guard,
+    tolerances and solver), so a sample inside the fast layer sees the state across it rather
+    than a line from the state before it. Nothing in ``st`` changes. ok is False if the solve
+    did not converge (then read ``sample_pair``).
+
+    Parameters
+    ----------
+    model : PairModel
+        The pair's model.
+    st : numpy.ndarray
+        The pair's state (layout ``S_*``), read only.
+    local : float
+        The pair's local drive angle at the current sample, rad.
+    inputs : Inputs
+        Speed and port pressures of the step.
+    tolerance : Tolerance
+        Error tolerance (its ``rtol`` and ``p_ref``).
     """
+    c = model.c
+    omega = inputs.omega
+    rtol = tolerance.rtol
+    p_ref = tolerance.p_ref
     t = st[S_START]
     topology = int(st[S_TOPOLOGY])
     alive1 = (topology & 1) != 0
@@ -608,21 +432,35 @@ def layer_sample(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: n
     y2 = st[S_Q2] if alive2 else 0.0
     tol1 = rtol * (abs(y1) + p_ref)
     tol2 = rtol * (abs(y2) + p_ref)
-    z1, z2, _, _, ok = euler_step(c, phi, -t, omega, y1, y2, alive1, alive2, p_in, p_out, lo,
-                                  hi, tol1, tol2, g_out1, g_in1, g_out2, g_in2)
+    z1, z2, _, _, ok = T.euler_step(model, phi, -t, inputs, y1, y2, alive1, alive2, lo, hi,
+                                    tol1, tol2)
     return (_floor(c, z1) if alive1 else math.nan, _floor(c, z2) if alive2 else math.nan, ok)
 
 
 @jit(inline=True)
 def shift_pair(st: np.ndarray, dt: float) -> None:
-    """Move the caller's current sample dt s on: the relative times of the state drop."""
+    """Move the caller's current sample dt s on: the relative times of the state drop.
+
+    Parameters
+    ----------
+    st : numpy.ndarray
+        The pair's state (layout ``S_*``), updated.
+    dt : float
+        Time from the old current sample to the new one, s.
+    """
     st[S_START] -= dt
     st[S_END] -= dt
 
 
 @jit(inline=True)
 def sample_pair(st: np.ndarray) -> tuple[float, float]:
-    """(p1, p2) at the current sample (relative time 0, inside the last step), Pa."""
+    """(p1, p2) at the current sample (relative time 0, inside the last step), Pa.
+
+    Parameters
+    ----------
+    st : numpy.ndarray
+        The pair's state (layout ``S_*``), read only.
+    """
     a = st[S_START]
     b = st[S_END]
     if st[S_KIND] == KIND_POINT or b - a <= 0.0 or b <= 0.0:
@@ -643,18 +481,29 @@ def sample_pair(st: np.ndarray) -> tuple[float, float]:
 
 
 @jit
-def truncate_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
-                  g_in2: np.ndarray, kinks: np.ndarray, st: np.ndarray, local: float,
-                  omega: float, p_in: float, p_out: float, rtol: float, p_ref: float,
-                  max_step_angle: float) -> int:
-    """Cut the last step back to the current sample (relative time 0, local drive angle
-    ``local``), because the inputs change there: redo it from its start with the inputs it
-    was taken with (omega, p_in, p_out: the old ones), error-controlled and landing on the
-    sample (``advance_pair`` with ``land``), so a redo whose Newton solve fails is retried
-    shorter rather than accepted. Then mark the pair for a layer step: new inputs put the
-    state off its slow solution (a new speed or port pressure moves the quasi-static
-    pressure within microseconds), which the cubic interpolant of a long TR-BDF2 step from
-    there would overshoot. Returns the number of steps accepted without Newton convergence.
+def truncate_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs,
+                  tolerance: Tolerance) -> int:
+    """Cut the last step back to the current sample (relative time 0), because the inputs
+    change there: redo it from its start with the inputs it was taken with (the old ones),
+    error-controlled and landing on the sample (``advance_pair`` with ``land``), so a redo
+    whose Newton solve fails is retried shorter rather than accepted. Then mark the pair for
+    a layer step (``TOPOLOGY_NEW_INPUTS``): new inputs put the state off its slow solution (a
+    new speed or port pressure moves the quasi-static pressure within microseconds), which
+    the cubic interpolant of a long TR-BDF2 step from there would overshoot. Returns the
+    number of steps accepted without Newton convergence.
+
+    Parameters
+    ----------
+    model : PairModel
+        The pair's model.
+    st : numpy.ndarray
+        The pair's state (layout ``S_*``), updated.
+    local : float
+        The pair's local drive angle at the current sample, rad.
+    inputs : Inputs
+        The inputs the last step was taken with (the old ones).
+    tolerance : Tolerance
+        Error tolerance and longest step.
     """
     failures = 0
     if st[S_END] > 0.0:
@@ -670,12 +519,11 @@ def truncate_pair(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: 
             st[S_END] = st[S_START]
             st[S_FVALID] = 1.0
             if st[S_KIND] == KIND_LINEAR:  # it was the layer step: redo that
-                st[S_TOPOLOGY] = -1.0
+                st[S_TOPOLOGY] = TOPOLOGY_BORN
             st[S_KIND] = KIND_POINT
             # land, not single: as run-time bools (see advance_pair)
-            _, failures = advance_pair(c, g_out1, g_in1, g_out2, g_in2, kinks, st, local,
-                                       omega, p_in, p_out, rtol, p_ref, max_step_angle,
-                                       failures == 0, failures != 0)
-    st[S_TOPOLOGY] = -2.0
+            _, failures = advance_pair(model, st, local, inputs, tolerance, failures == 0,
+                                       failures != 0)
+    st[S_TOPOLOGY] = TOPOLOGY_NEW_INPUTS
     st[S_FVALID] = 0.0
     return failures

@@ -26,12 +26,15 @@ import math
 
 import numpy as np
 
+from igp_sim.core import jit as _jit
 from igp_sim.core.jit import ENABLED, jit
 from igp_sim.instrument.noise import key as noise_key
 from igp_sim.instrument.noise import standard_normal
 
 if ENABLED:
     from igp_sim.core.ccall import c_call_double
+
+_jit.register(__name__)
 
 __all__ = ['coefficients', 'respond', 'add_noise', 'digitise', 'sense', 'SIZE']
 

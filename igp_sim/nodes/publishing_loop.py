@@ -14,6 +14,11 @@ function pointer (``rcl_publish_serialized_message``). Per message that is the w
 middleware's call, nothing else: no interpreter, no GIL, no executor. Faults, ``pressure_true``
 and held-back messages stay with Python.
 
+Python runs it through ``LoopState.run(stream, messages, last_good, fallback, sensor)``, with
+the stream's compiled state from ``PressureStream.hand_over`` and the two messages as
+``Messages``; the loop itself, ``publish_loop``, takes five named bundles (``LoopArrays``,
+``stream_layout.StreamState``, ``Messages``, ``Hold``, ``Sensor``).
+
 It returns to Python, which does everything else exactly as before, whenever anything is not
 steady: ``LIMIT`` (max_messages done: Python's bookkeeping runs), ``ATTENTION`` (another thread
 raised ``ctrl[ATTENTION]``: an input, a parameter, a restart or stop; the flag is raised before
@@ -40,14 +45,19 @@ import ctypes
 import ctypes.util
 import math
 import time
+from collections.abc import Sequence
 from fractions import Fraction
+from typing import NamedTuple
 
 import numpy as np
 
+from igp_sim.core import jit as _jit
+from igp_sim.core import stream_layout
 from igp_sim.core.hold import hold_nonfinite
 from igp_sim.core.jit import ENABLED, jit
 from igp_sim.core.pressure import PressureModel
-from igp_sim.core.stream import N_RECORD_GROW, PressureStream, rows_kernel
+from igp_sim.core.stream import PressureStream, rows_kernel
+from igp_sim.core.stream_layout import StreamState
 from igp_sim.instrument import sensor_kernel
 from igp_sim.instrument.instrument import warm_up
 from igp_sim.instrument.sensor_kernel import sense
@@ -81,11 +91,8 @@ PUBLISH = 0  # int publish(void *publisher, void *serialized_message, void *allo
 GET_TIME = 1  # int clock_gettime(clockid_t, struct timespec *)
 SLEEP = 2  # int clock_nanosleep(clockid_t, int flags, const struct timespec *, ...)
 NDTRI = 3  # double ndtri(double, int): the transducer's noise
-FUNCTIONS_SIZE = 4
 # return codes
 LIMIT, CALLED, CLOCK_BACK, LATE, SLOTS, HOLD, PUBLISH_FAILED = range(7)
-STATUS_NAMES = ('limit', 'attention', 'clock went back', 'late', 'slots', 'held',
-                'publish failed')
 
 _CLOCK_REALTIME = 0
 _CLOCK_MONOTONIC = 1
@@ -94,6 +101,63 @@ _NS = 1_000_000_000
 
 if ENABLED:
     from igp_sim.core.ccall import c_call2, c_call3, c_call4
+
+_jit.register(__name__)
+
+
+class LoopArrays(NamedTuple):
+    """The arrays the loop shares with Python (``LoopState`` makes them)."""
+
+    #: Written by any thread (``CTRL_SIZE``, int64): ``ATTENTION``.
+    ctrl: np.ndarray
+    #: The loop's state, in and out (``IO_SIZE``, int64): ``NEXT`` .. ``PUBLISH_RC``.
+    io: np.ndarray
+    #: Fixed for a run (``GRID_SIZE``, int64): ``START_NS`` .. ``SENSE``.
+    grid: np.ndarray
+    #: C function addresses (int64): ``PUBLISH``, ``GET_TIME``, ``SLEEP``, ``NDTRI``.
+    functions: np.ndarray
+    #: A ``struct timespec`` (2, int64), the clock calls' scratch.
+    ts: np.ndarray
+
+
+class Messages(NamedTuple):
+    """The two serialized messages the loop writes and publishes: pressure, then volume."""
+
+    #: ``rcl_publisher_t *`` of the two publishers (2, int64).
+    publishers: np.ndarray
+    #: ``rcl_serialized_message_t *`` of the two messages (2, int64; ``serialized_message``).
+    serialized: np.ndarray
+    #: The pressure message's data section (n x 4, ``PRESSURE_CHANNELS``).
+    p_rows: np.ndarray
+    #: The volume message's data section (n x 5, ``VOLUME_CHANNELS``).
+    v_rows: np.ndarray
+
+    @classmethod
+    def of(cls, publishers: Sequence[int], serialized: Sequence[int], p_rows: np.ndarray,
+           v_rows: np.ndarray) -> Messages:
+        """The bundle from the two publishers' and messages' addresses and the two rows."""
+        return cls(np.array(publishers, dtype=np.int64), np.array(serialized, dtype=np.int64),
+                   p_rows, v_rows)
+
+
+class Hold(NamedTuple):
+    """The guard on non-finite pressures (``hold.hold_nonfinite``)."""
+
+    #: The last finite p1, p2 (2, float64; NaN: none yet), updated.
+    last_good: np.ndarray
+    #: The pressure held when there is no finite one yet, Pa.
+    fallback: float
+
+
+class Sensor(NamedTuple):
+    """The bench's transducer (``sensor_kernel.sense``), run when ``grid[SENSE]`` is 1."""
+
+    #: Its settings (``sensor_kernel.SIZE``; ``sensor_kernel.coefficients``).
+    coefficients: np.ndarray
+    #: Its filter state (2 x 2), updated.
+    state: np.ndarray
+    #: Its noise key (2, uint64).
+    key: np.ndarray
 
 
 @jit(inline=True)
@@ -110,23 +174,33 @@ def due_ns(grid: np.ndarray, k: int) -> int:
 
 
 @jit(nogil=True)
-def publish_loop(ctrl: np.ndarray, io: np.ndarray, grid: np.ndarray, functions: np.ndarray,
-                 publishers: np.ndarray, messages: np.ndarray, ts: np.ndarray,
-                 start_time: float, dt: float, omega: float, p_in: float, p_out: float,
-                 period: float, angle: np.ndarray, ints: np.ndarray, state: np.ndarray,
-                 counters: np.ndarray, consts: np.ndarray, tables: np.ndarray,
-                 lengths: np.ndarray, kinks: np.ndarray, rtol: float, p_ref: float,
-                 max_step_angle: float, record: np.ndarray, scratch: np.ndarray, rate: float,
-                 p_rows: np.ndarray, v_rows: np.ndarray, last_good: np.ndarray,
-                 fallback: float, sensor: np.ndarray, sensor_state: np.ndarray,
-                 sensor_key: np.ndarray) -> int:
+def publish_loop(loop: LoopArrays, stream: StreamState, messages: Messages, hold: Hold,
+                 sensor: Sensor) -> int:
     """Publish messages at their due times until something needs Python (the module
-    docstring); the return code says what. The stream's arguments are those of
-    ``PressureStream.rows_kernel_arguments``; ``messages`` holds the addresses of the two
-    serialized messages whose data sections ``p_rows`` and ``v_rows`` are. With
-    ``grid[SENSE]`` the transducer (``Transducer``'s coefficients, filter state and noise key)
-    turns p1, p2 into readings after the hold, as the bench instrument does in Python.
+    docstring); the return code says what. With ``grid[SENSE]`` the transducer turns p1, p2
+    into readings after the hold, as the bench instrument does in Python.
+
+    Parameters
+    ----------
+    loop : LoopArrays
+        The loop's control, state, grid, C functions and scratch (``io`` updated).
+    stream : StreamState
+        The stream (``PressureStream.hand_over``), moved on by what the loop produces.
+    messages : Messages
+        The two messages: the stream's samples go into their rows, then both are published.
+    hold : Hold
+        The guard on non-finite pressures (its ``last_good`` updated).
+    sensor : Sensor
+        The transducer (its filter state updated), read only with ``grid[SENSE]``.
     """
+    ctrl = loop.ctrl
+    io = loop.io
+    grid = loop.grid
+    functions = loop.functions
+    ts = loop.ts
+    p_rows = messages.p_rows
+    v_rows = messages.v_rows
+    counters = stream.slots.counters
     n = grid[N]
     done = 0
     while done < grid[MAX_MESSAGES]:
@@ -148,37 +222,37 @@ def publish_loop(ctrl: np.ndarray, io: np.ndarray, grid: np.ndarray, functions: 
         if now - due > grid[TOLERANCE_NS]:
             return LATE
         began = _read(functions, _CLOCK_MONOTONIC, ts)
-        count = rows_kernel(n, io[FIRST], start_time, dt, omega, p_in, p_out, period, angle,
-                            ints, state, counters, consts, tables, lengths, kinks, rtol,
-                            p_ref, max_step_angle, record, scratch, k, rate, p_rows, v_rows, 0)
+        count = rows_kernel(n, io[FIRST], stream, k, p_rows, v_rows, 0)
         io[FIRST] += count
         io[LAST_COUNT] = count
         if count < n:
             io[COMPUTE_NS] += _read(functions, _CLOCK_MONOTONIC, ts) - began
             return SLOTS
-        held = hold_nonfinite(p_rows, v_rows, last_good, fallback)
+        held = hold_nonfinite(p_rows, v_rows, hold.last_good, hold.fallback)
         if grid[SENSE]:
-            sense(p_rows[:, 2:4], k, sensor, sensor_state, sensor_key, functions[NDTRI])
+            sense(p_rows[:, 2:4], k, sensor.coefficients, sensor.state, sensor.key,
+                  functions[NDTRI])
         io[COMPUTE_NS] += _read(functions, _CLOCK_MONOTONIC, ts) - began
         io[NEXT] = k + n
         io[HELD] += held
         done += 1
         for m in range(2):
-            rc = c_call3(functions[PUBLISH], publishers[m], messages[m], 0)
+            rc = c_call3(functions[PUBLISH], messages.publishers[m], messages.serialized[m], 0)
             if rc != 0:
                 io[PUBLISH_RC] = rc
                 io[MESSAGES] += 1
                 return PUBLISH_FAILED
         io[MESSAGES] += 1
-        if counters[N_RECORD_GROW]:
+        if counters[stream_layout.N_RECORD_GROW]:
             return SLOTS
         if held:
             return HOLD
     return LIMIT
 
 
-#: ``publish_loop``'s sensor arguments when ``grid[SENSE]`` is 0 (not read)
-NO_SENSOR = (np.zeros(sensor_kernel.SIZE), np.full((2, 2), math.nan), np.zeros(2, np.uint64))
+#: ``publish_loop``'s sensor when ``grid[SENSE]`` is 0 (not read)
+NO_SENSOR = Sensor(np.zeros(sensor_kernel.SIZE), np.full((2, 2), math.nan),
+                   np.zeros(2, np.uint64))
 
 
 def exact_grid(sample_rate: float) -> tuple[int, int] | None:
@@ -209,10 +283,10 @@ def serialized_message(buffer: bytearray) -> np.ndarray:
 
 
 class LoopState:
-    """The arrays ``publish_loop`` shares with Python, for one stream's grid.
+    """The arrays ``publish_loop`` shares with Python, for one stream's grid, and its call.
 
     ``ctrl`` may be raised from any thread (``call()``); ``io`` is the loop's state; ``grid``
-    and ``functions`` are fixed.
+    and ``functions`` are fixed. ``run`` runs the loop.
     """
 
     def __init__(self, start_ns: int, num: int, den: int, n: int, tolerance_ns: int,
@@ -226,10 +300,25 @@ class LoopState:
                                   dtype=np.int64)
         self.ts = np.zeros(2, dtype=np.int64)
         self.io[LAST_NOW] = -2 ** 62
+        self.arrays = LoopArrays(self.ctrl, self.io, self.grid, self.functions, self.ts)
 
     def call(self) -> None:
         """Make the loop return to Python before its next message (any thread)."""
         self.ctrl[ATTENTION] = 1
+
+    def run(self, stream: StreamState, messages: Messages, last_good: np.ndarray,
+            fallback: float, sensor: Sequence[np.ndarray] | None = None) -> int:
+        """Run ``publish_loop`` from ``io[NEXT]`` (the caller sets ``io``) until it returns;
+        its return code (``LIMIT`` .. ``PUBLISH_FAILED``).
+
+        ``stream`` is ``PressureStream.hand_over``'s state (afterwards the caller accounts
+        with ``PressureStream.take_back``); ``messages`` the two messages; ``last_good`` and
+        ``fallback`` the hold's (``hold.hold_nonfinite``); ``sensor`` the transducer's
+        ``(coefficients, state, key)`` to run on each message's p1, p2, or None.
+        """
+        self.grid[SENSE] = sensor is not None
+        return publish_loop(self.arrays, stream, messages, Hold(last_good, float(fallback)),
+                            NO_SENSOR if sensor is None else Sensor(*sensor))
 
 
 
@@ -247,8 +336,7 @@ def exercise(model: PressureModel, sample_rate: float = 20_000.0, n: int = 20) -
     state = LoopState(0, num, den, n, 1, 1, 1, 0)
     state.call()  # back at once
     words = [serialized_message(bytearray(8)) for _ in range(2)]
-    publish_loop(state.ctrl, state.io, state.grid, state.functions, np.zeros(2, np.int64),
-                 np.array([w.ctypes.data for w in words], dtype=np.int64), state.ts,
-                 *stream.rows_kernel_arguments(n, 50.0 * math.pi, 0.0, 1e7), sample_rate,
-                 *rows, np.full(2, math.nan), 0.0, *NO_SENSOR)
+    state.run(stream.hand_over(n, 50.0 * math.pi, 0.0, 1e7),
+              Messages.of((0, 0), [w.ctypes.data for w in words], *rows),
+              np.full(2, math.nan), 0.0)
     return time.perf_counter() - began

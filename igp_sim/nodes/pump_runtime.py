@@ -42,7 +42,7 @@ from igp_sim.core import jit
 from igp_sim.core.hold import hold_nonfinite
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.startup import warm_up
-from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
+from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream, StreamState
 from igp_sim.core.summary import interference_note
 from igp_sim.nodes import publishing_loop as loop
 from igp_sim.nodes.schedule import InputSchedule, StreamClock
@@ -250,8 +250,8 @@ class PumpRuntime:
                                  p_rows, v_rows)
             hold_nonfinite(p_rows, v_rows, np.full(2, math.nan), 0.0)
         self._loop = self._make_loop(values['compiled_loop'], scratch)
-        self._loop_args: tuple = ()
-        self._loop_sensor: tuple = loop.NO_SENSOR
+        self._loop_args: StreamState | None = None  # (the stream's hand_over)
+        self._loop_sensor: tuple | None = None
         self._reading = 0  # the production thread's last clock reading, ns
         self._in_loop = False
         self._count_lock = threading.Lock()  # the counters while the loop runs
@@ -527,20 +527,16 @@ class PumpRuntime:
         state = loop.LoopState(0, *exact, self.n, round(MAX_BACKLOG_S / 2 * 1e9),
                                max(1, round(LOOP_S / self.message_period)),
                                round(MAX_SLEEP_S * 1e9), publish)
-        self._loop_publishers = np.array([self.pressure.publisher.handle.pointer,
-                                          self.volume.publisher.handle.pointer], dtype=np.int64)
-        self._loop_messages = np.array([self.pressure.serialized.ctypes.data,
-                                        self.volume.serialized.ctypes.data], dtype=np.int64)
-        args = scratch.rows_kernel_arguments(self.n, *(self._schedule.inputs[name]
-                                                       for name in INPUTS))
+        self._loop_messages = loop.Messages.of(
+            (self.pressure.publisher.handle.pointer, self.volume.publisher.handle.pointer),
+            (self.pressure.serialized.ctypes.data, self.volume.serialized.ctypes.data),
+            self.pressure.rows, self.volume.rows)
+        hand = scratch.hand_over(self.n, *(self._schedule.inputs[name] for name in INPUTS))
         if not jit.is_cached([loop.publish_loop]):
             self._log.info('compiling the publishing loop (once per version of the source, a '
                            'few seconds; `igp-sim precompile` does it ahead)')
         state.call()  # returns at once: compiles and publishes nothing
-        loop.publish_loop(state.ctrl, state.io, state.grid, state.functions,
-                          self._loop_publishers, self._loop_messages, state.ts, *args,
-                          self.sample_rate, self.pressure.rows, self.volume.rows,
-                          np.full(2, math.nan), 0.0, *loop.NO_SENSOR)
+        state.run(hand, self._loop_messages, np.full(2, math.nan), 0.0)
         return state
 
     def _attend(self) -> None:
@@ -560,7 +556,7 @@ class PumpRuntime:
     def _loop_ready(self) -> bool:
         """Whether the compiled loop may take the stream over for its next run: system
         time, no change queued or restart asked for, a processor that passes the run's
-        messages through, the inputs in force (then ``_loop_args`` are the stream's).
+        messages through, the inputs in force (then ``_loop_args`` is the stream's hand-over).
         """
         state, stream = self._loop, self._stream
         if (state is None or stream is None or self._resume is not None or
@@ -581,13 +577,12 @@ class PumpRuntime:
             if sensor is None:
                 return False
         inputs = self._schedule.inputs
-        args = stream.rows_kernel_arguments(self.n, inputs['speed'], inputs['inlet_pressure'],
-                                            inputs['outlet_pressure'])
-        if args is None:
+        hand = stream.hand_over(self.n, inputs['speed'], inputs['inlet_pressure'],
+                                inputs['outlet_pressure'])
+        if hand is None:
             return False
-        self._loop_args = args
-        self._loop_sensor = loop.NO_SENSOR if sensor is None else sensor
-        state.grid[loop.SENSE] = sensor is not None
+        self._loop_args = hand
+        self._loop_sensor = sensor
         return True
 
     def _run_loop(self) -> None:
@@ -607,16 +602,13 @@ class PumpRuntime:
         try:
             # (holding the handles: the publishers cannot be destroyed under the loop)
             with self.pressure.publisher.handle, self.volume.publisher.handle:
-                code = loop.publish_loop(
-                    state.ctrl, io, state.grid, state.functions, self._loop_publishers,
-                    self._loop_messages, state.ts, *self._loop_args, self.sample_rate,
-                    self.pressure.rows, self.volume.rows, self._last_good,
-                    self._schedule.inputs['inlet_pressure'], *self._loop_sensor)
+                code = state.run(self._loop_args, self._loop_messages, self._last_good,
+                                 self._schedule.inputs['inlet_pressure'], self._loop_sensor)
         finally:
             with self._count_lock:
                 short = code == loop.SLOTS and io[loop.LAST_COUNT] < n
                 last = (int(io[loop.LAST_COUNT]), n) if short else (0, 0)
-                stream.rows_kernel_done(int(io[loop.FIRST]) - first, *last)
+                stream.take_back(int(io[loop.FIRST]) - first, *last)
                 messages = int(io[loop.MESSAGES])
                 self.messages += messages
                 self.loop_messages += messages

@@ -20,40 +20,54 @@ import math
 
 import numpy as np
 
+from igp_sim.core import jit as _jit
 from igp_sim.core import stepping as S
+from igp_sim.core.bundles import Inputs, PairModel, Tolerance
 from igp_sim.core.jit import jit
 from igp_sim.core.pressure import PressureModel
-from igp_sim.core.stream import MAX_STEP_ANGLE, P_SCALE, RTOL
+from igp_sim.core.stream_layout import TOLERANCE
 
 __all__ = ['pair_life', 'LIFE_POINTS']
+
+_jit.register(__name__)
 
 #: Samples of drive angle over a pair's life (first birth to last death).
 LIFE_POINTS = 2001
 
 
 @jit
-def _life(c: np.ndarray, g_out1: np.ndarray, g_in1: np.ndarray, g_out2: np.ndarray,
-          g_in2: np.ndarray, kinks: np.ndarray, phi: np.ndarray, omega: float, p_in: float,
-          p_out: float, rtol: float, p_ref: float, max_step_angle: float, st: np.ndarray,
-          out: np.ndarray) -> int:
-    """p1, p2 (Pa; NaN where the cell does not exist) at the local drive angles ``phi``
-    (increasing, phi[0] = the pair's first birth) into out (2 x n), with ``st`` (length
-    ``stepping.S_SIZE``, overwritten) as the pair's state; returns the number of steps
-    accepted without Newton convergence.
+def _life(model: PairModel, phi: np.ndarray, inputs: Inputs, tolerance: Tolerance,
+          st: np.ndarray, out: np.ndarray) -> int:
+    """p1, p2 (Pa; NaN where the cell does not exist) at the local drive angles ``phi`` into
+    ``out``; returns the number of steps accepted without Newton convergence.
+
+    Parameters
+    ----------
+    model : PairModel
+        The pair's model.
+    phi : numpy.ndarray
+        Local drive angles, rad, increasing, phi[0] = the pair's first birth.
+    inputs : Inputs
+        Speed (> 0) and port pressures.
+    tolerance : Tolerance
+        Error tolerance and longest step.
+    st : numpy.ndarray
+        The pair's state (length ``stepping.S_SIZE``), overwritten.
+    out : numpy.ndarray
+        p1, p2 at ``phi`` (2 x len(phi)), written.
     """
+    omega = inputs.omega
     st[:] = 0.0
     st[S.S_P1] = st[S.S_P2] = st[S.S_Q1] = st[S.S_Q2] = math.nan
     failures = 0
     for j in range(phi.shape[0]):
         if j > 0:
             S.shift_pair(st, (phi[j] - phi[j - 1]) / omega)
-        _, fail = S.advance_pair(c, g_out1, g_in1, g_out2, g_in2, kinks, st, phi[j], omega,
-                                 p_in, p_out, rtol, p_ref, max_step_angle, j < 0, j < 0)
+        _, fail = S.advance_pair(model, st, phi[j], inputs, tolerance, j < 0, j < 0)
         failures += fail
         ok = False
         if st[S.S_KIND] == S.KIND_LINEAR and st[S.S_START] < 0.0 < st[S.S_END]:
-            q1, q2, ok = S.layer_sample(c, g_out1, g_in1, g_out2, g_in2, st, phi[j], omega,
-                                        p_in, p_out, rtol, p_ref)
+            q1, q2, ok = S.layer_sample(model, st, phi[j], inputs, tolerance)
         if not ok:
             q1, q2 = S.sample_pair(st)
         out[0, j] = q1
@@ -74,9 +88,9 @@ def pair_life(model: PressureModel, points: int = LIFE_POINTS
     phi = np.linspace(lo, hi, points)
     kinks = S.area_kinks(model.constants, *model.tables)
     out = np.empty((2, points))
-    failures = _life(model.constants, *model.tables, kinks, phi, omega,
-                     float(prm.inlet_pressure), float(prm.outlet_pressure), RTOL, P_SCALE,
-                     MAX_STEP_ANGLE, np.zeros(S.S_SIZE), out)
+    failures = _life(PairModel(model.constants, *model.tables, kinks), phi,
+                     Inputs(omega, float(prm.inlet_pressure), float(prm.outlet_pressure)),
+                     TOLERANCE, np.zeros(S.S_SIZE), out)
     (b1, d1), (b2, d2) = model.life1, model.life2
     p1 = np.where((phi >= b1) & (phi <= d1), out[0], np.nan)
     p2 = np.where((phi >= b2) & (phi <= d2), out[1], np.nan)
