@@ -14,6 +14,7 @@ import pytest
 import shapely
 
 from igp_sim.core import cell_polygons as cp
+from igp_sim.core import connected_region
 from igp_sim.core.geometry import GearPair
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.profiles import (
@@ -98,9 +99,10 @@ def test_figure_eight_shortcut_decides_as_polygonising(changes):
         pieces = np.array([shapely.get_parts(noded[i]) for i in three])
         lengths = np.array([len(outlines[i]) for i in three])
         flat = np.concatenate([outlines[i] for i in three])
-        certain = cp._sliver_twists(pieces, np.array([cp.shoelace(outlines[i]) for i in three]),
-                                    flat, np.concatenate([[0], np.cumsum(lengths)[:-1]]),
-                                    lengths, refs[three], sliver)
+        signed = np.array([cp.shoelace(outlines[i]) for i in three])
+        certain = connected_region._sliver_twists(
+            pieces, signed, flat, np.concatenate([[0], np.cumsum(lengths)[:-1]]), lengths,
+            refs[three], sliver)
         for i, sure in zip(three, certain):
             if sure:
                 rings, dropped = cp.connected_section(outlines[i], refs[i], sliver)
