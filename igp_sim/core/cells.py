@@ -28,8 +28,6 @@ from numpy.polynomial import Polynomial
 
 from igp_sim.core.geometry import GEAR_PARAMETERS, GearPair, GeometryError
 
-CELL_NAMES = ('V1', 'V2', 'V')
-
 
 @dataclasses.dataclass(frozen=True)
 class LineEnd:

@@ -24,6 +24,17 @@ def hold_nonfinite(p_rows: np.ndarray, v_rows: np.ndarray, last_good: np.ndarray
                    fallback: float) -> int:
     """Hold the last finite p1/p2 (``last_good``, updated; ``fallback`` Pa if none) where a
     cell exists (finite volume) but its pressure is not finite; the number of values held.
+
+    Parameters
+    ----------
+    p_rows : numpy.ndarray
+        Pressure rows (N x 4: t, angle, p1, p2), p1, p2 updated.
+    v_rows : numpy.ndarray
+        Volume rows (N x 5: t, angle, V1, V2, V), read.
+    last_good : numpy.ndarray
+        The last finite p1, p2 (2; NaN: none yet), updated.
+    fallback : float
+        Pressure held when there is no finite one yet, Pa.
     """
     held = 0
     for c in range(2):

@@ -18,17 +18,6 @@ def _inside(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     return Path(poly, closed=False).contains_points(points)
 
 
-def _inside_even_odd(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Even-odd point-in-polygon test for each point (vectorised crossing number)."""
-    x, y = points[:, 0:1], points[:, 1:2]
-    x0, y0 = poly[None, :, 0], poly[None, :, 1]
-    x1, y1 = np.roll(poly[:, 0], -1)[None], np.roll(poly[:, 1], -1)[None]
-    straddle = (y0 > y) != (y1 > y)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        xc = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    return np.count_nonzero(straddle & (x < xc), axis=1) % 2 == 1
-
-
 def _distance(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Distance from each point to the closed polyline."""
     a = poly[None]

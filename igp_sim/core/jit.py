@@ -67,6 +67,8 @@ def _cache_base() -> str:
 #: The directory of the compiled code ('' without numba): one directory in it per digest.
 CACHE_DIR = _cache_base() if ENABLED else ''
 
+#: Every function given to ``jit``, in the order of definition (the plain Python functions).
+COMPILED: list[Callable] = []
 #: Digest of each registered module, by module name (``register``).
 _DIGESTS: dict[str, str] = {}
 #: What every digest starts from: this file and the numba version.
@@ -155,6 +157,7 @@ def jit(func: F | None = None, *, inline: bool = False,
     if func.__module__ not in _DIGESTS:
         raise RuntimeError(f'{func.__module__} compiles {func.__qualname__} but did not call '
                            'igp_sim.core.jit.register(__name__) after its imports')
+    COMPILED.append(func)
     if not ENABLED:
         return func
     dispatcher = numba.njit(cache=False, fastmath=False, nogil=nogil,

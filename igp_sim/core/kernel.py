@@ -53,7 +53,19 @@ VARIANT_PAPER = 1.0
 
 @jit(inline=True)
 def orifice_flow(area: float, dp: float, k: float, dpt: float) -> tuple[float, float]:
-    """Flow (m^3/s) through ``area`` (m^2) at pressure difference dp (Pa), and d(flow)/d(dp)."""
+    """Flow (m^3/s) through ``area`` (m^2) at pressure difference dp (Pa), and d(flow)/d(dp).
+
+    Parameters
+    ----------
+    area : float
+        Flow area, m^2 (<= 0: closed).
+    dp : float
+        Pressure difference across it, Pa.
+    k : float
+        Flow coefficient Cd sqrt(2 / rho) (``C_FLOW_COEFF``).
+    dpt : float
+        Transition pressure of the orifice law, Pa (``C_TRANSITION``).
+    """
     if area <= 0.0:
         return 0.0, 0.0
     s = dp * dp + dpt * dpt
@@ -65,7 +77,15 @@ def orifice_flow(area: float, dp: float, k: float, dpt: float) -> tuple[float, f
 
 @jit(inline=True)
 def bulk_modulus(p: float, c: np.ndarray) -> tuple[float, float]:
-    """Effective bulk modulus (Pa) at gauge pressure p, and its derivative d(beta)/dp."""
+    """Effective bulk modulus (Pa) at gauge pressure p, and its derivative d(beta)/dp.
+
+    Parameters
+    ----------
+    p : float
+        Gauge pressure, Pa.
+    c : numpy.ndarray
+        The model's constant vector (``C_*``).
+    """
     beta = c[C_BULK_MODULUS]
     air = c[C_AIR_FRACTION]
     if air <= 0.0:
@@ -84,7 +104,19 @@ def bulk_modulus(p: float, c: np.ndarray) -> tuple[float, float]:
 
 @jit(inline=True)
 def table_value(table: np.ndarray, first: float, step: float, phi: float) -> float:
-    """Linear interpolation in a uniform table, 0 outside it."""
+    """Linear interpolation in a uniform table, 0 outside it.
+
+    Parameters
+    ----------
+    table : numpy.ndarray
+        Values at the grid nodes.
+    first : float
+        Angle of the first node, rad.
+    step : float
+        Node spacing, rad (<= 0: no table).
+    phi : float
+        Angle to read at, rad.
+    """
     if step <= 0.0 or table.shape[0] < 2:
         return 0.0
     x = (phi - first) / step
@@ -99,7 +131,17 @@ def table_value(table: np.ndarray, first: float, step: float, phi: float) -> flo
 
 @jit(inline=True)
 def cell_area(c: np.ndarray, base: int, phi: float) -> tuple[float, float]:
-    """Area (m^2) and d(area)/dphi (m^2/rad) of the parabola stored at c[base:base + 3]."""
+    """Area (m^2) and d(area)/dphi (m^2/rad) of the parabola stored at c[base:base + 3].
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        The model's constant vector (``C_*``).
+    base : int
+        Index of the parabola in c (``C_A1`` or ``C_A2``).
+    phi : float
+        Local drive angle, rad.
+    """
     return (c[base] + phi * (c[base + 1] + phi * c[base + 2]),
             c[base + 1] + 2.0 * phi * c[base + 2])
 
@@ -107,7 +149,21 @@ def cell_area(c: np.ndarray, base: int, phi: float) -> tuple[float, float]:
 @jit(inline=True)
 def table_pair(table_a: np.ndarray, table_b: np.ndarray, first: float, step: float,
                phi: float) -> tuple[float, float]:
-    """``table_value`` of two tables on the same grid (the index is found once)."""
+    """``table_value`` of two tables on the same grid (the index is found once).
+
+    Parameters
+    ----------
+    table_a : numpy.ndarray
+        Values of the first table at the grid nodes.
+    table_b : numpy.ndarray
+        Values of the second, on the same grid.
+    first : float
+        Angle of the first node, rad.
+    step : float
+        Node spacing, rad (<= 0: no tables).
+    phi : float
+        Angle to read at, rad.
+    """
     n = table_a.shape[0]
     if step <= 0.0 or n < 2:
         return 0.0, 0.0
@@ -125,7 +181,23 @@ def table_pair(table_a: np.ndarray, table_b: np.ndarray, first: float, step: flo
 @jit(inline=True)
 def path_areas(c: np.ndarray, phi: float, go1: float, gi1: float, go2: float, gi2: float
                ) -> tuple[float, float, float, float, float]:
-    """``flow_areas`` from the groove areas (m^2) of V1 and V2 at phi (outlet, inlet)."""
+    """``flow_areas`` from the groove areas (m^2) of V1 and V2 at phi (outlet, inlet).
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        The model's constant vector (``C_*``).
+    phi : float
+        Local drive angle, rad.
+    go1 : float
+        V1's outlet groove area, m^2.
+    gi1 : float
+        V1's inlet groove area, m^2.
+    go2 : float
+        V2's outlet groove area, m^2.
+    gi2 : float
+        V2's inlet groove area, m^2.
+    """
     ah = c[C_BACKLASH_AREA]
     leak_o = c[C_LEAK_OUTLET]
     leak_i = c[C_LEAK_INLET]
@@ -148,6 +220,21 @@ def flow_areas(c: np.ndarray, phi: float, g_out1: np.ndarray, g_in1: np.ndarray,
     Consistent topology: while only V1 exists its backlash gap opens to the outlet; while V1
     and V2 coexist they share the gap; after V1 dies V2's gap opens to the inlet. The paper
     variant fixes V1 -> outlet (groove), V2 -> inlet (groove) and V1 - V2 (gap) for all time.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        The model's constant vector (``C_*``).
+    phi : float
+        Local drive angle, rad.
+    g_out1 : numpy.ndarray
+        V1's outlet groove table, m^2.
+    g_in1 : numpy.ndarray
+        V1's inlet groove table, m^2.
+    g_out2 : numpy.ndarray
+        V2's outlet groove table, m^2.
+    g_in2 : numpy.ndarray
+        V2's inlet groove table, m^2.
     """
     go1 = table_value(g_out1, c[C_GROOVE1], c[C_GROOVE1 + 1], phi)
     gi1 = table_value(g_in1, c[C_GROOVE1], c[C_GROOVE1 + 1], phi)
@@ -166,6 +253,27 @@ def cell_geometry(c: np.ndarray, phi: float, omega: float, alive1: bool, alive2:
     the flow areas of ``flow_areas`` with the V1 - V2 gap closed unless both cells are alive,
     and zeros for a cell that is not alive. The Newton iterations of a stage (fixed phi)
     reuse it and only evaluate the orifice flows.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        The model's constant vector (``C_*``).
+    phi : float
+        Local drive angle, rad.
+    omega : float
+        Drive speed, rad/s.
+    alive1 : bool
+        Whether V1 exists.
+    alive2 : bool
+        Whether V2 exists.
+    g_out1 : numpy.ndarray
+        V1's outlet groove table, m^2.
+    g_in1 : numpy.ndarray
+        V1's inlet groove table, m^2.
+    g_out2 : numpy.ndarray
+        V2's outlet groove table, m^2.
+    g_in2 : numpy.ndarray
+        V2's inlet groove table, m^2.
     """
     width = c[C_FACE_WIDTH]
     # the grooves of a cell that is not alive are not needed (its areas are never used)
@@ -197,7 +305,27 @@ def geometry_rates(c: np.ndarray, geo: tuple[float, float, float, float, float, 
                                              float, float],
                    p1: float, p2: float, p_in: float, p_out: float, alive1: bool, alive2: bool
                    ) -> tuple[float, float, float, float, float, float]:
-    """``pressure_rates`` from a precomputed ``cell_geometry`` tuple ``geo``."""
+    """``pressure_rates`` from a precomputed ``cell_geometry`` tuple ``geo``.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        The model's constant vector (``C_*``).
+    geo : tuple of float
+        ``cell_geometry`` at the angle.
+    p1 : float
+        V1's gauge pressure, Pa.
+    p2 : float
+        V2's gauge pressure, Pa.
+    p_in : float
+        Inlet port pressure, Pa.
+    p_out : float
+        Outlet port pressure, Pa.
+    alive1 : bool
+        Whether V1 exists.
+    alive2 : bool
+        Whether V2 exists.
+    """
     a1o, a1i, a12, a2o, a2i, inv1, dvdt1, inv2, dvdt2 = geo
     k = c[C_FLOW_COEFF]
     dpt = c[C_TRANSITION]
@@ -238,6 +366,35 @@ def pressure_rates(c: np.ndarray, phi: float, p1: float, p2: float, omega: float
     """dp1/dt, dp2/dt (Pa/s) and the Jacobian d(dp_i/dt)/dp_j (1/s): f1, f2, j11, j12, j21, j22.
 
     A cell that is not ``alive`` has zero rate and no coupling.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        The model's constant vector (``C_*``).
+    phi : float
+        Local drive angle, rad.
+    p1 : float
+        V1's gauge pressure, Pa.
+    p2 : float
+        V2's gauge pressure, Pa.
+    omega : float
+        Drive speed, rad/s.
+    p_in : float
+        Inlet port pressure, Pa.
+    p_out : float
+        Outlet port pressure, Pa.
+    alive1 : bool
+        Whether V1 exists.
+    alive2 : bool
+        Whether V2 exists.
+    g_out1 : numpy.ndarray
+        V1's outlet groove table, m^2.
+    g_in1 : numpy.ndarray
+        V1's inlet groove table, m^2.
+    g_out2 : numpy.ndarray
+        V2's outlet groove table, m^2.
+    g_in2 : numpy.ndarray
+        V2's inlet groove table, m^2.
     """
     geo = cell_geometry(c, phi, omega, alive1, alive2, g_out1, g_in1, g_out2, g_in2)
     return geometry_rates(c, geo, p1, p2, p_in, p_out, alive1, alive2)

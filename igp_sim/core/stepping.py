@@ -110,6 +110,19 @@ def _topology_interval(mid: float, b1: float, d1: float, b2: float, d2: float
                        ) -> tuple[float, float]:
     """The event angles (births and deaths, rad) around ``mid``: the last one at or below it
     and the first one above it (+-inf where there is none); the topology is constant between.
+
+    Parameters
+    ----------
+    mid : float
+        Local drive angle inside the interval, rad.
+    b1 : float
+        V1's birth, rad.
+    d1 : float
+        V1's death, rad.
+    b2 : float
+        V2's birth, rad.
+    d2 : float
+        V2's death, rad.
     """
     lo = -math.inf
     hi = math.inf
@@ -148,6 +161,11 @@ def _root(err: float) -> float:
     """About err^(1/3), the step-size controller's exponent for a local error of order h^3
     (one Newton step for the cube root from err^(1/4); within 15 % for err in [0.01, 60],
     which is all the clamped controller needs, and no pow).
+
+    Parameters
+    ----------
+    err : float
+        Error estimate in units of the tolerance (> 0).
     """
     y = math.sqrt(math.sqrt(err))
     return (2.0 * y + err / (y * y)) * (1.0 / 3.0)
@@ -155,7 +173,15 @@ def _root(err: float) -> float:
 
 @jit(inline=True)
 def _floor(c: np.ndarray, p: float) -> float:
-    """Hold the absolute pressure at the cavitation floor when free air is modelled."""
+    """Hold the absolute pressure at the cavitation floor when free air is modelled.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        The model's constant vector (``kernel.C_*``).
+    p : float
+        Gauge pressure, Pa.
+    """
     if c[K.C_AIR_FRACTION] > 0.0:
         low = c[K.C_P_FLOOR] - c[K.C_P_ATM]
         if p < low:
@@ -166,7 +192,25 @@ def _floor(c: np.ndarray, p: float) -> float:
 @jit(inline=True)
 def _accept(st: np.ndarray, h: float, z1: float, z2: float, e1: float, e2: float,
             kind: float) -> None:
-    """Make the step of h s that ended in (z, e) the pair's last step."""
+    """Make the step of h s that ended in (z, e) the pair's last step.
+
+    Parameters
+    ----------
+    st : numpy.ndarray
+        The pair's state (layout ``S_*``), updated.
+    h : float
+        Length of the step, s.
+    z1 : float
+        V1's pressure at its end, Pa.
+    z2 : float
+        V2's pressure at its end, Pa.
+    e1 : float
+        dp1/dt at its end, Pa/s.
+    e2 : float
+        dp2/dt at its end, Pa/s.
+    kind : float
+        Its interpolant (``KIND_*``).
+    """
     st[S_Q1] = st[S_P1]
     st[S_Q2] = st[S_P2]
     st[S_G1] = st[S_F1]

@@ -79,6 +79,15 @@ def coefficients(b: np.ndarray | None, a: np.ndarray | None, rest: np.ndarray | 
 def respond(x: np.ndarray, coef: np.ndarray, zi: np.ndarray) -> None:
     """The sensing element's dynamics, gain and offset, in place on ``x`` (n x C, Pa); the
     filter state ``zi`` (2 x C) is carried (NaN: at rest at the next finite sample).
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Samples (n x C, Pa), in place.
+    coef : numpy.ndarray
+        The settings (``SIZE``; ``coefficients``).
+    zi : numpy.ndarray
+        The filter state (2 x C), carried across calls.
     """
     n, channels = x.shape
     if coef[FILTER] != 0.0:
@@ -115,6 +124,19 @@ def add_noise(x: np.ndarray, first: int, coef: np.ndarray, key: np.ndarray,
               ndtri: int) -> None:
     """Add the white noise of stream samples ``first ..`` to ``x`` (n x C) in place; ``key``
     the seed's key (uint64[1], ``noise.key``), ``ndtri`` the address of scipy's ndtri.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Samples (n x C, Pa), in place.
+    first : int
+        Stream index of the first sample.
+    coef : numpy.ndarray
+        The settings (``SIZE``).
+    key : numpy.ndarray
+        The seed's key (uint64, ``noise.key``).
+    ndtri : int
+        Address of scipy's ``ndtri`` (``ccall.ndtri_address``).
     """
     scale = coef[NOISE]
     if scale == 0.0:
@@ -134,7 +156,15 @@ def add_noise(x: np.ndarray, first: int, coef: np.ndarray, key: np.ndarray,
 
 @jit
 def digitise(x: np.ndarray, coef: np.ndarray) -> None:
-    """Quantise and saturate ``x`` (n x C) in place; NaN stays NaN."""
+    """Quantise and saturate ``x`` (n x C) in place; NaN stays NaN.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Samples (n x C, Pa), in place.
+    coef : numpy.ndarray
+        The settings (``SIZE``).
+    """
     resolution, low, high = coef[RESOLUTION], coef[RANGE_MIN], coef[RANGE_MAX]
     n, channels = x.shape
     for i in range(n):
@@ -152,7 +182,23 @@ def digitise(x: np.ndarray, coef: np.ndarray) -> None:
 @jit
 def sense(x: np.ndarray, first: int, coef: np.ndarray, zi: np.ndarray, key: np.ndarray,
           ndtri: int) -> None:
-    """The whole transducer (no faults) on stream samples ``first ..`` of ``x``, in place."""
+    """The whole transducer (no faults) on stream samples ``first ..`` of ``x``, in place.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Samples (n x C, Pa), in place.
+    first : int
+        Stream index of the first sample.
+    coef : numpy.ndarray
+        The settings (``SIZE``).
+    zi : numpy.ndarray
+        The filter state (2 x C), carried across calls.
+    key : numpy.ndarray
+        The seed's key (uint64, ``noise.key``).
+    ndtri : int
+        Address of scipy's ``ndtri``.
+    """
     respond(x, coef, zi)
     add_noise(x, first, coef, key, ndtri)
     digitise(x, coef)

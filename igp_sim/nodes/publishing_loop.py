@@ -162,13 +162,32 @@ class Sensor(NamedTuple):
 
 @jit(inline=True)
 def _read(functions: np.ndarray, clock: int, ts: np.ndarray) -> int:
+    """The clock's time, ns.
+
+    Parameters
+    ----------
+    functions : numpy.ndarray
+        C function addresses (``GET_TIME``).
+    clock : int
+        The clock id (CLOCK_REALTIME or CLOCK_MONOTONIC).
+    ts : numpy.ndarray
+        A ``struct timespec`` (2, int64), overwritten.
+    """
     c_call2(functions[GET_TIME], np.int32(clock), ts.ctypes.data)
     return ts[0] * _NS + ts[1]
 
 
 @jit(inline=True)
 def due_ns(grid: np.ndarray, k: int) -> int:
-    """Clock time (ns) at which sample ``k`` is due: ``SampleGrid.time_ns``."""
+    """Clock time (ns) at which sample ``k`` is due: ``SampleGrid.time_ns``.
+
+    Parameters
+    ----------
+    grid : numpy.ndarray
+        The loop's grid (``START_NS``, ``NUM``, ``DEN``).
+    k : int
+        Stream index of the sample.
+    """
     num, den = grid[NUM], grid[DEN]
     return grid[START_NS] + (k // num) * den + -(-((k % num) * den) // num)
 
