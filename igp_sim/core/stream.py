@@ -163,34 +163,20 @@ class PressureStream:
         self._scratch = np.empty((OUT_ROWS, 0))  # advance_rows' samples before the rows
         self._chunk_entry = None  # advance_chunk compiled for these bundles (``specialise``)
         self._rows_entries: dict[tuple[int, int], tuple] = {}  # advance_rows', by rows
+        self._last_rows: tuple = (None, None, None)  # the last of them
         if not replay:
             self._slots.counters[N_RECORD] = REC_OFF
 
     # --- the bundles the compiled kernels take -------------------------------------------------
-    @property
-    def _slots(self) -> Slots:
-        """The drive angle, slots, counters and record (``stream_layout.Slots``)."""
-        return self._slots_
-
-    @_slots.setter
-    def _slots(self, slots: Slots) -> None:
-        self._slots_ = slots
-        self._kernel_state = None
-
-    @property
-    def _table(self) -> ModelTable:
-        """The model rows of the pairs (``stream_layout.ModelTable``)."""
-        return self._table_
-
-    @_table.setter
-    def _table(self, table: ModelTable) -> None:
-        self._table_ = table
-        self._kernel_state = None
-
     def _kernel(self, inputs: Inputs) -> StreamState:
-        """The stream as its kernels take it, with ``inputs`` in force."""
+        """The stream as its kernels take it, with ``inputs`` in force: the bundles
+        ``_timing``, ``_table`` (``stream_layout.ModelTable``), ``_slots``
+        (``stream_layout.Slots``) and the scratch, kept as one ``StreamState`` until one of
+        them is replaced (``advance_rows`` checks the same inline).
+        """
         state = self._kernel_state
-        if state is None or state.inputs is not inputs:
+        if state is None or state.inputs is not inputs or state.slots is not self._slots or \
+                state.model is not self._table or state.scratch is not self._scratch:
             state = self._kernel_state = StreamState(self._timing, inputs, self._table,
                                                      TOLERANCE, self._slots, self._scratch)
         return state
@@ -346,15 +332,27 @@ class PressureStream:
                              f'{pressure_rows.shape[0]} and {volume_rows.shape[0]} rows')
         inputs = self._inputs_for(n, speed, inlet_pressure, outlet_pressure)
         index = self.samples_produced if index is None else index
-        self._fit_scratch(n)
-        entry = self._rows_entry(pressure_rows, volume_rows)
+        if self._scratch.shape[1] < n:
+            self._scratch = np.empty((OUT_ROWS, n))
+        # (the common case inline: the same rows and bundles as the last call)
+        last = self._last_rows
+        entry = last[2] if last[0] is pressure_rows and last[1] is volume_rows else \
+            self._rows_entry(pressure_rows, volume_rows)
+        state = self._kernel_state
+        if state is None or state.inputs is not inputs or state.slots is not self._slots or \
+                state.model is not self._table or state.scratch is not self._scratch:
+            state = self._kernel(inputs)
         done = 0
         while True:
-            count = entry(n - done, self.samples_produced, self._kernel(inputs), index + done,
-                          pressure_rows, volume_rows, row + done)
+            count = entry(n - done, self.samples_produced, state, index + done, pressure_rows,
+                          volume_rows, row + done)
+            if count == n - done and not state.slots.counters[N_RECORD_GROW]:
+                self.samples_produced += count  # (``_produced``'s common case)
+                break
             if self._produced(count, n - done):
                 break
             done += count
+            state = self._kernel(inputs)  # (the slots or the record grew)
 
     def _rows_entry(self, p_rows: np.ndarray, v_rows: np.ndarray):  # noqa: ANN202
         """``advance_rows`` compiled for these rows' types (``jit.specialise``), kept for the
@@ -368,13 +366,8 @@ class PressureStream:
             entry = specialise(_kernels.advance_rows, 1, 0, self._kernel(self._in_force), 0,
                                p_rows, v_rows, 0)
             held = self._rows_entries[key] = (p_rows, v_rows, entry)
+        self._last_rows = held
         return held[2]
-
-    def _fit_scratch(self, n: int) -> None:
-        """Room for ``n`` samples in the scratch of ``advance_rows``."""
-        if self._scratch.shape[1] < n:
-            self._scratch = np.empty((OUT_ROWS, n))
-            self._kernel_state = None
 
     def hand_over(self, n: int, speed: float, inlet_pressure: float,
                   outlet_pressure: float) -> StreamState | None:
@@ -389,7 +382,8 @@ class PressureStream:
         """
         if not (self._warm and n > 0 and (speed, inlet_pressure, outlet_pressure) == self._given):
             return None
-        self._fit_scratch(n)
+        if self._scratch.shape[1] < n:
+            self._scratch = np.empty((OUT_ROWS, n))
         return self._kernel(self._in_force)
 
     def take_back(self, produced: int, last_count: int, last_wanted: int) -> bool:
