@@ -54,7 +54,7 @@ import numpy as np
 from igp_sim.core import jit as _jit
 from igp_sim.core import stream_layout
 from igp_sim.core.hold import hold_nonfinite
-from igp_sim.core.jit import ENABLED, jit
+from igp_sim.core.jit import ENABLED, jit, specialise
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PressureStream, rows_kernel
 from igp_sim.core.stream_layout import StreamState
@@ -320,6 +320,7 @@ class LoopState:
         self.ts = np.zeros(2, dtype=np.int64)
         self.io[LAST_NOW] = -2 ** 62
         self.arrays = LoopArrays(self.ctrl, self.io, self.grid, self.functions, self.ts)
+        self._entries: dict[tuple, tuple] = {}  # publish_loop compiled for the arguments (run)
 
     def call(self) -> None:
         """Make the loop return to Python before its next message (any thread)."""
@@ -336,8 +337,20 @@ class LoopState:
         ``(coefficients, state, key)`` to run on each message's p1, p2, or None.
         """
         self.grid[SENSE] = sensor is not None
-        return publish_loop(self.arrays, stream, messages, Hold(last_good, float(fallback)),
-                            NO_SENSOR if sensor is None else Sensor(*sensor))
+        sensing = NO_SENSOR if sensor is None else Sensor(*sensor)
+        hold = Hold(last_good, float(fallback))
+        # numba types a NamedTuple argument in Python, field by field (about 0.2 ms for these,
+        # a few % of pump_node's CPU at 10 runs a second): the compiled code for these types
+        # is called directly, found by the arrays the caller passes (a stream's state has
+        # the same types whatever its stream)
+        key = (id(messages), id(last_good), *map(id, sensing))
+        held = self._entries.get(key)
+        if held is None:
+            if len(self._entries) >= 8:
+                self._entries.clear()
+            entry = specialise(publish_loop, self.arrays, stream, messages, hold, sensing)
+            held = self._entries[key] = (messages, last_good, sensing, entry)
+        return held[3](self.arrays, stream, messages, hold, sensing)
 
 
 
