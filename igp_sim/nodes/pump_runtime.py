@@ -45,6 +45,7 @@ from igp_sim.core.startup import warm_up
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
 from igp_sim.core.summary import interference_note
 from igp_sim.nodes import publishing_loop as loop
+from igp_sim.nodes.input_qos import INPUT_QOS
 from igp_sim.nodes.schedule import InputSchedule, StreamClock
 from igp_sim.parameters import (
     MODEL_PARAMETERS,
@@ -259,7 +260,7 @@ class PumpRuntime:
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._subs = {
             name: node.create_subscription(
-                Float64, name, lambda msg, name=name: self._on_input(name, msg.data), 10)
+                Float64, name, lambda msg, name=name: self._on_input(name, msg.data), INPUT_QOS)
             for name in INPUTS}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = node.create_timer(1.0, self.publish_diagnostics, clock=steady,
