@@ -15,6 +15,9 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- launch/*.launch.py (ros2 launch igp_sim pump.launch.py | bench.launch.py) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
@@ -32,8 +35,7 @@
        (clusters) from pip, also in requirements.txt. -->
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>ament_flake8</test_depend>
-  <test_depend>ament_pep257</test_depend>
+  <!-- style is checked by ruff (ruff.toml, run first by scripts/test), not ament_flake8 -->
   <!-- test/test_recording_foxglove.py runs Foxglove's decoders under Node.js (node >= 20 and
        npm; skipped without them): npm ci installs test/js/package-lock.json's pinned packages. -->
 

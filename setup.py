@@ -18,6 +18,9 @@ setup(
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
                       'lz4', 'numba>=0.60', 'shapely>=2', 'pyarrow', 'dask[distributed]'],
+    # colcon test runs pytest only for a package that declares it a test dependency (else
+    # it falls back to unittest, which finds none of these tests): `extras_require['test']`
+    extras_require={'test': ['pytest']},
     zip_safe=False,
     maintainer='igp_sim developers',
     maintainer_email='igp-sim@example.org',

@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 ROS_MODULES = {'rclpy', 'std_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'rcl_interfaces',
-               'ament_index_python', 'builtin_interfaces'}
+               'ament_index_python', 'builtin_interfaces', 'launch', 'launch_ros'}
 
 
 def _manifest():
@@ -29,7 +29,7 @@ def test_manifest_format_and_build_type():
 def test_exec_depends_cover_every_ros_import():
     depends = {e.text for e in _manifest().findall('exec_depend')}
     imported = set()
-    for path in (ROOT / 'igp_sim').rglob('*.py'):
+    for path in [*(ROOT / 'igp_sim').rglob('*.py'), *(ROOT / 'launch').glob('*.py')]:
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 imported |= {a.name.split('.')[0] for a in node.names}
@@ -37,6 +37,16 @@ def test_exec_depends_cover_every_ros_import():
                 imported.add(node.module.split('.')[0])
     missing = (imported & ROS_MODULES) - depends
     assert not missing, f'package.xml lacks exec_depend for {sorted(missing)}'
+
+
+def test_test_depends_are_used_and_the_license_is_shipped():
+    for name in (e.text for e in _manifest().findall('test_depend')):
+        module = name.removeprefix('python3-')
+        assert any(module in p.read_text() for p in (ROOT / 'test').glob('*.py')), \
+            f'package.xml declares test_depend {name}, no test uses it'
+    assert _manifest().findtext('license') == 'Apache-2.0'
+    text = (ROOT / 'LICENSE').read_text()
+    assert 'Apache License' in text and 'Version 2.0, January 2004' in text
 
 
 def test_layout():
@@ -56,6 +66,8 @@ def test_colcon_build(tmp_path, symlink):
     src.mkdir()
     shutil.copytree(ROOT, src / 'igp_sim', ignore=shutil.ignore_patterns(
         '.venv', '.git', 'build', 'install', 'log', '*.egg-info', '__pycache__', 'test'))
+    (src / 'igp_sim/test').mkdir()
+    shutil.copy(ROOT / 'test/test_package.py', src / 'igp_sim/test')  # for `colcon test`
     colcon = shutil.which('colcon') or str(Path(sys.prefix) / 'bin/colcon')
     cmd = [colcon, 'build', '--base-paths', str(src)] + (['--symlink-install'] if symlink else [])
     env = dict(os.environ, PATH=f'{Path(sys.prefix) / "bin"}:{os.environ.get("PATH", "")}')
@@ -69,6 +81,28 @@ def test_colcon_build(tmp_path, symlink):
     for name in LAUNCH_ARGUMENTS:
         assert (prefix / 'share/igp_sim/launch' / name).read_text() == \
             (ROOT / 'launch' / name).read_text()
+    if not symlink:
+        # `colcon test` runs pytest (the package declares it), not unittest's zero tests; the
+        # count is the JUnit file `colcon test-result` reads
+        subprocess.run([colcon, 'test', '--base-paths', str(src), '--pytest-args',
+                        'test/test_package.py', '-k', 'manifest or layout'], cwd=tmp_path,
+                       check=True, capture_output=True, env=env, timeout=300)
+        report = ET.parse(tmp_path / 'build/igp_sim/pytest.xml').getroot()
+        suite = report if report.tag == 'testsuite' else report.find('testsuite')
+        assert (int(suite.get('tests')), int(suite.get('failures')),
+                int(suite.get('errors'))) == (2, 0, 0)
+
+
+def test_setup_declares_pytest_for_colcon_test():
+    """colcon's pytest step runs for a package whose test dependencies (``tests_require`` or
+    ``extras_require['test']``) name pytest; package.xml declares it for rosdep."""
+    tree = ast.parse((ROOT / 'setup.py').read_text())
+    setup_call, = _calls(tree, 'setup')
+    keywords = {k.arg: ast.literal_eval(k.value) for k in setup_call.keywords
+                if k.arg in ('tests_require', 'extras_require')}
+    tests = keywords.get('tests_require', []) + keywords.get('extras_require', {}).get('test', [])
+    assert 'pytest' in tests
+    assert 'python3-pytest' in {e.text for e in _manifest().findall('test_depend')}
 
 
 def test_pip_path_install(tmp_path):
