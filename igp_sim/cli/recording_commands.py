@@ -2,7 +2,8 @@
 
 Each command takes one or more files, split files or rosbag2 bag folders (``ros2 bag record
 -s mcap`` output included). A file that is truncated or corrupt is reported on stderr with the
-byte where it breaks; what precedes the break is still used, and the exit code is 1.
+byte where it breaks; what can be read is still used (what precedes a cut; around a damaged
+chunk, every intact one), and the exit code is 1.
 """
 
 from __future__ import annotations
@@ -63,8 +64,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser('recover', help='complete an unfinished or damaged MCAP file',
                        description='Rewrite FILE as a complete, indexed MCAP file with every '
-                                   'record up to the first broken one (after SIGKILL, power '
-                                   'loss or a full disk). Replaces FILE unless -o is given.')
+                                   'intact record (after SIGKILL, power loss, a full disk or '
+                                   'damage: a damaged chunk is left out, the chunks after it '
+                                   'kept). Replaces FILE (in place) unless -o is given.')
     p.add_argument('file', metavar='FILE')
     p.add_argument('-o', '--output', default=None, help='write here instead of replacing FILE')
     p.add_argument('--force', action='store_true', help='rewrite even a complete file')
@@ -105,6 +107,9 @@ def _load(args: argparse.Namespace, channels: tuple[str, ...], what: str,
 
 def _report_problems(recording: Any) -> int:
     for problem in recording.problems:
+        if problem.effect:  # reading went on after it; the problem says what was skipped
+            print(f'igp-sim: warning: {problem}', file=sys.stderr)
+            continue
         used = ('skipped it' if problem.offset <= 8 else 'used the messages before it')
         print(f'igp-sim: warning: {problem}; {used}', file=sys.stderr)
     return 1 if recording.problems else 0

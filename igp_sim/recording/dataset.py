@@ -25,6 +25,7 @@ from igp_sim.recording.analysis import CycleAccumulator, CycleTable
 from igp_sim.recording.cdr import CdrError, decode_float64, decode_float64_multi_array
 from igp_sim.recording.reader import (
     McapScanner,
+    RawMessage,
     ScanProblem,
     continues,
     iter_messages,
@@ -166,11 +167,12 @@ class _BlockBuilder:
         self.counts: list[int] = []
 
     def add(self, data: bytes, log_time: int) -> None:
+        """Add one message (``CdrError`` if it does not decode: nothing is added then)."""
         labels, rows = decode_samples(self.topic, data)
         if self.labels is None:
             self.labels = labels
         elif labels != self.labels:
-            raise CdrError(f'{self.topic}: channels changed from {self.labels} to {labels}')
+            raise ValueError(f'{self.topic}: channels changed from {self.labels} to {labels}')
         if self.keep:
             self.parts.append(rows)
         elif 't' in labels and len(rows):
@@ -204,6 +206,29 @@ class _BlockBuilder:
         return SampleBlock(self.topic, self.labels, columns,
                            np.asarray(self.log_times, dtype=np.int64),
                            np.asarray(self.counts, dtype=np.int64))
+
+
+class _Undecodable:
+    """Messages of a topic used by the analysis that do not decode (empty, cut, not the
+    type): skipped, and reported once per file and topic with the first one's reason.
+    """
+
+    def __init__(self) -> None:
+        self._seen: dict[tuple[Path, str], tuple[int, int, str]] = {}
+
+    def add(self, message: RawMessage, exc: Exception) -> None:
+        key = (message.path, message.topic)
+        count, offset, reason = self._seen.get(key, (0, message.offset, str(exc)))
+        self._seen[key] = (count + 1, offset, reason)
+
+    def problems(self) -> list[ScanProblem]:
+        out = []
+        for (path, topic), (count, offset, reason) in self._seen.items():
+            what = (f'a message on {topic} does not decode ({reason})' if count == 1 else
+                    f'{count} messages on {topic} do not decode (the first: {reason})')
+            out.append(ScanProblem(path, offset, what,
+                                   'skipped it' if count == 1 else 'skipped them'))
+        return out
 
 
 def _role(topic: str, type_name: str, wanted: dict[str, str | None]) -> str | None:
@@ -244,6 +269,8 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
     snapshots: list[tuple[int, dict[str, str]]] = []
     lost = 0
     current: Path | None = None
+
+    undecodable = _Undecodable()
 
     def pressure_samples() -> int:
         builder = builders.get('pressure')
@@ -291,10 +318,12 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
             else:
                 entry = scalars.setdefault(role, (topic, [], []))
                 if entry[0] == topic:
+                    value = decode_float64(message.data)
                     entry[1].append(message.log_time)
-                    entry[2].append(decode_float64(message.data))
+                    entry[2].append(value)
         except CdrError as exc:
-            raise ValueError(f'{message.path}: {exc}') from None
+            undecodable.add(message, exc)
+    problems.extend(undecodable.problems())
     for role, topics in topic_roles.items():
         if len(topics) > 1:
             raise ValueError(f'several {role} topics ({", ".join(sorted(topics))}); choose one '
@@ -427,8 +456,8 @@ def stream_cycles(recording: PumpRecording, override: int | None = None,
     for message in iter_messages(recording.files, topics=[block.topic], problems=[]):
         try:
             message_labels, rows = decode_samples(block.topic, message.data)
-        except CdrError as exc:
-            raise ValueError(f'{message.path}: {exc}') from None
+        except CdrError:  # skipped, as load_recording did (and reported)
+            continue
         if message_labels != labels:
             raise ValueError(f'{message.path}: {block.topic}: channels changed from {labels} '
                              f'to {message_labels}')

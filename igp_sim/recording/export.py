@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from igp_sim.recording.dataset import PumpRecording, SampleBlock
+from igp_sim.recording.paths import open_regular_for_writing
 
 __all__ = ['export_csv']
 
@@ -62,7 +63,8 @@ def _format(rows: np.ndarray) -> str:
 
 def export_csv(recording: PumpRecording, output: str | Path) -> int:
     """Write the pressure topic's channels (``t, angle, p1, p2``) and the volume channels to
-    ``output``, one row per pressure sample.
+    ``output``, one row per pressure sample. An existing ``output`` that is not a regular file
+    (a symlink, FIFO, device, folder) is refused (``ValueError``), never written through.
 
     Columns carry their unit in the header (``t_s``, ``angle_rad``, ``p1_Pa``, ``V1_m3``, ...).
     A volume value is the one with the same ``t`` in the same stream segment (see
@@ -82,7 +84,7 @@ def export_csv(recording: PumpRecording, output: str | Path) -> int:
         columns.extend(_pair_volumes(block, volume, extra))
         names.extend(extra)
     header = ','.join(f'{n}_{units[n]}' if n in units else n for n in names)
-    with open(output, 'w', encoding='utf-8', newline='') as f:
+    with open(open_regular_for_writing(output), 'w', encoding='utf-8', newline='') as f:
         f.write(header + '\n')
         for start in range(0, len(block), _ROWS_PER_BLOCK):
             stop = start + _ROWS_PER_BLOCK

@@ -2,9 +2,13 @@
 
 ``McapScanner`` walks the data section of one file (ours, rosbag2's or any chunked or
 unchunked MCAP), yields its messages, and collects schemas, channels and metadata. It needs no
-summary, so it reads files whose writer was killed; when it meets a truncated or corrupt record
-it stops and raises ``McapFormatError`` naming the file, the byte offset and what is wrong,
-after everything before that point has been yielded. ``recording_files`` expands a recording
+summary, so it reads files whose writer was killed. A damaged record in the middle (a chunk
+whose CRC or compression fails, a record whose length is garbage) is skipped: the scanner goes
+on at the next intact record -- the record after it when its frame is sound, else the next
+chunk the summary's chunk index lists, else the next place that holds a whole, sound chunk --
+so the intact data after the damage is read too. At the end ``McapFormatError`` names the file,
+the byte offset and what is wrong with the first damage (``problems`` lists all of them); a
+file cut short is read up to the cut. ``recording_files`` expands a recording
 given as files, split files or a rosbag2 bag folder into its ``.mcap`` files, in order.
 """
 
@@ -12,15 +16,17 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import os
 import re
 import struct
 import zlib
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import yaml
 from mcap.data_stream import ReadDataStream
-from mcap.records import Channel, Header, Metadata, Schema
+from mcap.records import Channel, ChunkIndex, Header, Metadata, MetadataIndex, Schema
 
 from igp_sim.recording.writer import MAGIC
 
@@ -34,30 +40,42 @@ _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 _FOOTER = struct.Struct('<QQI')  # summary_start, summary_offset_start, summary_crc
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 1, 2, 3, 4, 5, 6
-_OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
+_OP_CHUNK_INDEX, _OP_METADATA, _OP_METADATA_INDEX, _OP_DATA_END = 0x08, 0x0C, 0x0D, 0x0F
 _MAX_RECORD = 1 << 36  # 64 GiB: anything longer is a corrupt length field
+#: Opcodes a record of the data section may have (0x80-0xff: private records, skipped).
+_DATA_OPCODES = frozenset(range(0x03, 0x10)) - {0x08, 0x0A, 0x0B, 0x0D, 0x0E}
+_COMPRESSIONS = (b'', b'zstd', b'lz4')
+_SCAN_BLOCK = 1 << 20  # bytes read at a time when looking for the next sound chunk
 
 
 class McapFormatError(ValueError):
-    """A file is not MCAP, or is truncated or corrupt at ``offset``."""
+    """A file is not MCAP, or is truncated or corrupt at ``offset``; ``effect`` says what the
+    reader did about it when it went on (empty: nothing after ``offset`` was read).
+    """
 
-    def __init__(self, path: Path, offset: int, reason: str) -> None:
-        super().__init__(f'{path}: {reason} at byte {offset}')
+    def __init__(self, path: Path, offset: int, reason: str, effect: str = '') -> None:
+        super().__init__(f'{path}: {reason} at byte {offset}' + (f'; {effect}' if effect else ''))
         self.path = path
         self.offset = offset
         self.reason = reason
+        self.effect = effect
 
 
 @dataclasses.dataclass(frozen=True)
 class ScanProblem:
-    """Where a file broke (kept by ``iter_messages`` so callers can report all of them)."""
+    """Where a file is damaged (kept by ``iter_messages`` so callers can report all of them);
+    ``effect`` says what was skipped when reading went on after it (empty: the file's readable
+    part ends there).
+    """
 
     path: Path
     offset: int
     reason: str
+    effect: str = ''
 
     def __str__(self) -> str:
-        return f'{self.path}: {self.reason} at byte {self.offset}'
+        return f'{self.path}: {self.reason} at byte {self.offset}' + \
+            (f'; {self.effect}' if self.effect else '')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,6 +89,8 @@ class RawMessage:
     sequence: int
     data: bytes
     path: Path
+    #: Byte offset of the record holding the message (its chunk's, in a chunked file).
+    offset: int = 0
 
     @property
     def topic(self) -> str:
@@ -118,20 +138,27 @@ class McapScanner:
         self.data_end_offset: int | None = None
         self.good_offset = 0  # end of the last complete data-section record read
         self.message_count = 0
+        #: Every damage met, in file order (skipped regions, then a break at the end, if any).
+        self.problems: list[ScanProblem] = []
+        self._size = 0
+        self._summary: _Summary | None = None  # read at the first damage
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
         """Yield messages (only of ``topics`` if given) in file order.
 
-        Raises ``McapFormatError`` where the file breaks, after yielding what precedes it; a
-        file that simply ends after a complete record (no summary: the writer was killed) is
-        reported as "ends without a footer".
+        Damage is skipped (see the module's docstring) and listed in ``problems``; at the end
+        ``McapFormatError`` is raised for the first one. A file that simply ends after a
+        complete record (no summary: the writer was killed) is reported as "ends without a
+        footer".
         """
         wanted = None if topics is None else set(topics)
         try:
             f = open(self.path, 'rb')
         except OSError as exc:
             raise McapFormatError(self.path, 0, f'cannot open: {exc.strerror}') from None
+        self.problems = []
         with f:
+            self._size = os.fstat(f.fileno()).st_size
             magic = f.read(8)
             if magic != MAGIC:
                 raise McapFormatError(self.path, 0, 'not an MCAP file (bad magic)')
@@ -145,8 +172,17 @@ class McapScanner:
                 if not head:
                     break
                 if len(head) < 9:
-                    raise McapFormatError(self.path, offset, 'truncated record header')
+                    self.problems.append(ScanProblem(self.path, offset,
+                                                     'truncated record header'))
+                    break
                 opcode, length = _RECORD_HEADER.unpack(head)
+                if not in_summary and not self._plausible(offset, opcode, length):
+                    resume = self._resync(f, offset, self._framing_text(offset, opcode, length))
+                    if resume is None:
+                        break
+                    offset = resume
+                    f.seek(offset)
+                    continue
                 if length > _MAX_RECORD:
                     raise McapFormatError(self.path, offset,
                                           f'corrupt record (opcode 0x{opcode:02x}, length '
@@ -162,8 +198,8 @@ class McapScanner:
                         raise McapFormatError(self.path, offset + 9 + length,
                                               'missing closing magic after the footer')
                     self._check_footer(head + body, offset, summary_start, summary_crc)
-                    self.complete = True
-                    return
+                    self.complete = not self.problems
+                    break
                 if in_summary:
                     summary_crc = zlib.crc32(body, zlib.crc32(head, summary_crc))
                 if opcode == _OP_DATA_END:
@@ -171,13 +207,127 @@ class McapScanner:
                     summary_start = offset + 9 + length
                     in_summary = True
                 elif not in_summary:
-                    yield from self._record(opcode, body, offset, wanted)
+                    try:
+                        yield from self._record(opcode, body, offset, wanted)
+                    except McapFormatError as exc:  # its frame is sound: go on after it
+                        self._skipped(exc.offset, exc.reason, offset + 9 + length)
                 offset += 9 + length
                 if not in_summary:
                     self.good_offset = offset
-        raise McapFormatError(self.path, offset,
-                              'ends without a footer (the recording was not finished; '
-                              '`igp-sim recover` completes it)')
+            if not head and not self.complete:  # the file ends after a whole record
+                self.problems.append(ScanProblem(
+                    self.path, offset, 'ends without a footer (the recording was not finished; '
+                    '`igp-sim recover` completes it)'))
+        if self.problems:
+            first = self.problems[0]
+            more = f' ({len(self.problems) - 1} more in the file)' if len(self.problems) > 1 \
+                else ''
+            raise McapFormatError(self.path, first.offset, first.reason,
+                                  first.effect + more)
+
+    # -- damage ------------------------------------------------------------------------------
+
+    def _plausible(self, offset: int, opcode: int, length: int) -> bool:
+        """Whether a data-section record header at ``offset`` can be believed: a known opcode
+        where it may stand, and a record that ends within the file.
+        """
+        if opcode == _OP_FOOTER:
+            ok = length == _FOOTER.size
+        else:
+            ok = opcode in _DATA_OPCODES or opcode >= 0x80 or (opcode == _OP_HEADER and
+                                                               offset == 8)
+        return ok and length <= _MAX_RECORD and offset + 9 + length <= self._size
+
+    def _framing_text(self, offset: int, opcode: int, length: int) -> str:
+        if length > _MAX_RECORD or (opcode not in _DATA_OPCODES and opcode < 0x80 and
+                                    opcode not in (_OP_HEADER, _OP_FOOTER)):
+            return f'corrupt record (opcode 0x{opcode:02x}, length {length})'
+        if opcode == _OP_HEADER:
+            return 'corrupt record (a Header record after the start)'
+        if opcode == _OP_FOOTER and length != _FOOTER.size:
+            return f'corrupt footer ({length} bytes, expected 20)'
+        return (f'truncated record (opcode 0x{opcode:02x}: {self._size - offset - 9} of '
+                f'{length} bytes)')
+
+    def _skipped(self, offset: int, reason: str, resume: int) -> None:
+        """A damaged record whose frame is sound: reading goes on after it."""
+        self._use_summary()
+        self.problems.append(ScanProblem(self.path, offset, reason,
+                                         f'skipped it, read on from byte {resume}'))
+
+    def _resync(self, f: Any, offset: int, reason: str) -> int | None:
+        """Where reading goes on after a record whose frame is lost at ``offset``: the next
+        chunk of the summary's chunk index, else the next whole, sound chunk found by scanning
+        (or the summary's DataEnd record); None if there is none (the problem is then final).
+        """
+        summary = self._use_summary()
+        resume = None
+        if summary is not None:
+            later = [start for start in summary.chunk_starts if start > offset]
+            resume = min(later) if later else summary.data_end
+        if resume is None or resume <= offset:
+            resume = self._scan_for_chunk(f, offset + 1)
+        if resume is None:
+            self.problems.append(ScanProblem(self.path, offset, reason))
+            return None
+        self.problems.append(ScanProblem(
+            self.path, offset, reason,
+            f'skipped {resume - offset} bytes to the next intact record at byte {resume}'))
+        return resume
+
+    def _use_summary(self) -> _Summary | None:
+        """The summary section (read once, at the first damage), its channels and schemas
+        added to those known: a damaged chunk may have held the Channel record of messages
+        after it.
+        """
+        if self._summary is None:
+            self._summary = _read_summary(self.path, self._size) or _Summary((), None, {}, {})
+            for key, schema in self._summary.schemas.items():
+                self.schemas.setdefault(key, schema)
+            for key, channel in self._summary.channels.items():
+                self.channels.setdefault(key, channel)
+        return self._summary if self._summary.chunk_starts or self._summary.data_end else None
+
+    def _scan_for_chunk(self, f: Any, start: int) -> int | None:
+        """Offset of the first whole chunk at or after ``start`` whose records decompress and
+        match their CRC, or None.
+        """
+        fd = f.fileno()
+        pos = start
+        while pos < self._size:
+            block = os.pread(fd, _SCAN_BLOCK + 64, pos)
+            at = block.find(b'\x06')
+            while at != -1 and at < _SCAN_BLOCK:
+                if self._sound_chunk(fd, pos + at):
+                    return pos + at
+                at = block.find(b'\x06', at + 1)
+            pos += _SCAN_BLOCK
+        return None
+
+    def _sound_chunk(self, fd: int, offset: int) -> bool:
+        head = os.pread(fd, 9 + _CHUNK_FIXED.size + 4, offset)
+        if len(head) < 9 + _CHUNK_FIXED.size + 4:
+            return False
+        _, length = _RECORD_HEADER.unpack_from(head)
+        start, end, size, _crc = _CHUNK_FIXED.unpack_from(head, 9)
+        (name_len,) = _U32.unpack_from(head, 9 + _CHUNK_FIXED.size)
+        if (offset + 9 + length > self._size or start > end or size > _MAX_RECORD
+                or name_len > 8 or length < _CHUNK_FIXED.size + 12 + name_len):
+            return False
+        body = os.pread(fd, length, offset + 9)
+        name = body[_CHUNK_FIXED.size + 4:_CHUNK_FIXED.size + 4 + name_len]
+        if name not in _COMPRESSIONS or _U64.unpack_from(
+                body, _CHUNK_FIXED.size + 4 + name_len)[0] != length - _CHUNK_FIXED.size - 12 \
+                - name_len:
+            return False
+        known = dict(self.channels), dict(self.schemas), self.message_count
+        try:
+            list(self._chunk(body, offset, None))
+        except McapFormatError:
+            return False
+        finally:
+            self.channels, self.schemas, self.message_count = known
+        return True
 
     def _check_footer(self, record: bytes, offset: int, summary_start: int,
                       summary_crc: int) -> None:
@@ -212,7 +362,7 @@ class McapScanner:
                 wanted: set[str] | None) -> Iterator[RawMessage]:
         try:
             if opcode == _OP_MESSAGE:
-                message = self._message(body, 0, len(body), wanted)
+                message = self._message(body, 0, len(body), wanted, offset)
                 if message is not None:
                     yield message
             elif opcode == _OP_CHUNK:
@@ -243,8 +393,8 @@ class McapScanner:
         channel = Channel.read(ReadDataStream(io.BytesIO(body)))
         self.channels[channel.id] = channel
 
-    def _message(self, buf: bytes, start: int, end: int,
-                 wanted: set[str] | None) -> RawMessage | None:
+    def _message(self, buf: bytes, start: int, end: int, wanted: set[str] | None,
+                 offset: int) -> RawMessage | None:
         channel_id, sequence, log_time, publish_time = _MESSAGE.unpack_from(buf, start)
         channel = self.channels.get(channel_id)
         if channel is None:
@@ -253,7 +403,7 @@ class McapScanner:
         if wanted is not None and channel.topic not in wanted:
             return None
         return RawMessage(channel, self.schemas.get(channel.schema_id), log_time, publish_time,
-                          sequence, buf[start + 22:end], self.path)
+                          sequence, buf[start + 22:end], self.path, offset)
 
     def _chunk(self, body: bytes, offset: int, wanted: set[str] | None) -> Iterator[RawMessage]:
         _start, _end, size, crc = _CHUNK_FIXED.unpack_from(body, 0)
@@ -288,7 +438,7 @@ class McapScanner:
                 raise McapFormatError(self.path, offset, 'corrupt chunk (record past its end)')
             try:
                 if opcode == _OP_MESSAGE:
-                    message = self._message(records, pos + 9, end, wanted)
+                    message = self._message(records, pos + 9, end, wanted, offset)
                     if message is not None:
                         out.append(message)
                 elif opcode == _OP_SCHEMA:
@@ -300,6 +450,68 @@ class McapScanner:
                                       f'corrupt chunk (record at +{pos}: {_why(exc)})') from None
             pos = end
         yield from out
+
+
+class _Summary(NamedTuple):
+    """What a damaged file's summary section tells: where its chunks and Metadata records
+    start, where its DataEnd record is, its channels and schemas.
+    """
+
+    chunk_starts: tuple[int, ...]
+    data_end: int | None
+    channels: dict[int, Channel]
+    schemas: dict[int, Schema]
+
+
+def _read_summary(path: Path, size: int) -> _Summary | None:
+    """The summary section of ``path`` if its Footer and records are sound, else None."""
+    tail_size = 9 + _FOOTER.size + 8
+    if size < 8 + tail_size:
+        return None
+    try:
+        with open(path, 'rb') as f:
+            f.seek(size - tail_size)
+            tail = f.read(tail_size)
+            opcode, length = _RECORD_HEADER.unpack_from(tail)
+            if opcode != _OP_FOOTER or length != _FOOTER.size or tail[-8:] != MAGIC:
+                return None
+            start = _FOOTER.unpack_from(tail, 9)[0]
+            footer = size - tail_size
+            if not 8 + 13 <= start <= footer or footer - start > _MAX_RECORD:
+                return None
+            f.seek(start - 13)
+            data_end = start - 13 if f.read(9) == bytes([_OP_DATA_END]) + _U64.pack(4) else None
+            f.seek(start)
+            section = f.read(footer - start)
+    except OSError:
+        return None
+    starts: list[int] = []
+    channels: dict[int, Channel] = {}
+    schemas: dict[int, Schema] = {}
+    pos = 0
+    try:
+        while pos < len(section):
+            opcode, length = _RECORD_HEADER.unpack_from(section, pos)
+            body = section[pos + 9:pos + 9 + length]
+            if len(body) < length:
+                return None
+            stream = ReadDataStream(io.BytesIO(body))
+            if opcode in (_OP_CHUNK_INDEX, _OP_METADATA_INDEX):
+                record = (ChunkIndex.read(stream).chunk_start_offset if opcode == _OP_CHUNK_INDEX
+                          else MetadataIndex.read(stream).offset)
+                if 8 <= record < start:
+                    starts.append(record)
+            elif opcode == _OP_CHANNEL:
+                channel = Channel.read(stream)
+                channels[channel.id] = channel
+            elif opcode == _OP_SCHEMA:
+                schema = Schema.read(stream)
+                if schema.id:
+                    schemas[schema.id] = schema
+            pos += 9 + length
+    except Exception:  # noqa: BLE001 - a summary that does not parse is not used
+        return None
+    return _Summary(tuple(sorted(starts)), data_end, channels, schemas)
 
 
 _INDEX_RE = re.compile(r'^(.*?)(\d+)$')
@@ -461,4 +673,7 @@ def iter_messages(files: Sequence[Path], topics: Iterable[str] | None = None,
         except McapFormatError as exc:
             if problems is None:
                 raise
-            problems.append(ScanProblem(exc.path, exc.offset, exc.reason))
+            found = list(scanner.problems)
+            if not any((p.offset, p.reason) == (exc.offset, exc.reason) for p in found):
+                found.append(ScanProblem(exc.path, exc.offset, exc.reason, exc.effect))
+            problems.extend(found)

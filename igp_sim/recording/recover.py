@@ -21,6 +21,7 @@ import stat
 from pathlib import Path
 
 from igp_sim.recording.metadata import BagMetadata, FileInformation, TopicInformation, TopicMetadata
+from igp_sim.recording.paths import kind
 from igp_sim.recording.qos import from_yaml
 from igp_sim.recording.reader import McapFormatError, McapScanner
 from igp_sim.recording.writer import MAGIC, McapWriter
@@ -32,16 +33,6 @@ class RecoverError(ValueError):
     """``recover`` refuses its input or output; the message names the path and why."""
 
 
-def _kind(mode: int) -> str:
-    """What a non-regular file is, in words."""
-    for test, name in ((stat.S_ISLNK, 'a symlink'), (stat.S_ISDIR, 'a folder'),
-                       (stat.S_ISFIFO, 'a FIFO'), (stat.S_ISCHR, 'a character device'),
-                       (stat.S_ISBLK, 'a block device'), (stat.S_ISSOCK, 'a socket')):
-        if test(mode):
-            return name
-    return 'not a regular file'
-
-
 def _check_paths(source: Path, target: Path, in_place: bool, force: bool) -> None:
     """Refuse anything but a regular input, and any output that is not safe to replace."""
     try:
@@ -50,7 +41,7 @@ def _check_paths(source: Path, target: Path, in_place: bool, force: bool) -> Non
         raise RecoverError(f'{source}: no such file') from None
     if not stat.S_ISREG(mode):
         if in_place or not stat.S_ISLNK(mode) or not source.is_file():
-            raise RecoverError(f'{source} is {_kind(mode)}; only a regular .mcap file can be '
+            raise RecoverError(f'{source} is {kind(mode)}; only a regular .mcap file can be '
                                'recovered' + (' in place (give its target, or -o OUT)'
                                               if stat.S_ISLNK(mode) else ''))
     if in_place:
@@ -60,7 +51,7 @@ def _check_paths(source: Path, target: Path, in_place: bool, force: bool) -> Non
     except FileNotFoundError:
         return
     if not stat.S_ISREG(out_mode):
-        raise RecoverError(f'output {target} is {_kind(out_mode)}; refusing to replace it even '
+        raise RecoverError(f'output {target} is {kind(out_mode)}; refusing to replace it even '
                            'with --force (only a regular file is ever replaced)')
     if os.path.samefile(source, target):
         return
