@@ -11,6 +11,10 @@ analysis of another checkout (e.g. the commit before a change) on the same file,
 before/after figure.
 
     python benchmarks/analysis_memory.py [--minutes 10] [--source DIR] [--json]
+    python benchmarks/analysis_memory.py --one-message 80 [--source DIR]
+
+``--one-message MB`` writes instead a recording whose pressure topic is a single message of MB
+megabytes: the memory of a file whose size is in one record.
 
 Goal (issue 13): memory bounded by the size of the result, not of the recording (the trial
 measured 2.43 GB for a 716 MB recording).
@@ -57,6 +61,20 @@ def generate(path: Path, minutes: float) -> int:
     return messages
 
 
+def generate_one_message(path: Path, megabytes: float) -> int:
+    """Write a recording whose pressure topic is one message of ``megabytes`` MB (samples of
+    ``t, angle, p1, p2``), as a hostile or unusual writer might; returns 1.
+    """
+    samples = round(megabytes * 1e6 / (4 * 8))
+    pump = SyntheticPump(samples_per_message=samples)
+    bag = BagWriter(OutputLayout.resolve(str(path)))
+    pressure = bag.add_topic(TopicMetadata('/pressure', ARRAY,
+                                           type_description_hash=schemas.type_hash(ARRAY)))
+    bag.write(pressure, pump.message_bytes(0), T0, T0, sequence=1)
+    bag.close()
+    return 1
+
+
 def measure(path: Path | None, source: Path) -> dict:
     """Peak RSS (MB) and wall time (s) of ``igp-sim analyze path --json`` from ``source``
     (of ``igp-sim --help`` if ``path`` is None: the command line's own import footprint).
@@ -84,6 +102,8 @@ def main() -> int:
                         help='write (or reuse, if it exists) the recording here')
     parser.add_argument('--source', type=Path, action='append', default=None,
                         help='checkout whose igp_sim analyzes (repeatable; default: this one)')
+    parser.add_argument('--one-message', type=float, default=None, metavar='MB',
+                        help='instead: a recording of one pressure message of MB megabytes')
     parser.add_argument('--json', action='store_true', help='print JSON')
     args = parser.parse_args()
     sources = args.source or [REPO]
@@ -92,7 +112,8 @@ def main() -> int:
         start = time.perf_counter()
         messages = None
         if not path.exists():
-            messages = generate(path, args.minutes)
+            messages = (generate(path, args.minutes) if args.one_message is None else
+                        generate_one_message(path, args.one_message))
         generated = time.perf_counter() - start
         size_mb = path.stat().st_size / 1e6
         results = []
@@ -104,7 +125,9 @@ def main() -> int:
             figures['analysis_rss_mb'] = round(figures['peak_rss_mb'] - figures['help_rss_mb'],
                                                1)
             results.append(figures)
-    doc = {'file_mb': round(size_mb, 1), 'minutes': args.minutes if messages else None,
+    doc = {'file_mb': round(size_mb, 1),
+           'minutes': args.minutes if messages and args.one_message is None else None,
+           'one_message_mb': args.one_message,
            'messages': messages,
            'generate_s': round(generated, 1), 'runs': results,
            'ru_maxrss_self_mb': round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -112,7 +135,9 @@ def main() -> int:
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        made = (f'{args.minutes:g} min, generated in {doc["generate_s"]} s' if messages
+        length = (f'{args.minutes:g} min' if args.one_message is None else
+                  f'one message of {args.one_message:g} MB')
+        made = (f'{length}, generated in {doc["generate_s"]} s' if messages
                 else f'reused {path}')
         print(f'recording: {doc["file_mb"]} MB ({made})')
         for run in results:

@@ -421,7 +421,8 @@ def stream_cycles(recording: PumpRecording, override: int | None = None,
                   block_samples: int = 1 << 16) -> list[tuple[TeethPart, CycleTable]]:
     """The mesh-cycle table of each part of ``recording`` (loaded with ``index_only``),
     reading its pressure samples again message by message: memory stays at about
-    ``block_samples`` samples plus the tables, whatever the length of the recording.
+    ``block_samples`` samples plus the tables (and the message being read), whatever the length
+    of the recording or of one message.
     """
     block = recording.pressure
     if block is None:
@@ -448,6 +449,9 @@ def stream_cycles(recording: PumpRecording, override: int | None = None,
                 current += 1
             stop = min(len(rows), parts[current].stop - at) if current < len(parts) - 1 \
                 else len(rows)
+            # at most block_samples at a time, even out of one huge message: the
+            # accumulator's working arrays stay that small
+            stop = min(stop, start + block_samples)
             piece = rows[start:stop]
             accumulators[current].add(*(piece[:, c] for c in columns))
             start = stop
