@@ -8,6 +8,10 @@ are pump_node's ``t``: s since the stream's first sample (its clock time is the 
 ``stream_start_s`` diagnostic).
 
 DDS traffic stays on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE`` defaults to LOCALHOST.
+The bench runs in a DDS domain of its own (``--domain``, default ``auto``: the first domain of
+1-101 that no other bench and no DDS participant on this machine uses; it says which), so two
+benches at once, or a bench beside another ROS stack, never mix; ``--no-launch`` drives the
+node in ``ROS_DOMAIN_ID`` (or ``--domain N``).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from igp_sim.cli.bench_domain import DomainError, DomainLease, parse_domains
 from igp_sim.speed_profile import RPM, SpeedProfile
 
 DEFAULT_PROFILE = '0:1500rpm, 5:3000rpm'
@@ -52,6 +57,9 @@ def register(subparsers: Any) -> None:
                    help='drive a pump_node that is already running instead of starting one')
     p.add_argument('--rate', type=float, default=50.0,
                    help='messages per second on speed (default 50)')
+    p.add_argument('--domain', default=None, metavar='auto|N|FIRST-LAST',
+                   help='DDS domain of the bench (default: auto, the first free one of 1-101; '
+                        'with --no-launch: ROS_DOMAIN_ID)')
     p.add_argument('--json', action='store_true', help='print the summary as JSON')
     p.set_defaults(func=run)
 
@@ -220,7 +228,40 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise ValueError(f'--rate must be > 0 Hz, got {args.rate!r}')
     env = local_env()
+    lease = _domain(args, env)
+    try:
+        return _run(args, profile, duration, env, lease.domain if lease else None)
+    finally:
+        if lease is not None:
+            lease.release()
 
+
+def _domain(args: argparse.Namespace, env: dict[str, str]) -> DomainLease | None:
+    """The bench's own domain, leased and set in ``env`` (None: the environment's, for
+    ``--no-launch`` without ``--domain``); its number is said on stderr.
+    """
+    if args.no_launch and args.domain is None:
+        print(f'igp-sim bench: DDS domain {env.get("ROS_DOMAIN_ID") or 0} (ROS_DOMAIN_ID: '
+              'that of the running pump_node)', file=sys.stderr)
+        return None
+    domains = parse_domains(args.domain or 'auto')
+    if args.no_launch and len(domains) != 1:
+        raise DomainError('--no-launch drives a running pump_node: give its domain as '
+                          '--domain N (or leave --domain out for ROS_DOMAIN_ID)')
+    lease = DomainLease(domains)
+    env['ROS_DOMAIN_ID'] = str(lease.domain)
+    why = ('as given' if len(domains) == 1 else
+           f'its own: no other bench or DDS participant here uses it; of {domains.start}-'
+           f'{domains.stop - 1}')
+    print(f'igp-sim bench: DDS domain {lease.domain} ({why})', file=sys.stderr)
+    if lease.busy and not args.no_launch:
+        print(f'igp-sim bench: warning: DDS participants already use domain {lease.domain}: '
+              'the bench may mix with them', file=sys.stderr)
+    return lease
+
+
+def _run(args: argparse.Namespace, profile: SpeedProfile, duration: float,
+         env: dict[str, str], domain: int | None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -228,6 +269,7 @@ def run(args: argparse.Namespace) -> int:
     context = rclpy.Context()
     # args: the bench's own command line is not ROS arguments (rclpy would read sys.argv)
     rclpy.init(args=['igp-sim'], context=context,
+               domain_id=domain if domain is not None else int(env.get('ROS_DOMAIN_ID') or 0),
                signal_handler_options=SignalHandlerOptions.NO)
     client = BenchClient(context, args.namespace)
     exit_code = None
@@ -247,6 +289,7 @@ def run(args: argparse.Namespace) -> int:
         client.close()
         context.try_shutdown()
     summary = {'duration_s': duration, 'wall_s': wall, 'profile': profile.describe(),
+               'ros_domain_id': int(env.get('ROS_DOMAIN_ID') or 0),
                **summarise(client.chunks, client.arrivals, _float(
                    client.diagnostics.get('sample_rate_hz'))),
                'node_exit_code': exit_code, 'diagnostics': client.diagnostics}
@@ -270,7 +313,7 @@ def format_summary(s: dict[str, Any]) -> str:
     """The human-readable summary."""
     d = s.get('diagnostics') or {}
     lines = [f'igp-sim bench: {s["duration_s"]:g} s with speed profile "{s["profile"]}" '
-             f'(speeds in rpm; 1 rpm = {RPM:.6f} rad/s)']
+             f'(speeds in rpm; 1 rpm = {RPM:.6f} rad/s), DDS domain {s.get("ros_domain_id")}']
     if not s.get('samples'):
         return '\n'.join(lines + ['  no samples received'])
     lines += [
