@@ -28,11 +28,11 @@
   <!-- The Python packages `mcap` (MCAP records) and `numba` (required: the compiled
        integrator; without it the stream keeps real time only at low speed, and pump_node
        warns at start with the speed it still keeps) have no rosdep key everywhere: install
-       them with `pip install -r requirements.txt`.
+       them with `pip install -r requirements-science.txt` (into the Python that runs colcon build).
        `shapely` must be version 2 or later (GEOS polygon booleans for the trapped cells); older
-       distributions ship 1.x, so prefer `pip install -r requirements.txt` there too. -->
+       distributions ship 1.x, so prefer requirements-science.txt there too. -->
   <!-- Design studies (igp-sim sweep/optimize): `pyarrow` (Parquet) and `dask[distributed]`
-       (clusters) from pip, also in requirements.txt. -->
+       (clusters) from pip, also in requirements-science.txt. -->
 
   <test_depend>python3-pytest</test_depend>
   <!-- style is checked by ruff (ruff.toml, run first by scripts/test), not ament_flake8 -->

@@ -29,11 +29,13 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'igp-sim = igp_sim.cli.main:main',
-            'pump_node = igp_sim.nodes.pump_node:main',
-            'managed_pump_node = igp_sim.nodes.managed_pump_node:main',
-            'recorder_node = igp_sim.nodes.recorder_node:main',
-            'replay_node = igp_sim.nodes.replay_node:main',
+            # igp_sim.entry_points: each runs its node's main(), and names what to install
+            # (for which Python) if a dependency is missing
+            'igp-sim = igp_sim.entry_points:igp_sim',
+            'pump_node = igp_sim.entry_points:pump_node',
+            'managed_pump_node = igp_sim.entry_points:managed_pump_node',
+            'recorder_node = igp_sim.entry_points:recorder_node',
+            'replay_node = igp_sim.entry_points:replay_node',
         ],
     },
 )

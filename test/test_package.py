@@ -2,6 +2,7 @@
 
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -82,6 +83,10 @@ def test_colcon_build(tmp_path, symlink):
         assert (prefix / 'share/igp_sim/launch' / name).read_text() == \
             (ROOT / 'launch' / name).read_text()
     if not symlink:
+        # the entry script colcon wrote, run where shapely is missing: a message, no traceback
+        site, = prefix.glob('lib/python*/site-packages')  # as install/setup.sh puts it
+        _assert_names_the_missing_package([str(prefix / 'lib/igp_sim/pump_node')], tmp_path,
+                                          dict(env, PYTHONPATH=str(site)))
         # `colcon test` runs pytest (the package declares it), not unittest's zero tests; the
         # count is the JUnit file `colcon test-result` reads
         subprocess.run([colcon, 'test', '--base-paths', str(src), '--pytest-args',
@@ -114,6 +119,8 @@ def test_pip_path_install(tmp_path):
     exe = tmp_path / 'lib' / 'igp_sim' / 'igp-sim'
     out = subprocess.run([str(exe), '--help'], capture_output=True, text=True, check=True)
     assert 'simulate' in out.stdout
+    _assert_names_the_missing_package([str(tmp_path / 'lib/igp_sim/pump_node')], tmp_path,
+                                      dict(os.environ, PYTHONPATH=str(ROOT)))
     env = dict(os.environ, AMENT_PREFIX_PATH=str(tmp_path))
     code = ('from ament_index_python.packages import get_package_prefix;'
             'print(get_package_prefix("igp_sim"))')
@@ -124,6 +131,60 @@ def test_pip_path_install(tmp_path):
     for name in ('package.xml', 'config/pump.yaml', 'launch/pump.launch.py',
                  'launch/bench.launch.py'):
         assert (share / name).read_bytes() == (ROOT / name).read_bytes(), name
+
+
+_BLOCKER = '''import sys
+class _Missing:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] == 'shapely':
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, _Missing())
+'''
+
+
+def _assert_names_the_missing_package(command: list[str], tmp_path: Path,
+                                      env: dict[str, str] | None = None) -> None:
+    """``command`` run in a Python where ``import shapely`` fails (a sitecustomize blocks
+    it) exits 2 with one message naming shapely, the Python and what to install."""
+    blocker = tmp_path / 'blocker'
+    blocker.mkdir(exist_ok=True)
+    (blocker / 'sitecustomize.py').write_text(_BLOCKER)
+    env = dict(env or os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(p for p in (str(blocker), env.get('PYTHONPATH')) if p)
+    out = subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert 'Traceback' not in out.stderr, out.stderr
+    assert 'the Python package shapely (shapely>=2) is not installed for' in out.stderr
+    assert "-m pip install 'shapely>=2'" in out.stderr
+    assert 'requirements-science.txt' in out.stderr
+
+
+def test_a_missing_dependency_is_named_not_a_traceback(tmp_path):
+    _assert_names_the_missing_package(
+        [sys.executable, '-c', 'from igp_sim.entry_points import pump_node; '
+         'raise SystemExit(pump_node())'], tmp_path, dict(os.environ, PYTHONPATH=str(ROOT)))
+
+
+def test_requirement_lists_agree():
+    """requirements-science.txt (the apt-ROS line) is igp_sim.dependencies.SCIENCE, and
+    requirements.txt is it plus the ROS 2 wheels; setup.py installs the same packages."""
+    from igp_sim.dependencies import SCIENCE
+
+    def lines(name):
+        text = (ROOT / name).read_text()
+        return [line.split('#')[0].strip() for line in text.splitlines()
+                if line.split('#')[0].strip()]
+
+    assert lines('requirements-science.txt') == list(SCIENCE.values())
+    assert lines('requirements.txt') == ['ros-jazzy-rclpy[fastrtps]',
+                                         'ros-jazzy-common-interfaces',
+                                         '-r requirements-science.txt']
+    tree = ast.parse((ROOT / 'setup.py').read_text())
+    setup_call, = _calls(tree, 'setup')
+    install, = (ast.literal_eval(k.value) for k in setup_call.keywords
+                if k.arg == 'install_requires')
+    names = {re.split(r'[<>=\[]', r)[0] for r in SCIENCE.values()}
+    assert {re.split(r'[<>=\[]', r)[0] for r in install} - {'setuptools'} == names
 
 
 def test_ros_install_prints_what_it_wrote(tmp_path, capsys):
@@ -197,7 +258,7 @@ def test_launch_file_declares_its_arguments_and_starts_our_nodes(name):
     for node in _calls(tree, 'Node'):
         keywords = {k.arg: k.value for k in node.keywords}
         assert keywords['package'].value == 'igp_sim'
-        assert f"'{keywords['executable'].value} = igp_sim.nodes." in setup_py
+        assert f"'{keywords['executable'].value} = igp_sim.entry_points:" in setup_py
     used = {call.args[0].value for call in _calls(tree, 'LaunchConfiguration')}
     assert used == declared  # every argument is used, none is used undeclared
     default = [c for c in _calls(tree, 'PathJoinSubstitution')]
