@@ -21,7 +21,12 @@ from igp_sim.core.cycle import simulate_cycle
 from igp_sim.core.geometry import GearPair, GeometryError
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.profiles import MeshProfiles
-from igp_sim.core.summary import interference_note, model_geometry_summary
+from igp_sim.core.summary import (
+    INTERFERENCE_WARN_SHARE,
+    interference_log_level,
+    interference_note,
+    model_geometry_summary,
+)
 from igp_sim.parameters import ModelParameters, ParameterError
 
 #: A set whose outlines never overlap inside the cells (no sealed pocket anywhere).
@@ -155,6 +160,17 @@ def test_results_without_interference_are_unchanged():
     for name in ('p1', 'p2'):
         assert ours.peak(name)[0] == pytest.approx(theirs.peak(name)[0], rel=1e-9)
     assert interference_note(model) is None
+
+
+def test_the_paper_sets_overlap_is_information_a_deeper_one_a_warning(paper_model):
+    """0.49 % of V2's minimum (the defaults) is below INTERFERENCE_WARN_SHARE (1 %): logged as
+    information; addenda 5 % longer overlap by 1.3 %: a warning."""
+    assert INTERFERENCE_WARN_SHARE == 0.01
+    assert '(0.49% of its minimum)' in interference_note(paper_model)
+    assert interference_log_level(paper_model) == 'info'
+    deeper = PressureModel.build(ModelParameters(addendum_coeff=1.05))
+    assert '(1.31% of its minimum)' in interference_note(deeper)
+    assert interference_log_level(deeper) == 'warning'
 
 
 def test_paper_case_iii_peak_moves_to_the_independent_figure(paper_model):

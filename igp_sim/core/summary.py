@@ -63,6 +63,21 @@ def model_geometry_summary(model: PressureModel) -> dict[str, Any]:
     return out
 
 
+#: Share of a cell's minimum cross-section (``share_of_minimum``) from which a node logs the
+#: interference note as a warning; below it the overlap is a property of the gear set (the
+#: paper's pair at the defaults: 0.49 % of V2), logged as information.
+INTERFERENCE_WARN_SHARE = 0.01
+
+
+def interference_log_level(model: PressureModel) -> str:
+    """``'warning'`` if the outlines overlap by ``INTERFERENCE_WARN_SHARE`` of a cell's minimum
+    or more, else ``'info'`` (the logger method for ``interference_note``).
+    """
+    figures = interference_figures(model.cells, model.sections)
+    worst = max(f['share_of_minimum'] for f in figures.values())
+    return 'warning' if worst >= INTERFERENCE_WARN_SHARE else 'info'
+
+
 def interference_note(model: PressureModel) -> str | None:
     """One line on how far the outlines overlap in the cells, or None if they do not."""
     figures = interference_figures(model.cells, model.sections)

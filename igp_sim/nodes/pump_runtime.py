@@ -43,7 +43,7 @@ from igp_sim.core.hold import hold_nonfinite
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.startup import warm_up
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS, PressureStream
-from igp_sim.core.summary import interference_note
+from igp_sim.core.summary import interference_log_level, interference_note
 from igp_sim.nodes import publishing_loop as loop
 from igp_sim.nodes.input_qos import INPUT_QOS
 from igp_sim.nodes.schedule import InputSchedule, StreamClock
@@ -230,7 +230,7 @@ class PumpRuntime:
         self._model = self._warm_up()
         note = interference_note(self._model)
         if note:  # the pair interferes: say how much of the cells it seals off
-            node.get_logger().warning(note)
+            getattr(node.get_logger(), interference_log_level(self._model))(note)
         # HISTORY_S of messages (at least 100): after a stall of the node, its catch-up burst
         # (at most MAX_BACKLOG_S of messages) is not overwritten before a reliable subscriber,
         # itself stalled for up to a second, has taken it
