@@ -18,7 +18,6 @@ keeps what was written, exit code 1. See docs/recording.md.
 
 from __future__ import annotations
 
-import math
 import signal
 import sys
 import threading
@@ -26,20 +25,25 @@ import time
 from importlib import import_module
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from igp_sim.nodes.node_config import (
+    ParameterError,
+    Setting,
+    declare,
+    help_table,
+    warn_unknown_arguments,
+)
+from igp_sim.nodes.pump_follower import PumpParameterFollower
 from igp_sim.recording.bag import MIN_SPLIT_SIZE, BagWriter, OutputLayout
-from igp_sim.recording.dataset import PUMP_METADATA
 from igp_sim.recording.discovery import Action, Decision, TopicEntry, TopicPlan, parse_topic_entry
 from igp_sim.recording.gaps import SequenceGaps
 from igp_sim.recording.metadata import TopicMetadata
 from igp_sim.recording.qos import from_rclpy, to_rclpy
 from igp_sim.recording.schemas import normalize_type_name, type_hash
-from igp_sim.recording.snapshots import SnapshotTracker
+from igp_sim.recording.snapshots import PUMP_METADATA
 from igp_sim.recording.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriteError
-from igp_sim.ros_params import fixed_descriptor as _describe
 
 #: The pump's topics (relative names resolve in the recorder's namespace).
 DEFAULT_TOPICS = ['pressure', 'volume', 'speed', 'inlet_pressure', 'outlet_pressure',
@@ -48,37 +52,31 @@ DEFAULT_TOPICS = ['pressure', 'volume', 'speed', 'inlet_pressure', 'outlet_press
 DRAIN_LIMIT = 2000
 
 
-class ConfigError(ValueError):
-    """A parameter value the recorder cannot use; the message says what is allowed."""
-
-
-
-
-PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
-    'topics': (DEFAULT_TOPICS, _describe(
-        'topics to record: NAME or NAME:pkg/msg/Type (relative names resolve in the node '
-        'namespace); subscribed once the type is known (given, or from any publisher or '
-        'subscriber), even before a publisher exists')),
-    'output': ('', _describe(
-        'NAME.mcap (a file; NAME_<i>.mcap when splitting), a folder (a rosbag2 bag: '
-        'NAME_<i>.mcap and metadata.yaml) or empty (./igp_<date-time>.mcap)')),
-    'compression': ('zstd', _describe('chunk compression', constraints='zstd, lz4 or none')),
-    'chunk_size': (DEFAULT_CHUNK_SIZE, _describe(
-        'uncompressed chunk size at which a chunk is written [bytes]', low=4096, high=1 << 30,
-        integer=True)),
-    'flush_interval': (1.0, _describe(
-        'longest time a received message stays off disk [s]', low=0.01, high=3600.0)),
-    'split_size': (0, _describe(
-        f'start a new file once a file reaches this size [bytes]; 0 = never, else >= '
-        f'{MIN_SPLIT_SIZE}', low=0, high=1 << 62, integer=True)),
-    'split_duration': (0.0, _describe(
-        'start a new file once a file spans this much receive time [s]; 0 = never',
-        low=0.0, high=1e9)),
-    'queue_depth': (1000, _describe(
-        'history depth of each subscription [messages]', low=1, high=1_000_000, integer=True)),
-    'discovery_interval': (0.1, _describe(
-        'how often the graph is checked for new publishers [s]', low=0.05, high=60.0)),
-}
+PARAMETERS: tuple[Setting, ...] = (
+    Setting('topics', DEFAULT_TOPICS,
+            'topics to record: NAME or NAME:pkg/msg/Type (relative names resolve in the node '
+            'namespace); subscribed once the type is known (given, or from any publisher or '
+            'subscriber), even before a publisher exists', kind=list),
+    Setting('output', '',
+            'NAME.mcap (a file; NAME_<i>.mcap when splitting), a folder (a rosbag2 bag: '
+            'NAME_<i>.mcap and metadata.yaml) or empty (./igp_<date-time>.mcap)'),
+    Setting('compression', 'zstd', 'chunk compression', choices=tuple(COMPRESSIONS)),
+    Setting('chunk_size', DEFAULT_CHUNK_SIZE,
+            'uncompressed chunk size at which a chunk is written [bytes]', kind=int, low=4096,
+            high=1 << 30),
+    Setting('flush_interval', 1.0, 'longest time a received message stays off disk [s]',
+            kind=float, low=0.01, high=3600.0),
+    Setting('split_size', 0,
+            f'start a new file once a file reaches this size [bytes]; 0 = never, else >= '
+            f'{MIN_SPLIT_SIZE}', kind=int, low=0, high=1 << 62),
+    Setting('split_duration', 0.0,
+            'start a new file once a file spans this much receive time [s]; 0 = never',
+            kind=float, low=0.0, high=1e9),
+    Setting('queue_depth', 1000, 'history depth of each subscription [messages]', kind=int,
+            low=1, high=1_000_000),
+    Setting('discovery_interval', 0.1, 'how often the graph is checked for new publishers [s]',
+            kind=float, low=0.05, high=60.0),
+)
 
 
 class _Recorded:
@@ -101,7 +99,9 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('recorder_node', **kwargs)
-        values = self._declare()
+        values = declare(self, PARAMETERS)
+        _check(values)
+        warn_unknown_arguments(self, PARAMETERS)
         self._plan = TopicPlan(self._resolve_topics(values['topics']), values['queue_depth'])
         self._topics = self._plan.topics
         layout = OutputLayout.resolve(values['output'])
@@ -112,12 +112,9 @@ class RecorderNode(Node):
         self.failed: Exception | None = None
         self._recorded: dict[str, _Recorded] = {}  # topic -> its subscription and channel
         self._gaps = SequenceGaps()  # messages publishers sent that never arrived
-        self._pump_params_pending = False
-        self._pump_topic: str | None = None
-        self._snapshots = SnapshotTracker()
-        self._parameter_events: Any = None
         # Steady time: the flush bound holds with use_sim_time too, whatever /clock does.
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._pump = PumpParameterFollower(self, self._store_snapshot, self._steady)
         self._flush_timer = self.create_timer(values['flush_interval'] / 2, self._flush,
                                               clock=self._steady)
         self._discovery_timer = self.create_timer(values['discovery_interval'], self._discover,
@@ -130,28 +127,17 @@ class RecorderNode(Node):
 
     # -- parameters ---------------------------------------------------------------------------
 
-    def _declare(self) -> dict[str, Any]:
-        values: dict[str, Any] = {}
-        for name, (default, descriptor) in PARAMETERS.items():
-            try:
-                value = self.declare_parameter(name, default, descriptor).value
-            except Exception as exc:  # wrong type or outside the descriptor's range
-                raise ConfigError(f'parameter {name!r}: {exc}; {descriptor.description}') from None
-            values[name] = value
-        _check(values)
-        return values
-
     def _resolve_topics(self, entries: list[str]) -> list[TopicEntry]:
         topics: dict[str, TopicEntry] = {}
         for text in entries:
             try:
                 entry = parse_topic_entry(text)
             except ValueError as exc:
-                raise ConfigError(f'parameter topics: {exc}') from None
+                raise ParameterError(f'parameter topics: {exc}') from None
             try:
                 resolved = self.resolve_topic_name(entry.name)
             except Exception as exc:
-                raise ConfigError(f'parameter topics: {entry.name!r} is not a valid topic name '
+                raise ParameterError(f'parameter topics: {entry.name!r} is not a valid topic name '
                                   f'({exc})') from None
             if resolved not in topics or entry.type_name:
                 topics[resolved] = TopicEntry(resolved, entry.type_name)
@@ -181,7 +167,7 @@ class RecorderNode(Node):
             except (McapWriteError, OSError) as exc:
                 self._fail(exc)
                 return
-        self._check_pump_restart()
+        self._pump.check()
 
     def _apply(self, topic: str, decision: Decision, infos: list[Any]) -> None:
         log = self.get_logger()
@@ -213,7 +199,7 @@ class RecorderNode(Node):
                 log.warning(f'{topic}: a best-effort publisher does not connect to the reliable '
                             'subscription made before it appeared; its messages are not '
                             'recorded')
-        self._after_publishers(topic)
+        self._pump.publishers_known(topic)
 
     def _subscribe(self, topic: str, decision: Decision, infos: list[Any]) -> None:
         log = self.get_logger()
@@ -240,16 +226,7 @@ class RecorderNode(Node):
         else:
             log.info(f'recording {topic} [{type_name}] ({_qos_text(decision)}, {len(infos)} '
                      'publisher(s))')
-            self._after_publishers(topic)
-
-    def _after_publishers(self, topic: str) -> None:
-        """A topic's publishers are known: follow the pump publishing ``.../pressure`` (its
-        parameters are stored now, and again when it restarts or they change).
-        """
-        if self._pump_topic is None and topic.rsplit('/', 1)[-1] == 'pressure':
-            self._pump_topic = topic
-        if topic == self._pump_topic:
-            self._check_pump_restart()
+            self._pump.publishers_known(topic)
 
     def _create_subscription(self, topic: str, recorded: _Recorded, request: Any) -> Any:
         return self.create_subscription(recorded.msg_type, topic, self._callback(recorded),
@@ -340,111 +317,14 @@ class RecorderNode(Node):
 
     # -- pump parameters ----------------------------------------------------------------------
 
-    def _check_pump_restart(self) -> None:
-        """Fetch the pump's parameters when a new publisher appears on its pressure topic
-        (the first one, or the pump restarted, perhaps with other parameters).
-        """
-        topic = self._pump_topic
-        if topic is None or self._pump_params_pending:
-            return
-        infos = self.get_publishers_info_by_topic(topic)
-        if self._snapshots.new_publisher(bytes(info.endpoint_gid) for info in infos):
-            if self._snapshots.stored:
-                self.get_logger().info(f'a new publisher on {topic} (the pump restarted?): '
-                                       'storing its parameters again')
-            self._fetch_pump_parameters(topic)
-
-    def _fetch_pump_parameters(self, topic: str) -> None:
-        """Store the parameters of the node publishing ``topic`` (async, best effort).
-
-        Discovery can report a publisher before its node's name (``_NODE_NAME_UNKNOWN_``): the
-        name is looked up again until it is known.
-        """
-        self._pump_params_pending = True
-        deadline = time.monotonic() + 10.0
-
-        def find_node() -> None:
-            for info in self.get_publishers_info_by_topic(topic):
-                if 'UNKNOWN' not in info.node_name:
-                    lookup.cancel()
-                    self._ask_parameters(f'{info.node_namespace.rstrip("/")}/{info.node_name}',
-                                         deadline)
-                    return
-            if time.monotonic() > deadline:
-                lookup.cancel()
-                self._pump_params_pending = False
-                self.get_logger().info(f'the node publishing {topic} stayed unnamed; its '
-                                       'parameters are not stored')
-
-        lookup = self.create_timer(0.2, find_node, clock=self._steady)
-
     def _store_snapshot(self, data: dict[str, str]) -> bool:
+        """Write a ``pump_parameters`` record (``PumpParameterFollower``'s callback)."""
         try:
             self._bag.set_metadata(PUMP_METADATA, data)
         except (McapWriteError, OSError) as exc:
             self._fail(exc)
             return False
-        self._snapshots.store(data)
         return True
-
-    def _ask_parameters(self, remote: str, deadline: float) -> None:
-        from rclpy.parameter import parameter_value_to_python
-        from rclpy.parameter_client import AsyncParameterClient
-
-        client = AsyncParameterClient(self, remote)
-
-        def got_values(names: list[str], future: Any) -> None:
-            self._pump_params_pending = False
-            response = future.result()
-            if response is None:
-                return
-            data = {'node': remote}
-            for name, value in zip(names, response.values):
-                data[name] = repr(parameter_value_to_python(value))
-            if self._store_snapshot(data):
-                self.get_logger().info(f'stored {len(names)} parameters of {remote}')
-                self._follow_parameter_events()
-
-        def got_names(future: Any) -> None:
-            response = future.result()
-            if response is None:
-                self._pump_params_pending = False
-                return
-            names = sorted(response.result.names)
-            client.get_parameters(names).add_done_callback(
-                lambda f: got_values(names, f))
-
-        def ask() -> None:
-            if client.services_are_ready():
-                timer.cancel()
-                client.list_parameters().add_done_callback(got_names)
-            elif time.monotonic() > deadline:
-                timer.cancel()
-                self._pump_params_pending = False
-                self.get_logger().info(f'{remote} offers no parameter services; its parameters '
-                                       'are not stored')
-
-        timer = self.create_timer(0.2, ask, clock=self._steady)
-
-    def _follow_parameter_events(self) -> None:
-        """Store a new snapshot whenever the pump node's parameters change (/parameter_events)."""
-        if self._parameter_events is not None:
-            return
-        from rcl_interfaces.msg import ParameterEvent
-        from rclpy.parameter import parameter_value_to_python
-        from rclpy.qos import qos_profile_parameter_events
-
-        def on_event(event: Any) -> None:
-            changes = {p.name: repr(parameter_value_to_python(p.value))
-                       for p in list(event.new_parameters) + list(event.changed_parameters)}
-            data = self._snapshots.after_event(event.node, changes,
-                                               [p.name for p in event.deleted_parameters])
-            if data is not None and self._store_snapshot(data):
-                self.get_logger().info(f'stored the parameters of {event.node} again '
-                                       f'({", ".join(sorted(changes))} changed)')
-
-        self._parameter_events = self.create_subscription(
-            ParameterEvent, '/parameter_events', on_event, qos_profile_parameter_events)
 
     # -- durability ---------------------------------------------------------------------------
 
@@ -485,35 +365,19 @@ class RecorderNode(Node):
 
 
 def _check(values: dict[str, Any]) -> None:
-    """Range and consistency checks the descriptors cannot express."""
+    """What the table's rows cannot say: at least one topic, a split size that is off or
+    large enough.
+    """
     topics = values['topics']
-    if topics is None or topics == []:  # rclpy gives None for `topics:=[]`
-        raise ConfigError('parameter topics: [] (an empty list); name at least one topic, e.g. '
-                          "\"topics:=['pressure']\" (entries NAME or NAME:pkg/msg/Type)")
-    if not isinstance(topics, list) or not all(isinstance(t, str) and t.strip() for t in topics):
-        raise ConfigError(f'parameter topics: {topics!r}; expected a non-empty list of topic '
-                          'names (NAME or NAME:pkg/msg/Type)')
-    if values['compression'] not in COMPRESSIONS:
-        raise ConfigError(f'parameter compression: {values["compression"]!r}; allowed: '
-                          f'{", ".join(COMPRESSIONS)}')
-    for name in ('chunk_size', 'split_size', 'queue_depth'):
-        if isinstance(values[name], bool) or not isinstance(values[name], int):
-            raise ConfigError(f'parameter {name}: {values[name]!r} is not an integer')
-    for name in ('flush_interval', 'split_duration', 'discovery_interval'):
-        value = values[name]
-        if isinstance(value, int) and not isinstance(value, bool):
-            values[name] = float(value)
-        elif not isinstance(value, float) or not math.isfinite(value):
-            raise ConfigError(f'parameter {name}: {value!r} is not a finite number of seconds')
-    limits = {'chunk_size': (4096, 1 << 30), 'flush_interval': (0.01, 3600.0),
-              'split_size': (0, 1 << 62), 'split_duration': (0.0, 1e9),
-              'queue_depth': (1, 1_000_000), 'discovery_interval': (0.05, 60.0)}
-    for name, (low, high) in limits.items():
-        if not low <= values[name] <= high:
-            raise ConfigError(f'parameter {name}: {values[name]!r} is outside [{low}, {high}]')
+    if not topics:  # rclpy gives None for `topics:=[]`
+        raise ParameterError('parameter topics: [] (an empty list); name at least one topic, '
+                             "e.g. \"topics:=['pressure']\" (entries NAME or NAME:pkg/msg/Type)")
+    if not all(t.strip() for t in topics):
+        raise ParameterError(f'parameter topics: {topics!r}; expected a non-empty list of topic '
+                             'names (NAME or NAME:pkg/msg/Type)')
     if 0 < values['split_size'] < MIN_SPLIT_SIZE:
-        raise ConfigError(f'parameter split_size: {values["split_size"]} B; 0 (off) or >= '
-                          f'{MIN_SPLIT_SIZE} B')
+        raise ParameterError(f'parameter split_size: {values["split_size"]} B; 0 (off) or >= '
+                             f'{MIN_SPLIT_SIZE} B')
 
 
 def _spin(node: RecorderNode, executor: Any, stop: threading.Event) -> int:
@@ -527,9 +391,8 @@ def _spin(node: RecorderNode, executor: Any, stop: threading.Event) -> int:
 def help_text() -> str:
     """``recorder_node --help``: usage and the node's parameters."""
     from igp_sim.nodes.runner import usage_text
-    from igp_sim.ros_params import descriptors_text
 
-    return usage_text('recorder_node', __doc__.split('\n\n')[0], descriptors_text(PARAMETERS))
+    return usage_text('recorder_node', __doc__.split('\n\n')[0], help_table(PARAMETERS))
 
 
 def main(args: list[str] | None = None) -> int:
@@ -541,7 +404,7 @@ def main(args: list[str] | None = None) -> int:
     return run_node('recorder_node', RecorderNode, args, help_text=help_text, spin=_spin)
 
 
-__all__ = ['RecorderNode', 'main', 'DEFAULT_TOPICS', 'PARAMETERS', 'ConfigError']
+__all__ = ['RecorderNode', 'main', 'DEFAULT_TOPICS', 'PARAMETERS']
 
 if __name__ == '__main__':
     sys.exit(main())

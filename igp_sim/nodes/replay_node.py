@@ -17,6 +17,7 @@ file names is imported otherwise.
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import threading
@@ -24,11 +25,16 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
+from igp_sim.nodes.node_config import (
+    ParameterError,
+    Setting,
+    declare,
+    help_table,
+    warn_unknown_arguments,
+)
 from igp_sim.recording.interfaces import InterfaceError, message_class
 from igp_sim.recording.qos import from_yaml, offer_for_recording, to_rclpy
 from igp_sim.recording.reader import (
@@ -38,7 +44,7 @@ from igp_sim.recording.reader import (
     iter_messages,
     recording_files,
 )
-from igp_sim.ros_params import fixed_descriptor as _describe
+from igp_sim.recording.snapshots import PUMP_METADATA, RECORDED_PARAMETER
 
 #: Longest single sleep while waiting for a message's time, s (keeps stop requests and /clock
 #: responsive).
@@ -49,27 +55,23 @@ SPIN_MARGIN = 0.0015
 SMALL_QUEUE = 10
 
 
-class ConfigError(ValueError):
-    """A parameter value the player cannot use."""
-
-
-
-
-PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
-    'file': ('', _describe('recording to play: an .mcap file, or a bag folder / split set '
-                           '(NAME_0.mcap, NAME_1.mcap, ...) played in order')),
-    'rate': (1.0, _describe('playback speed factor (2.0 = twice as fast)', 1e-3, 1000.0)),
-    'loop': (False, _describe('play again from the start when the end is reached')),
-    'topics': (Parameter.Type.STRING_ARRAY, _describe('topics to play (default: all)')),
-    'start_offset': (0.0, _describe('skip this much of the recording [s]', 0.0, 1e9)),
-    'publish_clock': (False, _describe('publish the playback time on /clock')),
-    'clock_rate': (100.0, _describe('/clock messages per second of wall time [Hz]', 1.0,
-                                    10000.0)),
-    'delay': (1.0, _describe('wait between creating the publishers and the first message, so '
-                             'subscribers can match [s]', 0.0, 3600.0)),
-    'queue_depth': (100, _describe('history depth of each publisher [messages]', 1, 1_000_000,
-                                   integer=True)),
-}
+PARAMETERS: tuple[Setting, ...] = (
+    Setting('file', '', 'recording to play: an .mcap file, or a bag folder / split set '
+                        '(NAME_0.mcap, NAME_1.mcap, ...) played in order'),
+    Setting('rate', 1.0, 'playback speed factor (2.0 = twice as fast)', kind=float, low=1e-3,
+            high=1000.0),
+    Setting('loop', False, 'play again from the start when the end is reached', kind=bool),
+    Setting('topics', None, 'topics to play (default: all)', kind=list),
+    Setting('start_offset', 0.0, 'skip this much of the recording [s]', kind=float, low=0.0,
+            high=1e9),
+    Setting('publish_clock', False, 'publish the playback time on /clock', kind=bool),
+    Setting('clock_rate', 100.0, '/clock messages per second of wall time [Hz]', kind=float,
+            low=1.0, high=10000.0),
+    Setting('delay', 1.0, 'wait between creating the publishers and the first message, so '
+                          'subscribers can match [s]', kind=float, low=0.0, high=3600.0),
+    Setting('queue_depth', 100, 'history depth of each publisher [messages]', kind=int, low=1,
+            high=1_000_000),
+)
 
 
 class ReplayNode(Node):
@@ -79,6 +81,11 @@ class ReplayNode(Node):
         super().__init__('replay_node', **kwargs)
         values = self._declare()
         self._files = self._open(values['file'])
+        # the recording's pump parameters, for a recorder that records this replay (they are
+        # the pump's, not this player's); read-only, never taken from the command line
+        self.declare_parameter(
+            RECORDED_PARAMETER, json.dumps(_pump_parameters(self._files) or {}, sort_keys=True),
+            _recorded_descriptor(), ignore_override=True)
         self._rate: float = values['rate']
         self._loop: bool = values['loop']
         self._offset_ns = round(values['start_offset'] * 1e9)
@@ -112,37 +119,20 @@ class ReplayNode(Node):
     # -- set-up -------------------------------------------------------------------------------
 
     def _declare(self) -> dict[str, Any]:
-        values: dict[str, Any] = {}
-        for name, (default, descriptor) in PARAMETERS.items():
-            try:
-                parameter = self.declare_parameter(name, default, descriptor)
-            except Exception as exc:  # wrong type or outside the descriptor's range
-                raise ConfigError(f'parameter {name!r}: {exc}; {descriptor.description}') from None
-            value = parameter.value
-            if name == 'topics':
-                value = list(value) if value is not None else []
-            elif isinstance(default, float) and isinstance(value, int) \
-                    and not isinstance(value, bool):
-                value = float(value)
-            values[name] = value
-        for name in ('rate', 'start_offset', 'clock_rate', 'delay'):
-            value = values[name]
-            if not isinstance(value, float) or not math.isfinite(value):
-                raise ConfigError(f'parameter {name}: {value!r} is not a finite number')
-        if not values['rate'] > 0:
-            raise ConfigError(f'parameter rate: {values["rate"]!r}; must be > 0')
+        values = declare(self, PARAMETERS)
         if not values['file']:
-            raise ConfigError('parameter file is required: the .mcap file or bag folder to '
-                              'play (-p file:=run.mcap)')
+            raise ParameterError('parameter file is required: the .mcap file or bag folder to '
+                                 'play (-p file:=run.mcap)')
+        warn_unknown_arguments(self, PARAMETERS)
         return values
 
     def _open(self, name: str) -> list[Path]:
         try:
             files = recording_files([name])
         except (OSError, ValueError) as exc:
-            raise ConfigError(f'parameter file: {exc}') from None
+            raise ParameterError(f'parameter file: {exc}') from None
         if not files:
-            raise ConfigError(f'parameter file: {name} holds no .mcap file')
+            raise ParameterError(f'parameter file: {name} holds no .mcap file')
         return files
 
     def _create_publishers(self, depth: int) -> int | None:
@@ -180,7 +170,7 @@ class ReplayNode(Node):
             self.get_logger().warning(f'not in the recording: {", ".join(sorted(missing))}')
         if not self._topic_pubs:
             reasons = unplayable + [f'{t} (not in the recording)' for t in sorted(missing)]
-            raise ConfigError(
+            raise ParameterError(
                 f'nothing to play in {", ".join(str(f) for f in self._files)}: '
                 + ('; '.join(reasons) if reasons else 'the recording has no channels'))
         if depth < SMALL_QUEUE:
@@ -271,6 +261,31 @@ class ReplayNode(Node):
                 f'(queue_depth {self._depth})')
 
 
+def _recorded_descriptor() -> Any:
+    from igp_sim.ros_params import fixed_descriptor
+
+    return fixed_descriptor('the pump parameters stored in the recording (its first '
+                            'pump_parameters record, JSON; {} if none): recorder_node stores '
+                            'them when it records this replay')
+
+
+def _pump_parameters(files: list[Path]) -> dict[str, str] | None:
+    """The first ``pump_parameters`` Metadata record of the recording (from the files'
+    summaries; None if there is none or no file is finished).
+    """
+    from mcap.reader import make_reader
+
+    for path in files:
+        try:
+            with open(path, 'rb') as f:
+                for record in make_reader(f).iter_metadata():
+                    if record.name == PUMP_METADATA:
+                        return dict(record.metadata)
+        except Exception:  # noqa: BLE001 - unfinished or damaged: no summary to ask
+            continue
+    return None
+
+
 def _channels(path: Path) -> tuple[dict[str, tuple[str, str]], int | None] | None:
     """``{topic: (type, offered_qos_profiles)}`` and the first log time of one file.
 
@@ -324,9 +339,8 @@ def _spin(node: ReplayNode, executor: Any, stop: threading.Event) -> int:
 def help_text() -> str:
     """``replay_node --help``: usage and the node's parameters."""
     from igp_sim.nodes.runner import usage_text
-    from igp_sim.ros_params import descriptors_text
 
-    return usage_text('replay_node', __doc__.split('\n\n')[0], descriptors_text(PARAMETERS))
+    return usage_text('replay_node', __doc__.split('\n\n')[0], help_table(PARAMETERS))
 
 
 def main(args: list[str] | None = None) -> int:
@@ -336,7 +350,7 @@ def main(args: list[str] | None = None) -> int:
     return run_node('replay_node', ReplayNode, args, help_text=help_text, spin=_spin)
 
 
-__all__ = ['ReplayNode', 'main', 'PARAMETERS', 'ConfigError']
+__all__ = ['ReplayNode', 'main', 'PARAMETERS']
 
 if __name__ == '__main__':
     sys.exit(main())

@@ -31,6 +31,7 @@ from igp_sim.recording.reader import (
     iter_messages,
     recording_files,
 )
+from igp_sim.recording.snapshots import PUMP_METADATA
 
 __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pinion_of',
            'PUMP_METADATA', 'MissingChannel', 'TeethPart', 'teeth_parts', 'PRESSURE_CHANNELS',
@@ -38,8 +39,6 @@ __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pi
 
 ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
 SCALAR_TYPE = 'std_msgs/msg/Float64'
-#: Name of the Metadata record in which the recorder stores the pump node's parameters.
-PUMP_METADATA = 'pump_parameters'
 _SCALARS = ('speed', 'inlet_pressure', 'outlet_pressure')
 #: The channels analysis and plots need, in pump_node's order.
 PRESSURE_CHANNELS = ('t', 'angle', 'p1', 'p2')

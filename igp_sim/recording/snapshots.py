@@ -9,9 +9,47 @@ to store from a parameter event, storing nothing when nothing changed.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Mapping
+from typing import Any
 
-__all__ = ['SnapshotTracker']
+__all__ = ['SnapshotTracker', 'snapshot_of', 'is_pump_topic', 'RECORDED_PARAMETER',
+           'PUMP_METADATA']
+
+#: Name of the Metadata record in which the recorder stores the pump node's parameters.
+PUMP_METADATA = 'pump_parameters'
+
+#: replay_node's read-only parameter holding the recording's pump parameters (JSON), so that a
+#: replay recorded again keeps the pump's parameters, not the player's.
+RECORDED_PARAMETER = 'recorded_pump_parameters'
+#: The parameter that tells a pump node from another publisher of the topic.
+PUMP_MARKER = 'teeth_pinion'
+
+
+def is_pump_topic(topic: str) -> bool:
+    """Whether ``topic`` is a pump's pressure topic (``pressure`` in any namespace)."""
+    return topic.rsplit('/', 1)[-1] == 'pressure'
+
+
+def snapshot_of(node: str, values: Mapping[str, Any]) -> dict[str, str] | None:
+    """The ``pump_parameters`` record for the parameters ``values`` (Python values) of the
+    node ``node`` publishing the pump's topic: ``node``, then each ``name: repr(value)`` in
+    name order, if it is a pump (it has ``teeth_pinion``); the recorded pump's record, plus
+    ``replayed_by``, if it is a replay_node carrying one; else None (nothing to store).
+    """
+    if PUMP_MARKER in values:
+        return {'node': node, **{name: repr(values[name]) for name in sorted(values)}}
+    text = values.get(RECORDED_PARAMETER)
+    if not isinstance(text, str) or not text:
+        return None
+    try:
+        recorded = json.loads(text)
+    except ValueError:
+        return None
+    if not isinstance(recorded, dict) or PUMP_MARKER not in recorded or not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in recorded.items()):
+        return None
+    return {**recorded, 'node': recorded.get('node', ''), 'replayed_by': node}
 
 
 class SnapshotTracker:
