@@ -4,6 +4,7 @@ reach both, when the publisher waits for both subscribers as the docs say (``ros
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -57,13 +58,35 @@ def test_input_qos_takes_volatile_and_transient_local_publishers_best_available_
         node.destroy_node()
 
 
+def udp_listening(pid: int) -> list[tuple[str, int]]:
+    """The (address, port) of every UDP socket of process ``pid`` (from /proc)."""
+    import socket
+    import struct
+
+    inodes = set()
+    for fd in os.listdir(f'/proc/{pid}/fd'):
+        try:
+            target = os.readlink(f'/proc/{pid}/fd/{fd}')
+        except OSError:
+            continue
+        if target.startswith('socket:['):
+            inodes.add(target[8:-1])
+    out = []
+    with open('/proc/net/udp') as f:
+        for line in f.readlines()[1:]:
+            fields = line.split()
+            if fields[9] in inodes:
+                address, port = fields[1].split(':')
+                out.append((socket.inet_ntoa(struct.pack('<I', int(address, 16))),
+                            int(port, 16)))
+    return out
+
+
 def publish_once(value: float, wait_for: int) -> None:
     """What ``ros2 topic pub --once -w WAIT_FOR speed std_msgs/msg/Float64`` does: a
     participant of its own, a default-QoS publisher, wait until it matches ``wait_for``
     subscriptions, send once, stay 0.1 s, go.
     """
-    import os
-
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -95,6 +118,12 @@ def test_commands_sent_once_reach_pump_and_recorder(tmp_path, rclpy_context, lau
 
     output = tmp_path / 'bench.mcap'
     recorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={output}')
+    # discovery is LOCALHOST here: the node's RTPS ports (its advertised locators, in its
+    # domain's block of 250) listen on 127.0.0.1 only
+    block = 7400 + 250 * int(os.environ['ROS_DOMAIN_ID'])
+    rtps = [(address, port) for address, port in udp_listening(recorder.proc.pid)
+            if block <= port < block + 250]
+    assert rtps and {address for address, _ in rtps} == {'127.0.0.1'}, rtps
     pump = launch_node(PUMP, '--ros-args', '-p', f'sample_rate:={SAMPLE_RATE}', '-p',
                        'publish_rate:=50.0')
     node = rclpy.create_node('bench_driver', context=rclpy_context)

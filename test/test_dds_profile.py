@@ -44,3 +44,20 @@ def test_a_users_configuration_wins(tmp_path: Path) -> None:
     env = {}
     assert 'DEFAULT_FASTRTPS_PROFILES.xml' in dds_profile.use_writer_profile(env, str(tmp_path))
     assert env == {}
+
+
+def test_with_localhost_discovery_the_transports_are_loopback_only(tmp_path: Path) -> None:
+    for local in ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}, {'ROS_LOCALHOST_ONLY': '1'}):
+        env = dict(local)
+        note = dds_profile.use_writer_profile(env, str(tmp_path))
+        assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == str(dds_profile.LOOPBACK_PROFILE)
+        assert '127.0.0.1 only' in note
+    root = ET.parse(dds_profile.LOOPBACK_PROFILE).getroot()
+    udp, = [d for d in root.iter(f'{{{NS["p"]}}}transport_descriptor')
+            if d.findtext('p:type', namespaces=NS) == 'UDPv4']
+    assert [a.text for a in udp.iter(f'{{{NS["p"]}}}address')] == ['127.0.0.1']
+    participant = root.find('p:participant', NS)
+    assert participant.findtext('p:rtps/p:useBuiltinTransports', namespaces=NS) == 'false'
+    # the writer profile is the same as without LOCALHOST
+    writer = ET.parse(dds_profile.PROFILE).getroot().find('p:publisher', NS)
+    assert ET.tostring(root.find('p:publisher', NS)) == ET.tostring(writer)

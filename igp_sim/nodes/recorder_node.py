@@ -397,7 +397,10 @@ def help_text() -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Record until SIGINT/SIGTERM (exit 0); bad parameters or output exit 2, a write error 1."""
+    from igp_sim.nodes.dds_profile import use_writer_profile
     from igp_sim.nodes.runner import run_node
+
+    use_writer_profile()  # before rclpy.init (loopback-only transports with LOCALHOST)
 
     if hasattr(signal, 'SIGXFSZ'):  # a file size limit: get EFBIG, not death
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

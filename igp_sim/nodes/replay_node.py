@@ -345,7 +345,10 @@ def help_text() -> str:
 
 def main(args: list[str] | None = None) -> int:
     """Play, then exit 0; 1 if the recording is broken; 2 for bad parameters."""
+    from igp_sim.nodes.dds_profile import use_writer_profile
     from igp_sim.nodes.runner import run_node
+
+    use_writer_profile()  # before rclpy.init (loopback-only transports with LOCALHOST)
 
     return run_node('replay_node', ReplayNode, args, help_text=help_text, spin=_spin)
 
