@@ -49,7 +49,7 @@ def use_writer_profile(environ: MutableMapping[str, str] | None = None,
         return f'Fast DDS profiles from {local} (not igp_sim\'s)'
     if local_only(environ):
         environ[_FILE_VARIABLES[0]] = str(LOOPBACK_PROFILE)
-        return (f'Fast DDS profile {LOOPBACK_PROFILE} (NACK suppression 5 ms; transports: '
+        return (f'Fast DDS writer profile {LOOPBACK_PROFILE} (NACK suppression 5 ms; transports: '
                 'shared memory and UDP on 127.0.0.1 only, as discovery is LOCALHOST)')
     environ[_FILE_VARIABLES[0]] = str(PROFILE)
     return f'Fast DDS writer profile {PROFILE} (NACK suppression 5 ms)'
