@@ -30,7 +30,7 @@ class Dimension:
     stride: int
 
 
-def _endian(data: bytes) -> str:
+def _endian(data: bytes | memoryview) -> str:
     if len(data) < 4:
         raise CdrError(f'{len(data)} bytes: too short for a CDR encapsulation header')
     kind = data[1]
@@ -39,7 +39,7 @@ def _endian(data: bytes) -> str:
     return '<' if kind == 1 else '>'
 
 
-def decode_float64(data: bytes) -> float:
+def decode_float64(data: bytes | memoryview) -> float:
     """``std_msgs/msg/Float64`` -> its ``data``."""
     endian = _endian(data)
     if len(data) < 12:
@@ -47,7 +47,8 @@ def decode_float64(data: bytes) -> float:
     return struct.unpack_from(endian + 'd', data, 4)[0]
 
 
-def decode_float64_multi_array(data: bytes) -> tuple[list[Dimension], int, np.ndarray]:
+def decode_float64_multi_array(data: bytes | memoryview
+                               ) -> tuple[list[Dimension], int, np.ndarray]:
     """``std_msgs/msg/Float64MultiArray`` -> (``layout.dim``, ``layout.data_offset``, data).
 
     ``data`` is a read-only float64 view of the message bytes (native byte order).
@@ -76,7 +77,7 @@ def decode_float64_multi_array(data: bytes) -> tuple[list[Dimension], int, np.nd
             n = take_u32()
             if n == 0 or pos + n > end:
                 raise CdrError('Float64MultiArray: bad dimension label')
-            label = data[4 + pos:4 + pos + n - 1].decode('utf-8')
+            label = bytes(data[4 + pos:4 + pos + n - 1]).decode('utf-8')
             pos += n
             dims.append(Dimension(label, take_u32(), take_u32()))
         data_offset = take_u32()

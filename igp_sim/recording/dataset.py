@@ -138,7 +138,7 @@ class PumpRecording:
         return self.metadata.get(PUMP_METADATA, {}).get(name)
 
 
-def decode_samples(topic: str, data: bytes) -> tuple[tuple[str, ...], np.ndarray]:
+def decode_samples(topic: str, data: bytes | memoryview) -> tuple[tuple[str, ...], np.ndarray]:
     """Channel labels and the N x K sample rows of one sample message (``CdrError`` if the
     message is not an N x K ``Float64MultiArray`` with one label per channel).
     """
@@ -165,15 +165,15 @@ class _BlockBuilder:
         self.log_times: list[int] = []
         self.counts: list[int] = []
 
-    def add(self, data: bytes, log_time: int) -> None:
+    def add(self, data: bytes | memoryview, log_time: int) -> None:
         """Add one message (``CdrError`` if it does not decode: nothing is added then)."""
         labels, rows = decode_samples(self.topic, data)
         if self.labels is None:
             self.labels = labels
         elif labels != self.labels:
             raise ValueError(f'{self.topic}: channels changed from {self.labels} to {labels}')
-        if self.keep:
-            self.parts.append(rows)
+        if self.keep:  # a copy: a view would keep the whole chunk read alive
+            self.parts.append(rows.copy())
         elif 't' in labels and len(rows):
             i = labels.index('t')
             self.bounds.append((float(rows[0, i]), float(rows[-1, i])))
@@ -313,11 +313,11 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
                     builder = builders[role] = _BlockBuilder(topic, keep=not index_only)
                 if builder.topic != topic:
                     continue
-                builder.add(message.data, message.log_time)
+                builder.add(message.payload, message.log_time)
             else:
                 entry = scalars.setdefault(role, (topic, [], []))
                 if entry[0] == topic:
-                    value = decode_float64(message.data)
+                    value = decode_float64(message.payload)
                     entry[1].append(message.log_time)
                     entry[2].append(value)
         except CdrError as exc:
@@ -458,7 +458,7 @@ def stream_cycles(recording: PumpRecording, override: int | None = None,
 
     for message in iter_messages(recording.files, topics=[block.topic], problems=[]):
         try:
-            message_labels, rows = decode_samples(block.topic, message.data)
+            message_labels, rows = decode_samples(block.topic, message.payload)
         except CdrError:  # skipped, as load_recording did (and reported)
             continue
         if message_labels != labels:

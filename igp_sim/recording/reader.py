@@ -80,17 +80,26 @@ class ScanProblem:
 
 @dataclasses.dataclass(frozen=True)
 class RawMessage:
-    """One message: its channel and schema, times in ns, CDR bytes, and where it was read."""
+    """One message: its channel and schema, times in ns, CDR bytes, and where it was read.
+
+    ``payload`` is a read-only view of the CDR bytes inside the record or chunk that was read
+    (no copy: a message of 80 MB is held once); ``data`` is a copy as ``bytes``.
+    """
 
     channel: Channel
     schema: Schema | None
     log_time: int
     publish_time: int
     sequence: int
-    data: bytes
+    payload: memoryview
     path: Path
     #: Byte offset of the record holding the message (its chunk's, in a chunked file).
     offset: int = 0
+
+    @property
+    def data(self) -> bytes:
+        """The CDR bytes (a copy of ``payload``)."""
+        return self.payload.tobytes()
 
     @property
     def topic(self) -> str:
@@ -208,9 +217,13 @@ class McapScanner:
                     in_summary = True
                 elif not in_summary:
                     try:
-                        yield from self._record(opcode, body, offset, wanted)
+                        found = self._record(opcode, body, offset, wanted)
                     except McapFormatError as exc:  # its frame is sound: go on after it
                         self._skipped(exc.offset, exc.reason, offset + 9 + length)
+                        found = []
+                    body = b''  # a chunk's compressed bytes are not needed any more
+                    yield from found
+                    del found
                 offset += 9 + length
                 if not in_summary:
                     self.good_offset = offset
@@ -322,7 +335,7 @@ class McapScanner:
             return False
         known = dict(self.channels), dict(self.schemas), self.message_count
         try:
-            list(self._chunk(body, offset, None))
+            self._chunk(body, offset, None)
         except McapFormatError:
             return False
         finally:
@@ -359,15 +372,15 @@ class McapScanner:
     # -- records ------------------------------------------------------------------------------
 
     def _record(self, opcode: int, body: bytes, offset: int,
-                wanted: set[str] | None) -> Iterator[RawMessage]:
+                wanted: set[str] | None) -> list[RawMessage]:
+        """The messages of one data-section record (schemas, channels, metadata noted)."""
         try:
             if opcode == _OP_MESSAGE:
                 message = self._message(body, 0, len(body), wanted, offset)
-                if message is not None:
-                    yield message
-            elif opcode == _OP_CHUNK:
-                yield from self._chunk(body, offset, wanted)
-            elif opcode == _OP_SCHEMA:
+                return [] if message is None else [message]
+            if opcode == _OP_CHUNK:
+                return self._chunk(body, offset, wanted)
+            if opcode == _OP_SCHEMA:
                 self._schema(body)
             elif opcode == _OP_CHANNEL:
                 self._channel(body)
@@ -383,6 +396,7 @@ class McapScanner:
         except Exception as exc:  # a record whose fields do not parse
             raise McapFormatError(self.path, offset,
                                   f'corrupt record (opcode 0x{opcode:02x}): {_why(exc)}') from None
+        return []
 
     def _schema(self, body: bytes) -> None:
         schema = Schema.read(ReadDataStream(io.BytesIO(body)))
@@ -403,9 +417,10 @@ class McapScanner:
         if wanted is not None and channel.topic not in wanted:
             return None
         return RawMessage(channel, self.schemas.get(channel.schema_id), log_time, publish_time,
-                          sequence, buf[start + 22:end], self.path, offset)
+                          sequence, memoryview(buf).toreadonly()[start + 22:end], self.path,
+                          offset)
 
-    def _chunk(self, body: bytes, offset: int, wanted: set[str] | None) -> Iterator[RawMessage]:
+    def _chunk(self, body: bytes, offset: int, wanted: set[str] | None) -> list[RawMessage]:
         _start, _end, size, crc = _CHUNK_FIXED.unpack_from(body, 0)
         pos = _CHUNK_FIXED.size
         (name_len,) = _U32.unpack_from(body, pos)
@@ -449,7 +464,7 @@ class McapScanner:
                 raise McapFormatError(self.path, offset,
                                       f'corrupt chunk (record at +{pos}: {_why(exc)})') from None
             pos = end
-        yield from out
+        return out
 
 
 class _Summary(NamedTuple):
