@@ -12,6 +12,9 @@ Arguments:
   replay        a recording (.mcap file or bag folder) to play instead of running pump_node
                 (default: empty = run pump_node); replay_node publishes the recorded topic
                 names as they are, so give the namespace the recording was made in
+
+Both nodes subscribe to ``speed``: a command sent once must wait for both, e.g.
+``ros2 topic pub --once -w 2 /bench1/speed std_msgs/msg/Float64 "{data: 120.0}"``.
 """
 
 from launch import LaunchDescription
