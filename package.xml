@@ -15,6 +15,9 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- launch/*.launch.py (ros2 launch igp_sim pump.launch.py | bench.launch.py) -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
@@ -25,15 +28,14 @@
   <!-- The Python packages `mcap` (MCAP records) and `numba` (required: the compiled
        integrator; without it the stream keeps real time only at low speed, and pump_node
        warns at start with the speed it still keeps) have no rosdep key everywhere: install
-       them with `pip install -r requirements.txt`.
+       them with `pip install -r requirements-science.txt` (into the Python that runs colcon build).
        `shapely` must be version 2 or later (GEOS polygon booleans for the trapped cells); older
-       distributions ship 1.x, so prefer `pip install -r requirements.txt` there too. -->
+       distributions ship 1.x, so prefer requirements-science.txt there too. -->
   <!-- Design studies (igp-sim sweep/optimize): `pyarrow` (Parquet) and `dask[distributed]`
-       (clusters) from pip, also in requirements.txt. -->
+       (clusters) from pip, also in requirements-science.txt. -->
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>ament_flake8</test_depend>
-  <test_depend>ament_pep257</test_depend>
+  <!-- style is checked by ruff (ruff.toml, run first by scripts/test), not ament_flake8 -->
   <!-- test/test_recording_foxglove.py runs Foxglove's decoders under Node.js (node >= 20 and
        npm; skipped without them): npm ci installs test/js/package-lock.json's pinned packages. -->
 

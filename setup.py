@@ -18,6 +18,9 @@ setup(
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
                       'lz4', 'numba>=0.60', 'shapely>=2', 'pyarrow', 'dask[distributed]'],
+    # colcon test runs pytest only for a package that declares it a test dependency (else
+    # it falls back to unittest, which finds none of these tests): `extras_require['test']`
+    extras_require={'test': ['pytest']},
     zip_safe=False,
     maintainer='igp_sim developers',
     maintainer_email='igp-sim@example.org',
@@ -26,11 +29,13 @@ setup(
     python_requires='>=3.10',
     entry_points={
         'console_scripts': [
-            'igp-sim = igp_sim.cli.main:main',
-            'pump_node = igp_sim.nodes.pump_node:main',
-            'managed_pump_node = igp_sim.nodes.managed_pump_node:main',
-            'recorder_node = igp_sim.nodes.recorder_node:main',
-            'replay_node = igp_sim.nodes.replay_node:main',
+            # igp_sim.entry_points: each runs its node's main(), and names what to install
+            # (for which Python) if a dependency is missing
+            'igp-sim = igp_sim.entry_points:igp_sim',
+            'pump_node = igp_sim.entry_points:pump_node',
+            'managed_pump_node = igp_sim.entry_points:managed_pump_node',
+            'recorder_node = igp_sim.entry_points:recorder_node',
+            'replay_node = igp_sim.entry_points:replay_node',
         ],
     },
 )

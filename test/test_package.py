@@ -2,6 +2,7 @@
 
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 ROS_MODULES = {'rclpy', 'std_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'rcl_interfaces',
-               'ament_index_python', 'builtin_interfaces'}
+               'ament_index_python', 'builtin_interfaces', 'launch', 'launch_ros'}
 
 
 def _manifest():
@@ -29,7 +30,7 @@ def test_manifest_format_and_build_type():
 def test_exec_depends_cover_every_ros_import():
     depends = {e.text for e in _manifest().findall('exec_depend')}
     imported = set()
-    for path in (ROOT / 'igp_sim').rglob('*.py'):
+    for path in [*(ROOT / 'igp_sim').rglob('*.py'), *(ROOT / 'launch').glob('*.py')]:
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
                 imported |= {a.name.split('.')[0] for a in node.names}
@@ -37,6 +38,16 @@ def test_exec_depends_cover_every_ros_import():
                 imported.add(node.module.split('.')[0])
     missing = (imported & ROS_MODULES) - depends
     assert not missing, f'package.xml lacks exec_depend for {sorted(missing)}'
+
+
+def test_test_depends_are_used_and_the_license_is_shipped():
+    for name in (e.text for e in _manifest().findall('test_depend')):
+        module = name.removeprefix('python3-')
+        assert any(module in p.read_text() for p in (ROOT / 'test').glob('*.py')), \
+            f'package.xml declares test_depend {name}, no test uses it'
+    assert _manifest().findtext('license') == 'Apache-2.0'
+    text = (ROOT / 'LICENSE').read_text()
+    assert 'Apache License' in text and 'Version 2.0, January 2004' in text
 
 
 def test_layout():
@@ -56,6 +67,8 @@ def test_colcon_build(tmp_path, symlink):
     src.mkdir()
     shutil.copytree(ROOT, src / 'igp_sim', ignore=shutil.ignore_patterns(
         '.venv', '.git', 'build', 'install', 'log', '*.egg-info', '__pycache__', 'test'))
+    (src / 'igp_sim/test').mkdir()
+    shutil.copy(ROOT / 'test/test_package.py', src / 'igp_sim/test')  # for `colcon test`
     colcon = shutil.which('colcon') or str(Path(sys.prefix) / 'bin/colcon')
     cmd = [colcon, 'build', '--base-paths', str(src)] + (['--symlink-install'] if symlink else [])
     env = dict(os.environ, PATH=f'{Path(sys.prefix) / "bin"}:{os.environ.get("PATH", "")}')
@@ -69,6 +82,32 @@ def test_colcon_build(tmp_path, symlink):
     for name in LAUNCH_ARGUMENTS:
         assert (prefix / 'share/igp_sim/launch' / name).read_text() == \
             (ROOT / 'launch' / name).read_text()
+    if not symlink:
+        # the entry script colcon wrote, run where shapely is missing: a message, no traceback
+        site, = prefix.glob('lib/python*/site-packages')  # as install/setup.sh puts it
+        _assert_names_the_missing_package([str(prefix / 'lib/igp_sim/pump_node')], tmp_path,
+                                          dict(env, PYTHONPATH=str(site)))
+        # `colcon test` runs pytest (the package declares it), not unittest's zero tests; the
+        # count is the JUnit file `colcon test-result` reads
+        subprocess.run([colcon, 'test', '--base-paths', str(src), '--pytest-args',
+                        'test/test_package.py', '-k', 'manifest or layout'], cwd=tmp_path,
+                       check=True, capture_output=True, env=env, timeout=300)
+        report = ET.parse(tmp_path / 'build/igp_sim/pytest.xml').getroot()
+        suite = report if report.tag == 'testsuite' else report.find('testsuite')
+        assert (int(suite.get('tests')), int(suite.get('failures')),
+                int(suite.get('errors'))) == (2, 0, 0)
+
+
+def test_setup_declares_pytest_for_colcon_test():
+    """colcon's pytest step runs for a package whose test dependencies (``tests_require`` or
+    ``extras_require['test']``) name pytest; package.xml declares it for rosdep."""
+    tree = ast.parse((ROOT / 'setup.py').read_text())
+    setup_call, = _calls(tree, 'setup')
+    keywords = {k.arg: ast.literal_eval(k.value) for k in setup_call.keywords
+                if k.arg in ('tests_require', 'extras_require')}
+    tests = keywords.get('tests_require', []) + keywords.get('extras_require', {}).get('test', [])
+    assert 'pytest' in tests
+    assert 'python3-pytest' in {e.text for e in _manifest().findall('test_depend')}
 
 
 def test_pip_path_install(tmp_path):
@@ -80,6 +119,8 @@ def test_pip_path_install(tmp_path):
     exe = tmp_path / 'lib' / 'igp_sim' / 'igp-sim'
     out = subprocess.run([str(exe), '--help'], capture_output=True, text=True, check=True)
     assert 'simulate' in out.stdout
+    _assert_names_the_missing_package([str(tmp_path / 'lib/igp_sim/pump_node')], tmp_path,
+                                      dict(os.environ, PYTHONPATH=str(ROOT)))
     env = dict(os.environ, AMENT_PREFIX_PATH=str(tmp_path))
     code = ('from ament_index_python.packages import get_package_prefix;'
             'print(get_package_prefix("igp_sim"))')
@@ -90,6 +131,60 @@ def test_pip_path_install(tmp_path):
     for name in ('package.xml', 'config/pump.yaml', 'launch/pump.launch.py',
                  'launch/bench.launch.py'):
         assert (share / name).read_bytes() == (ROOT / name).read_bytes(), name
+
+
+_BLOCKER = '''import sys
+class _Missing:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] == 'shapely':
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, _Missing())
+'''
+
+
+def _assert_names_the_missing_package(command: list[str], tmp_path: Path,
+                                      env: dict[str, str] | None = None) -> None:
+    """``command`` run in a Python where ``import shapely`` fails (a sitecustomize blocks
+    it) exits 2 with one message naming shapely, the Python and what to install."""
+    blocker = tmp_path / 'blocker'
+    blocker.mkdir(exist_ok=True)
+    (blocker / 'sitecustomize.py').write_text(_BLOCKER)
+    env = dict(env or os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(p for p in (str(blocker), env.get('PYTHONPATH')) if p)
+    out = subprocess.run(command, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert 'Traceback' not in out.stderr, out.stderr
+    assert 'the Python package shapely (shapely>=2) is not installed for' in out.stderr
+    assert "-m pip install 'shapely>=2'" in out.stderr
+    assert 'requirements-science.txt' in out.stderr
+
+
+def test_a_missing_dependency_is_named_not_a_traceback(tmp_path):
+    _assert_names_the_missing_package(
+        [sys.executable, '-c', 'from igp_sim.entry_points import pump_node; '
+         'raise SystemExit(pump_node())'], tmp_path, dict(os.environ, PYTHONPATH=str(ROOT)))
+
+
+def test_requirement_lists_agree():
+    """requirements-science.txt (the apt-ROS line) is igp_sim.dependencies.SCIENCE, and
+    requirements.txt is it plus the ROS 2 wheels; setup.py installs the same packages."""
+    from igp_sim.dependencies import SCIENCE
+
+    def lines(name):
+        text = (ROOT / name).read_text()
+        return [line.split('#')[0].strip() for line in text.splitlines()
+                if line.split('#')[0].strip()]
+
+    assert lines('requirements-science.txt') == list(SCIENCE.values())
+    assert lines('requirements.txt') == ['ros-jazzy-rclpy[fastrtps]',
+                                         'ros-jazzy-common-interfaces',
+                                         '-r requirements-science.txt']
+    tree = ast.parse((ROOT / 'setup.py').read_text())
+    setup_call, = _calls(tree, 'setup')
+    install, = (ast.literal_eval(k.value) for k in setup_call.keywords
+                if k.arg == 'install_requires')
+    names = {re.split(r'[<>=\[]', r)[0] for r in SCIENCE.values()}
+    assert {re.split(r'[<>=\[]', r)[0] for r in install} - {'setuptools'} == names
 
 
 def test_ros_install_prints_what_it_wrote(tmp_path, capsys):
@@ -163,7 +258,7 @@ def test_launch_file_declares_its_arguments_and_starts_our_nodes(name):
     for node in _calls(tree, 'Node'):
         keywords = {k.arg: k.value for k in node.keywords}
         assert keywords['package'].value == 'igp_sim'
-        assert f"'{keywords['executable'].value} = igp_sim.nodes." in setup_py
+        assert f"'{keywords['executable'].value} = igp_sim.entry_points:" in setup_py
     used = {call.args[0].value for call in _calls(tree, 'LaunchConfiguration')}
     assert used == declared  # every argument is used, none is used undeclared
     default = [c for c in _calls(tree, 'PathJoinSubstitution')]

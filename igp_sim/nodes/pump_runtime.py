@@ -47,9 +47,10 @@ from std_msgs.msg import Float64
 
 from igp_sim.core.startup import warm_up
 from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS
-from igp_sim.core.summary import interference_note
+from igp_sim.core.summary import interference_log_level, interference_note
 from igp_sim.nodes.array_publisher import ArrayPublisher, layout
 from igp_sim.nodes.gate import samples_per_message
+from igp_sim.nodes.input_qos import INPUT_QOS
 from igp_sim.nodes.node_parameters import NodeParameters
 from igp_sim.nodes.processor import MessageProcessor, PassThrough
 from igp_sim.nodes.producer import INPUTS, MAX_BACKLOG_S, MAX_SLEEP_S, StreamProducer
@@ -157,7 +158,7 @@ class PumpRuntime:
                               log.info, log.warning)
         note = interference_note(self._model)
         if note:  # the pair interferes: say how much of the cells it seals off
-            self._log.warning(note)
+            getattr(self._log, interference_log_level(self._model))(note)
         # HISTORY_S of messages (at least 100): after a stall of the node, its catch-up burst
         # (at most MAX_BACKLOG_S of messages) is not overwritten before a reliable subscriber,
         # itself stalled for up to a second, has taken it
@@ -180,7 +181,7 @@ class PumpRuntime:
         self._pub_diag = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._subs = {
             name: node.create_subscription(
-                Float64, name, lambda msg, name=name: self._on_input(name, msg.data), 10)
+                Float64, name, lambda msg, name=name: self._on_input(name, msg.data), INPUT_QOS)
             for name in INPUTS}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = node.create_timer(1.0, self.publish_diagnostics, clock=steady,

@@ -25,11 +25,13 @@ from igp_sim.recording.analysis import CycleAccumulator, CycleTable
 from igp_sim.recording.cdr import CdrError, decode_float64, decode_float64_multi_array
 from igp_sim.recording.reader import (
     McapScanner,
+    RawMessage,
     ScanProblem,
     continues,
     iter_messages,
     recording_files,
 )
+from igp_sim.recording.snapshots import PUMP_METADATA
 
 __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pinion_of',
            'PUMP_METADATA', 'MissingChannel', 'TeethPart', 'teeth_parts', 'PRESSURE_CHANNELS',
@@ -37,8 +39,6 @@ __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pi
 
 ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
 SCALAR_TYPE = 'std_msgs/msg/Float64'
-#: Name of the Metadata record in which the recorder stores the pump node's parameters.
-PUMP_METADATA = 'pump_parameters'
 _SCALARS = ('speed', 'inlet_pressure', 'outlet_pressure')
 #: The channels analysis and plots need, in pump_node's order.
 PRESSURE_CHANNELS = ('t', 'angle', 'p1', 'p2')
@@ -138,7 +138,7 @@ class PumpRecording:
         return self.metadata.get(PUMP_METADATA, {}).get(name)
 
 
-def decode_samples(topic: str, data: bytes) -> tuple[tuple[str, ...], np.ndarray]:
+def decode_samples(topic: str, data: bytes | memoryview) -> tuple[tuple[str, ...], np.ndarray]:
     """Channel labels and the N x K sample rows of one sample message (``CdrError`` if the
     message is not an N x K ``Float64MultiArray`` with one label per channel).
     """
@@ -165,14 +165,15 @@ class _BlockBuilder:
         self.log_times: list[int] = []
         self.counts: list[int] = []
 
-    def add(self, data: bytes, log_time: int) -> None:
+    def add(self, data: bytes | memoryview, log_time: int) -> None:
+        """Add one message (``CdrError`` if it does not decode: nothing is added then)."""
         labels, rows = decode_samples(self.topic, data)
         if self.labels is None:
             self.labels = labels
         elif labels != self.labels:
-            raise CdrError(f'{self.topic}: channels changed from {self.labels} to {labels}')
-        if self.keep:
-            self.parts.append(rows)
+            raise ValueError(f'{self.topic}: channels changed from {self.labels} to {labels}')
+        if self.keep:  # a copy: a view would keep the whole chunk read alive
+            self.parts.append(rows.copy())
         elif 't' in labels and len(rows):
             i = labels.index('t')
             self.bounds.append((float(rows[0, i]), float(rows[-1, i])))
@@ -204,6 +205,29 @@ class _BlockBuilder:
         return SampleBlock(self.topic, self.labels, columns,
                            np.asarray(self.log_times, dtype=np.int64),
                            np.asarray(self.counts, dtype=np.int64))
+
+
+class _Undecodable:
+    """Messages of a topic used by the analysis that do not decode (empty, cut, not the
+    type): skipped, and reported once per file and topic with the first one's reason.
+    """
+
+    def __init__(self) -> None:
+        self._seen: dict[tuple[Path, str], tuple[int, int, str]] = {}
+
+    def add(self, message: RawMessage, exc: Exception) -> None:
+        key = (message.path, message.topic)
+        count, offset, reason = self._seen.get(key, (0, message.offset, str(exc)))
+        self._seen[key] = (count + 1, offset, reason)
+
+    def problems(self) -> list[ScanProblem]:
+        out = []
+        for (path, topic), (count, offset, reason) in self._seen.items():
+            what = (f'a message on {topic} does not decode ({reason})' if count == 1 else
+                    f'{count} messages on {topic} do not decode (the first: {reason})')
+            out.append(ScanProblem(path, offset, what,
+                                   'skipped it' if count == 1 else 'skipped them'))
+        return out
 
 
 def _role(topic: str, type_name: str, wanted: dict[str, str | None]) -> str | None:
@@ -244,6 +268,8 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
     snapshots: list[tuple[int, dict[str, str]]] = []
     lost = 0
     current: Path | None = None
+
+    undecodable = _Undecodable()
 
     def pressure_samples() -> int:
         builder = builders.get('pressure')
@@ -287,14 +313,16 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
                     builder = builders[role] = _BlockBuilder(topic, keep=not index_only)
                 if builder.topic != topic:
                     continue
-                builder.add(message.data, message.log_time)
+                builder.add(message.payload, message.log_time)
             else:
                 entry = scalars.setdefault(role, (topic, [], []))
                 if entry[0] == topic:
+                    value = decode_float64(message.payload)
                     entry[1].append(message.log_time)
-                    entry[2].append(decode_float64(message.data))
+                    entry[2].append(value)
         except CdrError as exc:
-            raise ValueError(f'{message.path}: {exc}') from None
+            undecodable.add(message, exc)
+    problems.extend(undecodable.problems())
     for role, topics in topic_roles.items():
         if len(topics) > 1:
             raise ValueError(f'several {role} topics ({", ".join(sorted(topics))}); choose one '
@@ -392,7 +420,8 @@ def stream_cycles(recording: PumpRecording, override: int | None = None,
                   block_samples: int = 1 << 16) -> list[tuple[TeethPart, CycleTable]]:
     """The mesh-cycle table of each part of ``recording`` (loaded with ``index_only``),
     reading its pressure samples again message by message: memory stays at about
-    ``block_samples`` samples plus the tables, whatever the length of the recording.
+    ``block_samples`` samples plus the tables (and the message being read), whatever the length
+    of the recording or of one message.
     """
     block = recording.pressure
     if block is None:
@@ -419,6 +448,9 @@ def stream_cycles(recording: PumpRecording, override: int | None = None,
                 current += 1
             stop = min(len(rows), parts[current].stop - at) if current < len(parts) - 1 \
                 else len(rows)
+            # at most block_samples at a time, even out of one huge message: the
+            # accumulator's working arrays stay that small
+            stop = min(stop, start + block_samples)
             piece = rows[start:stop]
             accumulators[current].add(*(piece[:, c] for c in columns))
             start = stop
@@ -426,9 +458,9 @@ def stream_cycles(recording: PumpRecording, override: int | None = None,
 
     for message in iter_messages(recording.files, topics=[block.topic], problems=[]):
         try:
-            message_labels, rows = decode_samples(block.topic, message.data)
-        except CdrError as exc:
-            raise ValueError(f'{message.path}: {exc}') from None
+            message_labels, rows = decode_samples(block.topic, message.payload)
+        except CdrError:  # skipped, as load_recording did (and reported)
+            continue
         if message_labels != labels:
             raise ValueError(f'{message.path}: {block.topic}: channels changed from {labels} '
                              f'to {message_labels}')
