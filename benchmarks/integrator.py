@@ -18,13 +18,14 @@ For each speed (paper case iii, the default parameters: backlash 0.06 mm, groove
 - ``peak_error``: the largest relative difference between the stream's and the reference's
   per-cycle peaks of p1 and p2 over that run (same samples, same speed profile).
 
-The reference (``reference_run``) solves the same equations (``kernel.pressure_rates``) with
+The reference (``reference_run`` of ``test/radau_reference.py``, the tests' own oracle, computed
+afresh here) solves the same equations (``kernel.pressure_rates``) with
 scipy's ``solve_ivp`` Radau, rtol 1e-10, analytic Jacobian, for every tooth pair over its
 life, restarted at every speed change and every birth or death, and read at the sample times
 (dense output); it follows the stream's conventions (cells born at the outlet pressure, each
 channel from the most recently born cell, warm start at the first speed). ``ramp`` is the
 same comparison over a speed ramp 500 -> 6000 rpm (speed stepped every 20 samples).
-``alternating`` is the fault case of issue 13: the speed alternating 100/200 rad/s every 2
+``alternating`` is a fault case: the speed alternating 100/200 rad/s every 2
 samples and the outlet pressure stepping 10/20 MPa every 40, against Radau (rtol 1e-8), with
 ``max_error``, the largest difference at any sample relative to the peak.
 
@@ -55,231 +56,24 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
+sys.path[:0] = [str(REPO), str(REPO / 'test')]  # the reference lives beside the tests
 
-from igp_sim.core import kernel as K  # noqa: E402
-from igp_sim.core.cycle import simulate_cycle  # noqa: E402
+from radau_reference import RPM, SAMPLE_RATE, Segment, alternating, constant, ramp  # noqa: E402
+from radau_reference import reference_run as cached_reference_run  # noqa: E402
+from stream_check import cycle_peak_errors, peak_error, stream_run  # noqa: E402
+
 from igp_sim.core.pressure import PressureModel  # noqa: E402
 from igp_sim.core.stream import PressureStream  # noqa: E402
 from igp_sim.paper_reference import PAPER_CASES  # noqa: E402
 from igp_sim.parameters import ModelParameters  # noqa: E402
 
-RPM = 2 * math.pi / 60  # rad/s per rpm
-SAMPLE_RATE = 20_000.0
-CHUNK = 200
-#: Angle guard of the reference at topology switches, rad (as ``stepping.EVENT_GUARD``).
-GUARD = 1e-12
 
-Segment = tuple[int, float, float, float]  # samples, speed rad/s, p_in Pa, p_out Pa
-
-
-# --- runs ------------------------------------------------------------------------------------
-def constant(rpm: float, seconds: float, chunk: int = CHUNK, p_in: float = 0.0,
-             p_out: float = 1e7) -> list[Segment]:
-    """Segments of ``chunk`` samples at constant speed for ``seconds`` (plus sample 0)."""
-    n = int(round(seconds * SAMPLE_RATE)) + 1
-    return [(min(chunk, n - i), rpm * RPM, p_in, p_out) for i in range(0, n, chunk)]
-
-
-def ramp(rpm0: float, rpm1: float, seconds: float, chunk: int = 20, p_in: float = 0.0,
-         p_out: float = 1e7) -> list[Segment]:
-    """A linear speed ramp, the speed stepped every ``chunk`` samples."""
-    n = int(round(seconds * SAMPLE_RATE)) + 1
-    starts = range(0, n, chunk)
-    return [(min(chunk, n - i), (rpm0 + (rpm1 - rpm0) * i / max(n - 1, 1)) * RPM, p_in, p_out)
-            for i in starts]
-
-
-def stream_run(model: PressureModel, segments: Sequence[Segment], sample_rate: float =
-               SAMPLE_RATE) -> tuple[dict[str, np.ndarray], float]:
-    """The stream's samples over ``segments`` and the CPU time its advance calls took, s."""
-    stream = PressureStream(model, sample_rate)
-    chunks = []
-    cpu = time.process_time()
-    for n, w, p_in, p_out in segments:
-        chunks.append(stream.advance(n, w, p_in, p_out))
-    cpu = time.process_time() - cpu
-    out = {name: np.concatenate([getattr(c, name) for c in chunks])
-           for name in ('t', 'angle', 'p1', 'p2')}
-    out['phi'] = _angles(segments, sample_rate)
-    return out, cpu
-
-
-def _angles(segments: Sequence[Segment], sample_rate: float) -> np.ndarray:
-    """Unwrapped drive angle of every sample, accumulated exactly as the stream does."""
-    dt = 1.0 / sample_rate
-    phi = 0.0
-    out = []
-    for n, w, _, _ in segments:
-        for _ in range(n):
-            if out:
-                phi = phi + w * dt
-            out.append(phi)
-    return np.array(out)
-
-
-def reference_run(model: PressureModel, segments: Sequence[Segment],
-                  sample_rate: float = SAMPLE_RATE, rtol: float = 1e-10, atol: float = 1e-3
+def reference_run(model: PressureModel, segments: Sequence[Segment], rtol: float = 1e-10
                   ) -> tuple[dict[str, np.ndarray], float]:
-    """Radau solution of the stream's problem (forward rotation); samples and CPU time, s."""
-    cpu = time.process_time()
-    dt = 1.0 / sample_rate
-    phi = _angles(segments, sample_rate)
-    n_total = len(phi)
-    t = np.arange(n_total) * dt
-    # piecewise-constant inputs: segment j covers the intervals ending at samples idx[j]..
-    bounds, inputs = [], []
-    k = 0
-    for n, w, p_in, p_out in segments:
-        lo = max(k - 1, 0) if k else 0
-        bounds.append((lo, k + n - 1))
-        inputs.append((w, p_in, p_out))
-        k += n
-    period = model.geometry.mesh_period
-    (b1, d1), (b2, d2) = model.life1, model.life2
-    span0, span1 = model.span
-    events = sorted({b1, d1, b2, d2})
-    first_w, first_in, first_out = inputs[0]
-    k_lo = math.floor((phi[0] - span1) / period) + 1
-    k_hi = math.floor((phi[-1] - span0) / period)
-    p = {1: np.full(n_total, np.nan), 2: np.full(n_total, np.nan)}
-    owner = {1: np.full(n_total, -10**9), 2: np.full(n_total, -10**9)}
-    for pair in range(k_lo, k_hi + 1):
-        # the pair's path: (t0, t1, local0, w, p_in, p_out) pieces of constant input
-        path = []
-        local_start = phi[0] - pair * period
-        if local_start > span0:  # alive at the start: warm start at the first speed
-            t_entry = -(local_start - span0) / first_w
-            path.append((t_entry, 0.0, span0, first_w, first_in, first_out))
-        for (i0, i1), (w, p_in, p_out) in zip(bounds, inputs):
-            if i1 > i0:
-                path.append((t[i0], t[i1], phi[i0] - pair * period, w, p_in, p_out))
-        values = _pair_reference(model, path, t, events, rtol, atol)
-        for cell in (1, 2):
-            birth, death = (b1, d1) if cell == 1 else (b2, d2)
-            local = phi - pair * period
-            alive = (local >= birth) & (local <= death) & ~np.isnan(values[cell])
-            newer = alive & (pair > owner[cell])
-            p[cell][newer] = values[cell][newer]
-            owner[cell][newer] = pair
-    cpu = time.process_time() - cpu
-    return {'t': t, 'phi': phi, 'p1': p[1], 'p2': p[2]}, cpu
-
-
-def _pair_reference(model: PressureModel, path: list, t: np.ndarray, events: list[float],
-                    rtol: float, atol: float) -> dict[int, np.ndarray]:
-    """One pair along ``path``; its pressures at the sample times t (NaN outside)."""
-    c, tables = model.constants, model.tables
-    (b1, d1), (b2, d2) = model.life1, model.life2
-    out = {1: np.full(len(t), np.nan), 2: np.full(len(t), np.nan)}
-    state = [math.nan, math.nan]
-    for t0, t1, local0, w, p_in, p_out in path:
-        # split at the events crossed inside the piece
-        cuts = [t0]
-        for e in events:
-            te = t0 + (e - local0) / w
-            if t0 < te < t1:
-                cuts.append(te)
-        cuts = sorted(cuts) + [t1]
-        for ta, tb in zip(cuts[:-1], cuts[1:]):
-            if tb <= ta:
-                continue
-            lo_phi = local0 + w * (ta - t0)
-            hi_phi = local0 + w * (tb - t0)
-            mid = 0.5 * (lo_phi + hi_phi)
-            alive = (b1 <= mid <= d1, b2 <= mid <= d2)
-            for i in range(2):
-                if not alive[i]:
-                    state[i] = math.nan
-                elif math.isnan(state[i]):
-                    state[i] = p_out
-            if not any(alive):
-                continue
-            below = max([e for e in events if e <= mid], default=-math.inf)
-            above = min([e for e in events if e > mid], default=math.inf)
-
-            def angle(tt: float, _t0: float = t0, _l0: float = local0, _w: float = w,
-                      _lo: float = below, _hi: float = above) -> float:
-                return min(max(_l0 + _w * (tt - _t0), _lo + GUARD), _hi - GUARD)
-
-            def rhs(tt, y, _a=alive, _w=w, _pi=p_in, _po=p_out):
-                f1, f2, *_ = K.pressure_rates(c, angle(tt), y[0], y[1], _w, _pi, _po, _a[0],
-                                              _a[1], *tables)
-                return np.array([f1, f2])
-
-            def jac(tt, y, _a=alive, _w=w, _pi=p_in, _po=p_out):
-                _, _, j11, j12, j21, j22 = K.pressure_rates(c, angle(tt), y[0], y[1], _w, _pi,
-                                                            _po, _a[0], _a[1], *tables)
-                return np.array([[j11, j12], [j21, j22]])
-
-            y0 = np.array([s if a else 0.0 for s, a in zip(state, alive)])
-            sol = solve_ivp(rhs, (ta, tb), y0, method='Radau', jac=jac, rtol=rtol, atol=atol,
-                            dense_output=True)
-            if not sol.success:
-                raise RuntimeError(f'Radau failed: {sol.message}')
-            inside = (t >= ta) & (t <= tb)
-            if inside.any():
-                values = sol.sol(t[inside])
-                for i in range(2):
-                    if alive[i]:
-                        out[i + 1][inside] = values[i]
-            state = [sol.y[i, -1] if alive[i] else math.nan for i in range(2)]
-    return out
-
-
-# --- comparison ------------------------------------------------------------------------------
-def cycle_peaks(phi: np.ndarray, p: np.ndarray, birth: float, period: float
-                ) -> dict[int, float]:
-    """Peak of a channel per cycle (the pair it reports, forward rotation), complete cycles."""
-    pair = np.floor((phi - birth) / period).astype(int)
-    peaks = {}
-    for k in np.unique(pair)[1:-1]:  # the first and the last cycle may be cut
-        values = p[pair == k]
-        if np.isfinite(values).any():
-            peaks[int(k)] = float(np.nanmax(values))
-    return peaks
-
-
-def peak_error(model: PressureModel, fast: dict[str, np.ndarray],
-               ref: dict[str, np.ndarray]) -> float:
-    """Largest relative difference of the per-cycle peaks of p1 and p2."""
-    worst = 0.0
-    period = model.geometry.mesh_period
-    for name, (birth, _) in (('p1', model.life1), ('p2', model.life2)):
-        a = cycle_peaks(ref['phi'], fast[name], birth, period)
-        b = cycle_peaks(ref['phi'], ref[name], birth, period)
-        for k in b:
-            worst = max(worst, abs(a[k] - b[k]) / abs(b[k]))
-    return worst
-
-
-def cycle_peak_errors(model: PressureModel, rpm: float, periods: float = 4.0
-                      ) -> tuple[float, int]:
-    """Largest relative per-cycle peak error of p1 and p2 of the stream at constant speed and
-    the model's port pressures against ``cycle.simulate_cycle`` (Radau, rtol 1e-10) read at
-    the same angles, and the number of cycles compared."""
-    w = rpm * RPM
-    period = model.geometry.mesh_period
-    prm = model.params
-    fast, _ = stream_run(model, constant(rpm, periods * period / w, p_in=prm.inlet_pressure,
-                                         p_out=prm.outlet_pressure))
-    ref = simulate_cycle(model, speed=w, rtol=1e-10, atol=1e-3, points=40001)
-    worst, cycles = 0.0, 0
-    for name, (birth, _) in (('p1', model.life1), ('p2', model.life2)):
-        pair = np.floor((fast['phi'] - birth) / period)
-        exact = np.interp(fast['phi'] - pair * period, ref.phi, getattr(ref, name))
-        a = cycle_peaks(fast['phi'], fast[name], birth, period)
-        b = cycle_peaks(fast['phi'], exact, birth, period)
-        if a.keys() != b.keys():
-            raise RuntimeError(f'{name}: the stream has peaks in cycles {sorted(a)}, the '
-                               f'reference in {sorted(b)}')
-        cycles += len(b)
-        worst = max([worst] + [abs(a[k] - b[k]) / abs(b[k]) for k in b])
-    return worst, cycles
-
+    """The Radau reference computed here (its CPU time is a figure of this benchmark)."""
+    return cached_reference_run(model, segments, rtol=rtol, cache=False)
 
 #: The accuracy table's cases (ModelParameters fields over the defaults) and speeds, rpm.
 PEAK_TABLE_CASES = {
@@ -328,15 +122,6 @@ def rest_rtf(model: PressureModel, seconds: float, repeats: int) -> dict[str, fl
         segments = [(n, w, p_in, p_out) for n, _, p_in, p_out in constant(0.0, seconds)]
         out[f'{w:g}'] = best_rtf(model, segments, repeats)
     return out
-
-
-def alternating(samples: int) -> list[Segment]:
-    """Speed 100/200 rad/s alternating every 2 samples, outlet 10/20 MPa every 40 samples."""
-    segments = [(1, 100.0, 0.0, 1e7)]
-    for i in range(samples // 2):
-        segments.append((2, 100.0 if i % 2 == 0 else 200.0, 0.0,
-                         1e7 if (i // 20) % 2 == 0 else 2e7))
-    return segments
 
 
 def alternating_errors(model: PressureModel, samples: int) -> dict[str, float]:

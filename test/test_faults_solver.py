@@ -1,39 +1,28 @@
 """Fault injection for the stream integrator: fast input changes, Newton failures, near-zero
-speeds and rest (issue 13, items 3 and 4).
+speeds and rest.
 
 - Speed alternating 100/200 rad/s every 2 samples with outlet-pressure steps stays within
-  1 % of the peak of a converged Radau reference at every sample (it was off by 10.4 MPa,
-  16 % of the peak: the cubic interpolant of a long step started right after an input
-  change overshot the fast pressure shift the change causes).
+  1 % of the peak of a converged Radau reference at every sample (a cubic interpolant of a
+  long step started right after an input change would overshoot the fast pressure shift the
+  change causes, by up to 16 % of the peak).
 - A step whose Newton solve fails is rejected and retried shorter, never accepted (pure-Python
   path with Newton starved of iterations); the status counts steps accepted unconverged since
   its last read, so it recovers.
-- Speed 0 and near-zero speeds run without error (1e-12 rad/s crashed with a division by zero
-  in the warm start), their pressures settle, and at rest steps grow long.
+- Speed 0 and near-zero speeds (down to 1e-300 rad/s, where a warm start that divides by the
+  speed would fail) run without error, their pressures settle, and at rest steps grow long.
 """
 
 from __future__ import annotations
 
-import importlib.util
-import json
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+import radau_reference as radau
+import stream_check as check
 
 from igp_sim.core import stepping as S
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PressureStream
 from igp_sim.parameters import ModelParameters
-
-REPO = Path(__file__).resolve().parent.parent
-_spec = importlib.util.spec_from_file_location('bench_integrator',
-                                               REPO / 'benchmarks' / 'integrator.py')
-bench = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bench)
 
 RATE = 20_000.0
 
@@ -45,22 +34,13 @@ def model() -> PressureModel:
     return PressureModel.build(ModelParameters(air_fraction=0.0))
 
 
-def alternating(samples: int) -> list[bench.Segment]:
-    """Speed 100/200 rad/s alternating every 2 samples, outlet 10/20 MPa every 40 samples."""
-    segments = [(1, 100.0, 0.0, 1e7)]
-    for i in range(samples // 2):
-        segments.append((2, 100.0 if i % 2 == 0 else 200.0, 0.0,
-                         1e7 if (i // 20) % 2 == 0 else 2e7))
-    return segments
-
-
 def test_fast_input_changes_stay_near_a_converged_reference(model: PressureModel) -> None:
-    segments = alternating(200)
+    segments = radau.alternating(200)
     stream = PressureStream(model, RATE)
     chunks = [stream.advance(n, w, p_in, p_out) for n, w, p_in, p_out in segments]
     assert stream.failures == 0 and stream.status == 'ok'
     fast = {name: np.concatenate([getattr(c, name) for c in chunks]) for name in ('p1', 'p2')}
-    ref, _ = bench.reference_run(model, segments, rtol=1e-8)
+    ref, _ = radau.reference_run(model, segments, rtol=1e-8)
     for name in ('p1', 'p2'):
         ok = np.isfinite(ref[name])
         np.testing.assert_array_equal(np.isfinite(fast[name]), ok)
@@ -71,57 +51,15 @@ def test_fast_input_changes_stay_near_a_converged_reference(model: PressureModel
         assert error.max() < 0.01
         assert np.quantile(error, 0.95) < 3e-3
     fast['phi'] = ref['phi']
-    assert bench.peak_error(model, fast, ref) < 5e-3
+    assert check.peak_error(model, fast, ref) < 5e-3
 
 
-STARVED = '''
-import json, sys
-from igp_sim.core import stepping as S
-from igp_sim.core.stream import PressureStream
-from igp_sim.parameters import ModelParameters
-calls = [0, 0]
-trbdf2 = S._trbdf2
-def counted(*args):
-    out = trbdf2(*args)
-    calls[0] += 1
-    calls[1] += not out[5]
-    return out
-S._trbdf2 = counted
-mode = sys.argv[1]
-if mode == 'starved':  # Newton gets 2 iterations: most long stages fail
-    S.NEWTON_ITERATIONS = 2
-elif mode == 'broken':  # no retry shorter is possible and Newton has 1 iteration
-    S.MIN_STEP_TIME = 1.0
-    S.NEWTON_ITERATIONS = S.LAYER_ITERATIONS = 1
-s = PressureStream(ModelParameters(), 20000.0)
-rows = []
-for i in range(6):
-    c = s.advance(20, 200.0 if i % 2 else 150.0, 0.0, 1e7)
-    rows += [[float(x) for x in row] for row in c.pressure_rows()]
-out = {'failures': s.failures, 'status': s.status, 'calls': calls, 'rows': rows}
-S.MIN_STEP_TIME, S.NEWTON_ITERATIONS, S.LAYER_ITERATIONS = 1e-10, 12, 60
-s.advance(20, 150.0, 0.0, 1e7)
-out['status_after'] = s.status
-out['failures_after'] = s.failures
-print(json.dumps(out))
-'''
-
-
-def run_pure(mode: str) -> dict:
-    env = dict(os.environ, IGP_SIM_NO_JIT='1', PYTHONPATH=os.pathsep.join(
-        p for p in (str(REPO), os.environ.get('PYTHONPATH', '')) if p))
-    done = subprocess.run([sys.executable, '-c', STARVED, mode], env=env, capture_output=True,
-                          text=True, timeout=300, check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
-def test_a_step_whose_newton_fails_is_retried_shorter_not_accepted() -> None:
-    normal = run_pure('normal')
-    starved = run_pure('starved')
+def test_a_step_whose_newton_fails_is_retried_shorter_not_accepted(pure_python: dict) -> None:
+    normal, starved = pure_python['newton_normal'], pure_python['newton_starved']
     # the fault took effect: many stages failed, and every one of them was retried
     assert starved['calls'][1] > 20 and starved['calls'][1] > 10 * normal['calls'][1]
     assert starved['failures'] == 0 and starved['status'] == 'ok'
-    a, b = np.array(normal['rows']), np.array(starved['rows'])
+    a, b = normal['rows'], starved['rows']
     np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
     ok = np.isfinite(a[:, 2:])
     scale = np.nanmax(np.abs(a[:, 2:]))
@@ -129,8 +67,8 @@ def test_a_step_whose_newton_fails_is_retried_shorter_not_accepted() -> None:
     assert np.max(np.abs(a[:, 2:][ok] - b[:, 2:][ok])) / scale < 0.01
 
 
-def test_the_status_reports_unconverged_steps_and_recovers() -> None:
-    broken = run_pure('broken')
+def test_the_status_reports_unconverged_steps_and_recovers(pure_python: dict) -> None:
+    broken = pure_python['newton_broken']
     assert broken['failures'] > 0
     assert broken['status'] == (f'Newton did not converge in {broken["failures"]} steps since '
                                 f'the last status read ({broken["failures"]} since the start)')
