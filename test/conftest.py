@@ -1,4 +1,11 @@
-"""Shared ROS fixtures: DDS kept on loopback, one ROS domain per test module, node processes.
+"""Shared fixtures: models built once per session, the one pure-Python twin run, and ROS (DDS
+kept on loopback, one ROS domain per test module, node processes).
+
+``model`` is the default ``PressureModel`` (``ModelParameters()``) and ``build_model(params,
+variant, groove_points)`` any other, each built once per session (a model is immutable: a
+frozen dataclass whose arrays no code writes to); a module that needs another model as its
+``model`` defines a fixture of that name. ``pure_python`` runs every scenario of twins.py once
+without numba, in one process, and gives their results by name.
 
 A test module that talks DDS sets ``ROS_DOMAIN_ID = <id>`` at module level (ids 60-79 belong to
 the pump_node tests; each module its own) and uses ``ros_env`` / ``rclpy_context`` /
@@ -10,18 +17,61 @@ the offset must stay within 0-232).
 from __future__ import annotations
 
 import os
+import pickle
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
+TEST = Path(__file__).resolve().parent
+
+
+@pytest.fixture(scope='session')
+def build_model() -> Callable[..., Any]:
+    """``build_model(params=None, variant='consistent', groove_points=401)``: the
+    ``PressureModel`` of ``params`` (default ``ModelParameters()``), built once per session."""
+    from igp_sim.core.pressure import PressureModel
+    from igp_sim.parameters import ModelParameters
+
+    built: dict[tuple, PressureModel] = {}
+
+    def build(params: ModelParameters | None = None, variant: str = 'consistent',
+              groove_points: int = 401) -> PressureModel:
+        key = (params or ModelParameters(), variant, groove_points)
+        if key not in built:
+            built[key] = PressureModel.build(*key)
+        return built[key]
+
+    return build
+
+
+@pytest.fixture(scope='session')
+def model(build_model: Callable[..., Any]) -> Any:
+    """The default model, ``PressureModel.build(ModelParameters())``, shared by the session."""
+    return build_model()
+
+
+@pytest.fixture(scope='session')
+def pure_python() -> dict[str, Any]:
+    """The result of every scenario of twins.py, by name, run once in one process with
+    ``IGP_SIM_NO_JIT=1`` (igp_sim's plain-Python twins of its compiled kernels)."""
+    with tempfile.TemporaryDirectory(prefix='twins-') as tmp:
+        out = Path(tmp) / 'twins.pickle'
+        env = dict(os.environ, IGP_SIM_NO_JIT='1', PYTHONPATH=os.pathsep.join(
+            p for p in (str(REPO), str(TEST), os.environ.get('PYTHONPATH', '')) if p))
+        done = subprocess.run([sys.executable, str(TEST / 'twins.py'), str(out)], env=env,
+                              capture_output=True, text=True, timeout=600,
+                              stdin=subprocess.DEVNULL)
+        if done.returncode != 0:
+            pytest.fail(f'the pure-Python twin run failed ({done.returncode}):\n{done.stderr}')
+        return pickle.loads(out.read_bytes())
 
 
 @pytest.fixture(scope='module')

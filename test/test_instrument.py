@@ -293,26 +293,12 @@ def test_the_compiled_transducer_gives_the_bits_of_the_scipy_chain():
     np.testing.assert_array_equal(out, scipy_chain(x, 500, SENSE_SETTINGS))
 
 
-def test_the_numpy_twin_without_numba_gives_the_same_bits(tmp_path):
+def test_the_numpy_twin_without_numba_gives_the_same_bits(pure_python):
     """IGP_SIM_NO_JIT=1 runs ``sensor_kernel``'s numpy twins: the same readings."""
-    import os
-    import subprocess
-    import sys
-    x = np.random.default_rng(4).normal(1e7, 3e6, (2000, 2))
-    x[50:60, 1] = np.nan
-    np.save(tmp_path / 'x.npy', x)
-    code = ('import numpy as np, sys; from test_instrument import SENSE_SETTINGS, FS; '
-            'from igp_sim.instrument import Instrument; '
-            f'x = np.load({str(tmp_path / "x.npy")!r}); '
-            'i = Instrument(SENSE_SETTINGS, FS); '
-            'y = np.concatenate([i.process(0, x[:777]), i.process(777, x[777:])]); '
-            f'np.save({str(tmp_path / "y.npy")!r}, y)')
-    env = dict(os.environ, IGP_SIM_NO_JIT='1',
-               PYTHONPATH=os.pathsep.join([os.path.dirname(__file__),
-                                           os.environ.get('PYTHONPATH', '')]))
-    subprocess.run([sys.executable, '-c', code], env=env, check=True, timeout=120)
-    compiled = Instrument(SENSE_SETTINGS, FS).process(0, x)
-    np.testing.assert_array_equal(np.load(tmp_path / 'y.npy'), compiled)
+    import twins
+
+    compiled = Instrument(SENSE_SETTINGS, FS).process(0, twins.instrument_input())
+    np.testing.assert_array_equal(pure_python['instrument_two_messages'], compiled)
 
 
 def test_the_filter_rest_state_is_lfilter_zi_to_the_bit():

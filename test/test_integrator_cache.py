@@ -1,4 +1,4 @@
-"""The compiled integrator's cache is keyed by content (issue 9, items 4 and 5).
+"""The compiled integrator's cache is keyed by content.
 
 The same source at another path (a colcon install copies it, ``--symlink-install`` links it)
 loads the code compiled here instead of compiling for 20 s again; a changed source does not;
@@ -83,16 +83,9 @@ def test_warm_up_says_when_it_compiles(monkeypatch: pytest.MonkeyPatch) -> None:
         assert info[1].startswith('compiled the integrator in ')
 
 
-def test_without_numba_the_start_up_warns_with_the_speed_it_keeps() -> None:
+def test_without_numba_the_start_up_warns_with_the_speed_it_keeps(pure_python: dict) -> None:
     """IGP_SIM_NO_JIT=1 stands in for a missing numba (the same fallback)."""
-    script = ('import json; from igp_sim.core import startup; '
-              'from igp_sim.parameters import ModelParameters; out = []; '
-              'startup.warm_up(ModelParameters(), 20000.0, 20, [150.0, 0.0, 1e7], '
-              'out.append, out.append); print(json.dumps(out))')
-    env = dict(os.environ, IGP_SIM_NO_JIT='1', PYTHONPATH=str(REPO))
-    done = subprocess.run([sys.executable, '-c', script], env=env, capture_output=True,
-                          text=True, timeout=300, check=True)
-    (message,) = json.loads(done.stdout.strip().splitlines()[-1])
+    (message,) = pure_python['warm_up_messages']
     assert message.startswith('compiled integrator unavailable (IGP_SIM_NO_JIT=1 is set)')
     assert 'keeps real time only up to about ' in message and 'rpm) at 20000 samples/s' in message
     assert 'pip install -r requirements.txt' in message

@@ -5,13 +5,11 @@ non-finite pressures of existing cells (no ROS)."""
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from igp_sim.core import jit
 from igp_sim.core.hold import hold_nonfinite
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import PressureStream
@@ -80,22 +78,10 @@ def test_hold_replaces_only_nonfinite_pressures_of_existing_cells():
     np.testing.assert_array_equal(p2[:, 2:], -1.0)
 
 
-def test_the_numpy_fallback_gives_the_same_bytes():
-    code = ('import math, pickle, sys; import numpy as np; import igp_sim.core.hold as F\n'
-            'from igp_sim.core.pressure import PressureModel\n'
-            'from igp_sim.core.stream import PressureStream\n'
-            'p, v = np.zeros((60, 4)), np.zeros((60, 5))\n'
-            'from igp_sim.parameters import ModelParameters\n'
-            's = PressureStream(PressureModel.build(ModelParameters()), 2e4)\n'
-            's.advance_rows(30, 157.0, 0.0, 1e7, p, v, 10, 99)\n'
-            's.advance_rows(20, 300.0, 0.0, 1e7, p, v, 40, 129)\n'
-            'p[[13, 19], 2] = np.nan; p[17, 3] = np.inf\n'
-            'last = np.array([math.nan, 5.0]); h = F.hold_nonfinite(p, v, last, -1.0)\n'
-            'sys.stdout.buffer.write(pickle.dumps((F.ENABLED, p, v, h, last)))')
-    import pickle
-    runs = [pickle.loads(subprocess.run([sys.executable, '-c', code], capture_output=True,
-                                        check=True, env={**os.environ, **env}).stdout)
-            for env in ({}, {'IGP_SIM_NO_JIT': '1'})]
-    assert runs[1][0] is False
+def test_the_numpy_fallback_gives_the_same_bytes(pure_python):
+    import twins
+
+    runs = [twins.held_rows(), pure_python['held_rows']]
+    assert runs[0][0] is jit.ENABLED and runs[1][0] is False
     for a, b in zip(runs[0][1:], runs[1][1:]):
         assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
