@@ -48,6 +48,7 @@ def test_layout():
     assert 'install_scripts=$base/lib/igp_sim' in cfg
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which('colcon') is None and not (Path(sys.prefix) / 'bin/colcon')
                     .exists(), reason='colcon not installed')
 @pytest.mark.parametrize('symlink', [False, True], ids=['copy', 'symlink-install'])
@@ -102,6 +103,7 @@ def test_ros_install_prints_what_it_wrote(tmp_path, capsys):
     assert out[-1].startswith(f'export AMENT_PREFIX_PATH={tmp_path}')
 
 
+@pytest.mark.slow
 def test_wheel_carries_share_files_and_ros_install_finds_them(tmp_path, monkeypatch):
     """A (non-editable) wheel installs share/igp_sim as data files; ros-install copies them."""
     import zipfile

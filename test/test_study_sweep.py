@@ -138,6 +138,7 @@ def _by_id(rows):
     return {r['point_id']: r for r in rows}
 
 
+@pytest.mark.slow
 def test_local_processes_and_a_local_cluster_give_identical_rows(tmp_path, capsys):
     local, rows_local = _sweep_json(capsys, tmp_path, 'local', '--workers', '2')
     dask, rows_dask = _sweep_json(capsys, tmp_path, 'dask', '--dask', 'local:2')
@@ -178,6 +179,7 @@ def test_process_start_is_before_now_and_not_long_ago():
     assert time.monotonic() - 600 < start <= time.monotonic()
 
 
+@pytest.mark.slow
 def test_a_scheduler_started_on_loopback(tmp_path):
     from distributed import LocalCluster
 
