@@ -37,7 +37,7 @@ def test_bench_rejects_a_bad_profile(ros_env):
 
 
 def test_bench_arguments_are_not_ros_arguments_and_bad_ones_are_named(ros_env):
-    # -p goes to pump_node only (the bench's own node used to read it as a remap rule)
+    # -p goes to pump_node only (the bench's own node must not read it as a remap rule)
     cmd = [sys.executable, '-m', 'igp_sim.cli.main', 'bench', '--duration', '1', '-p',
            'bulk_modulus:=abc']
     out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=120)
@@ -62,7 +62,7 @@ def test_bench_rejects_a_malformed_profile_file(ros_env, tmp_path):
 
 
 def test_bench_refuses_a_pair_that_cannot_be_built(ros_env):
-    """Issue 13 item 7: in-range parameters whose geometry cannot be built."""
+    """In-range parameters whose geometry cannot be built: refused before the node starts."""
     cmd = [sys.executable, '-m', 'igp_sim.cli.main', 'bench', '--duration', '1', '-p',
            'teeth_ring:=15']
     out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=120)

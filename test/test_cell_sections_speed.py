@@ -1,4 +1,4 @@
-"""The geometry pipeline made cheaper for design studies (issue 12): the vectorised
+"""The geometry pipeline is cheap enough for design studies: the vectorised
 ``cell_sections`` gives the connected cross-sections the per-angle computation gives, the
 shortcuts that skip polygonising decide as polygonising would, profiles are unchanged by the
 pruned loop removal and the memoised envelopes, and a new geometry builds in well under the
@@ -36,7 +36,7 @@ SETS = {
 
 
 def _per_angle(g, cells, geo, name, points):
-    """The pre-issue-12 computation: the whole outline at each angle, one
+    """The direct computation: the whole outline at each angle, one
     ``connected_section`` (node and polygonise) at a time."""
     cell = cells[name]
     sliver = cp.SLIVER_AREA * g.params.module**2
@@ -161,9 +161,8 @@ def test_memoised_envelopes_change_nothing():
 
 
 def test_a_new_geometry_builds_in_a_fraction_of_a_second():
-    """Issue 12: 5 design points per core-second with a new geometry at every point needs
-    a build of about 0.2 s CPU (it took 1.0 s before). Best of three on a shared machine,
-    with twice the room."""
+    """5 design points per core-second with a new geometry at every point needs a build of
+    about 0.2 s CPU. Best of three on a shared machine, with twice the room."""
     PressureModel.build(ModelParameters())  # imports and first calls
     best = math.inf
     for backlash in (3e-5, 5e-5, 7e-5):

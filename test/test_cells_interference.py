@@ -37,15 +37,16 @@ def _pair(**changes):
 
 
 def _joined_outline(geo: CellGeometry, cells, name: str, phi: float) -> np.ndarray:
-    """The cell outline as joined before issue 8 (self-crossing where the solids overlap)."""
+    """The cell outline joined naively from the two flanks (self-crossing where the solids
+    overlap), the outline the connected-region cut replaces."""
     cell = cells[name]
     poly = geo.polygon(cell.inlet_end, cell.outlet_end, phi)
     return poly if shoelace(poly) > 0 else poly[::-1]
 
 
 @pytest.fixture(scope='module')
-def paper_model() -> PressureModel:
-    return PressureModel.build(ModelParameters())
+def paper_model(model) -> PressureModel:
+    return model
 
 
 @pytest.fixture(scope='module')
@@ -82,8 +83,8 @@ def test_groove_beyond_the_fluid_region_carries_nothing(paper):
 
 def test_pocket_at_the_outlet_groove_edge_no_longer_vents_v2():
     """Outlet groove edge at 4.0 mm, where the paper set's V2 leaves the groove while its
-    sealed pocket is still inside: the joined outline kept V2 vented too long and its peak
-    came out about 4 % low (issue 8: 4.5 % for such a set).
+    sealed pocket is still inside: the joined outline keeps V2 vented too long, so that its
+    area towards the groove is the wedge of the pocket and the peak comes out about 4 % low.
     """
     params = ModelParameters(groove_outlet_edge=4.0e-3)
     model = PressureModel.build(params, groove_points=201)
@@ -124,8 +125,8 @@ def test_volumes_keep_the_kinematic_law(paper):
 
 def test_results_without_interference_are_unchanged():
     """No pocket: each cross-section is the joined outline itself (equal to the full-outline
-    polygon to 1e-12), and the groove tables are its half-plane areas bit for bit, as before
-    issue 8, so the pressures are unchanged (to the last bit; the solver turns even 1e-14
+    polygon to 1e-12), and the groove tables are its half-plane areas bit for bit, so the
+    pressures equal those of the joined outline (to the last bit; the solver turns even 1e-14
     changes of the tables into 1e-8 of the peak).
     """
     g, cells, geo = _pair(**CLEAN)
@@ -158,8 +159,8 @@ def test_results_without_interference_are_unchanged():
 
 
 def test_paper_case_iii_peak_moves_to_the_independent_figure(paper_model):
-    """Issue 8: an independent implementation gives 58.0 MPa for the default case (iii)
-    (57.6/57.7 MPa before the sealed pocket was excluded)."""
+    """An independent implementation gives 58.0 MPa for the default case (iii); the joined
+    outline, which counts the sealed pocket as part of the cell, gives 57.6/57.7 MPa."""
     result = simulate_cycle(paper_model, rtol=1e-8)
     assert result.peak('p2')[0] == pytest.approx(58.0e6, rel=3e-3)
     assert result.peak('p1')[0] == pytest.approx(58.0e6, rel=3e-3)
@@ -206,7 +207,7 @@ def test_unbuildable_sets_are_refused_naming_the_parameters(changes, names, prob
 def test_backlash_just_below_the_pointed_tooth_still_builds():
     model = PressureModel.build(ModelParameters(backlash=8.7e-4), groove_points=41)
     v1 = model.cells['V1'].min_in_life()[1] * model.params.face_width
-    assert v1 == pytest.approx(39.7e-9, rel=2e-3)  # m^3 (issue 13: 39.7 mm^3)
+    assert v1 == pytest.approx(39.7e-9, rel=2e-3)  # m^3 (39.7 mm^3)
     assert v1 < model.cells['V'].min_in_life()[1] * model.params.face_width
 
 

@@ -28,10 +28,10 @@ RATE = 20_000.0
 
 
 @pytest.fixture(scope='module')
-def model() -> PressureModel:
+def model(build_model) -> PressureModel:
     # constant beta (the paper's model): the rest and settling figures below are its own; with
     # free air a cavitated cell refills more slowly (its bulk modulus is small near vacuum)
-    return PressureModel.build(ModelParameters(air_fraction=0.0))
+    return build_model(ModelParameters(air_fraction=0.0))
 
 
 def test_fast_input_changes_stay_near_a_converged_reference(model: PressureModel) -> None:

@@ -74,7 +74,7 @@ def build_or_refusal(params: ModelParameters) -> PressureModel | None:
 
 
 def assert_consistent(model: PressureModel) -> None:
-    """The invariants of issue 8: V1 + V2 = V, areas >= 0, groove areas <= cross-sections."""
+    """The cells' invariants: V1 + V2 = V, areas >= 0, groove areas <= cross-sections."""
     sections, sides = model.sections, model.params.groove_sides
     for name, (outlet, inlet) in zip(('V1', 'V2'), (model.tables[:2], model.tables[2:])):
         area = sections.area[name]

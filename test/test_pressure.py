@@ -12,15 +12,15 @@ NO_GROOVES = dict(groove_outlet_edge=-1.0, groove_inlet_edge=-1.0)
 
 
 @pytest.fixture(scope='module')
-def case_ii():
-    return simulate_cycle(PressureModel.build(ModelParameters(**NO_GROOVES)))
+def case_ii(build_model):
+    return simulate_cycle(build_model(ModelParameters(**NO_GROOVES)))
 
 
-def test_sealed_cells_follow_the_closed_form():
+def test_sealed_cells_follow_the_closed_form(build_model):
     """hj = 0, no groove, no leak, constant beta (the closed form's model): each cell keeps
     its oil, P = P_birth + beta ln(V_b/V)."""
     params = ModelParameters(backlash=0.0, air_fraction=0.0, **NO_GROOVES)
-    r = simulate_cycle(PressureModel.build(params), rtol=1e-10)
+    r = simulate_cycle(build_model(params), rtol=1e-10)
     for p, v in ((r.p1, r.V1), (r.p2, r.V2)):
         ok = ~np.isnan(v)
         closed = K.sealed_cell_pressure(params.outlet_pressure, v[ok][0], v[ok],
@@ -28,8 +28,8 @@ def test_sealed_cells_follow_the_closed_form():
         assert np.max(np.abs(p[ok] - closed)) < 1e-6 * np.max(np.abs(closed))
 
 
-def test_results_do_not_depend_on_face_width(case_ii):
-    wide = simulate_cycle(PressureModel.build(ModelParameters(face_width=0.05, **NO_GROOVES)))
+def test_results_do_not_depend_on_face_width(case_ii, build_model):
+    wide = simulate_cycle(build_model(ModelParameters(face_width=0.05, **NO_GROOVES)))
     for name in ('p1', 'p2'):
         a, b = getattr(case_ii, name), getattr(wide, name)
         assert np.nanmax(np.abs(a - b)) < 1e-5 * np.nanmax(np.abs(a))
@@ -45,13 +45,12 @@ def test_backlash_alone_equalises_p1_and_p2_at_the_v_minimum(case_ii):
     assert angle2 == pytest.approx(v_min_angle, abs=2e-3)
 
 
-def test_grooves_relieve_the_peak(case_ii):
-    grooved = simulate_cycle(PressureModel.build(ModelParameters()))
+def test_grooves_relieve_the_peak(case_ii, model):
+    grooved = simulate_cycle(model)
     assert grooved.peak('p1')[0] < 0.5 * case_ii.peak('p1')[0]
 
 
-def test_halving_the_tolerance_changes_peaks_by_less_than_0p1_percent():
-    model = PressureModel.build(ModelParameters())
+def test_halving_the_tolerance_changes_peaks_by_less_than_0p1_percent(model):
     coarse = simulate_cycle(model, rtol=1e-6)
     fine = simulate_cycle(model, rtol=5e-7)
     for name in ('p1', 'p2'):
@@ -64,8 +63,8 @@ def test_cells_are_born_at_outlet_pressure(case_ii):
         assert first == pytest.approx(case_ii.outlet_pressure, rel=1e-9)
 
 
-def test_jacobian_matches_finite_differences():
-    model = PressureModel.build(ModelParameters(air_fraction=0.02))
+def test_jacobian_matches_finite_differences(build_model):
+    model = build_model(ModelParameters(air_fraction=0.02))
     phi = 0.5 * (model.life2[0] + model.life1[1])
     y = np.array([3e6, 2.2e6])
     f, jac = model.rates(phi, *y, 300.0, 0.0, 1e7)
@@ -77,20 +76,20 @@ def test_jacobian_matches_finite_differences():
         assert np.allclose((fp - fm) / 20.0, jac[:, j], rtol=1e-5, atol=1e-6 * np.abs(jac).max())
 
 
-def test_air_keeps_absolute_pressure_positive():
+def test_air_keeps_absolute_pressure_positive(build_model):
     params = ModelParameters(air_fraction=0.01)  # case iii, where the cells expand unfed
-    r = simulate_cycle(PressureModel.build(params))
+    r = simulate_cycle(build_model(params))
     assert np.nanmin(r.p2) > -101325.0
-    constant = simulate_cycle(PressureModel.build(params.replace(air_fraction=0.0)))
+    constant = simulate_cycle(build_model(params.replace(air_fraction=0.0)))
     assert np.nanmin(constant.p2) < -101325.0  # the paper's constant-beta model goes negative
 
 
-def test_default_oil_has_free_air_and_stays_above_vacuum():
+def test_default_oil_has_free_air_and_stays_above_vacuum(build_model):
     """The default (0.5 % free air) keeps case iii above vacuum; the peaks move < 0.1 %."""
     default = ModelParameters()
     assert default.air_fraction == 0.005
-    r = simulate_cycle(PressureModel.build(default))
-    constant = simulate_cycle(PressureModel.build(default.replace(air_fraction=0.0)))
+    r = simulate_cycle(build_model(default))
+    constant = simulate_cycle(build_model(default.replace(air_fraction=0.0)))
     for name in ('p1', 'p2'):
         assert np.nanmin(getattr(r, name)) > -101325.0
         peak, angle, _ = r.peak(name)
@@ -99,8 +98,8 @@ def test_default_oil_has_free_air_and_stays_above_vacuum():
         assert angle == pytest.approx(constant.peak(name)[1], abs=1e-3)
 
 
-def test_paper_variant_uses_the_papers_parabolas():
-    model = PressureModel.build(ModelParameters(backlash=0.0, **NO_GROOVES), 'paper')
+def test_paper_variant_uses_the_papers_parabolas(build_model):
+    model = build_model(ModelParameters(backlash=0.0, **NO_GROOVES), 'paper')
     z, g = 13, model.geometry
     v1, v2, _ = model.volumes(np.array([np.pi / (2 * z), 3 * np.pi / (2 * z)]))
     assert v1[0] == pytest.approx(model.cells['V1'].min_in_life()[1] * 0.02, rel=1e-12)
@@ -112,8 +111,7 @@ def test_paper_variant_uses_the_papers_parabolas():
         PressureModel.build(ModelParameters(), 'nonsense')
 
 
-def test_live_parameter_changes_reuse_the_geometry():
-    model = PressureModel.build(ModelParameters())
+def test_live_parameter_changes_reuse_the_geometry(model):
     changed = model.with_parameters(model.params.replace(bulk_modulus=1.2e9, outlet_pressure=5e6))
     assert changed.profiles is model.profiles
     assert changed.constants[K.C_BULK_MODULUS] == 1.2e9

@@ -1,4 +1,4 @@
-"""pump_node as a bench instrument over real DDS on loopback (issue 10's own checks): the
+"""pump_node as a bench instrument over real DDS on loopback: the
 default stays above vacuum, transducer noise against pressure_true, faults set at run time
 (stuck, dropout, invalid, cleared) named in /diagnostics, and ~/reset. One node process at the
 default 20 kHz serves the module; each check runs a second or two of stream."""

@@ -1,5 +1,5 @@
 """The recorder stores the pump's parameters again after a restart or a parameter change, and
-analysis uses the snapshot in force for each part (issue 13.8)."""
+analysis uses the snapshot in force for each part."""
 
 from __future__ import annotations
 

@@ -201,7 +201,7 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
     assert 'cannot reach the scheduler' in capsys.readouterr().err
 
 
-# --- the check: rows against simulate, plots ---------------------------------------
+# --- rows against simulate, plots ---------------------------------------------------------
 def test_sweep_rows_equal_simulate_and_plots(tmp_path):
     out, plots = tmp_path / 'g.parquet', tmp_path / 'plots'
     assert main(['sweep', *GROOVES, '--out', str(out), '--plot', str(plots), '--workers', '1',
