@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+from igp_sim.cli.main import main
+
 ROS_DOMAIN_ID = 64
 
 
@@ -29,11 +31,11 @@ def test_bench_runs_a_profile_and_summarises(ros_env):
     assert s['profile'] == '0:600rpm, 1:ramp 1200rpm over 0.5s'
 
 
-def test_bench_rejects_a_bad_profile(ros_env):
-    cmd = [sys.executable, '-m', 'igp_sim.cli.main', 'bench', '--profile', '0:1500']
-    out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2
-    assert 'bad speed' in out.stderr and 'rpm' in out.stderr
+def test_bench_rejects_a_bad_profile(capsys):
+    """Refused before anything starts (checked in this process: no node, no ROS)."""
+    assert main(['bench', '--profile', '0:1500']) == 2
+    err = capsys.readouterr().err
+    assert 'bad speed' in err and 'rpm' in err
 
 
 def test_bench_arguments_are_not_ros_arguments_and_bad_ones_are_named(ros_env):
@@ -46,7 +48,8 @@ def test_bench_arguments_are_not_ros_arguments_and_bad_ones_are_named(ros_env):
     assert 'pump_node exited with 2 at start' in out.stderr and 'Traceback' not in out.stderr
 
 
-def test_bench_rejects_a_malformed_profile_file(ros_env, tmp_path):
+def test_bench_rejects_a_malformed_profile_file(tmp_path, capsys):
+    """Refused before anything starts (checked in this process: no node, no ROS)."""
     bad = tmp_path / 'profile.yaml'
     for text, message in (('profile:\n  - {t: 0, speed: 1500 rpm\n', 'not a valid YAML'),
                           ('profile:\n  - {t: 0, speed: fast}\n', 'bad speed'),
@@ -55,10 +58,11 @@ def test_bench_rejects_a_malformed_profile_file(ros_env, tmp_path):
             bad.write_bytes(text)
         else:
             bad.write_text(text)
-        cmd = [sys.executable, '-m', 'igp_sim.cli.main', 'bench', '--profile', str(bad)]
-        out = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=60)
-        assert out.returncode == 2 and 'Traceback' not in out.stderr, out.stderr
-        assert f'{bad}: ' in out.stderr and message in out.stderr, out.stderr
+        code = main(['bench', '--profile', str(bad)])
+        out, err = capsys.readouterr()
+        assert code == 2 and 'Traceback' not in err, err
+        assert f'{bad}: ' in err and message in err, err
+        assert not out
 
 
 def test_bench_refuses_a_pair_that_cannot_be_built(ros_env):
