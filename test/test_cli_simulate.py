@@ -1,9 +1,9 @@
 """``igp-sim simulate`` end to end: JSON schema, values, options and errors."""
 
+import contextlib
+import io
 import json
 import math
-import subprocess
-import sys
 
 import pytest
 
@@ -18,10 +18,12 @@ GEOMETRY_KEYS = {'center_distance', 'working_pressure_angle', 'base_pitch', 'con
 @pytest.fixture(scope='module')
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp('sim')
-    proc = subprocess.run(
-        [sys.executable, '-m', 'igp_sim', 'simulate', '--json', '--csv', str(out / 'c.csv'),
-         '--plot', str(out / 'c.png')], capture_output=True, text=True, check=True)
-    return json.loads(proc.stdout), out
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = main(['simulate', '--json', '--csv', str(out / 'c.csv'), '--plot',
+                     str(out / 'c.png')])
+    assert code == 0
+    return json.loads(printed.getvalue()), out
 
 
 def test_json_schema(report):
