@@ -5,9 +5,9 @@ import math
 
 import numpy as np
 import pytest
+from radau_reference import cycle_reference
 
 from igp_sim.core import kernel as K
-from igp_sim.core.cycle import simulate_cycle
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream import P_SCALE, PressureStream
 from igp_sim.parameters import ModelParameters
@@ -81,19 +81,20 @@ def test_pair_life_is_the_streams_steady_cycle():
     {'speed': 400.0, 'outlet_pressure': 2e7},
     {'backlash': 4e-5, 'groove_outlet_edge': 0.004},
 ])
-def test_peaks_within_half_a_percent_of_radau(changes):
+def test_peaks_within_half_a_percent_of_radau(changes, build_model):
     params = ModelParameters().replace(**changes)
-    model = PressureModel.build(params)
+    model = build_model(params)
     row = evaluate(changes, ModelCache(clip=True))
-    ref = simulate_cycle(model)
+    ref = cycle_reference(model, params.speed, rtol=1e-8, atol=1e-2, points=4001)
     assert row['status'] == 'ok'
     for name in ('p1', 'p2'):
-        peak, angle, _ = ref.peak(name)
+        p = np.where(np.isnan(ref[name]), -np.inf, ref[name])
+        peak, angle = p.max(), ref['phi'][np.argmax(p)]
         assert row[f'{name}_peak'] == pytest.approx(peak, rel=5e-3)
         assert row[f'{name}_peak_angle'] == pytest.approx(angle, abs=0.01)
     # the minimum (a sharp dip as a cell opens to the inlet) to 1 % of the pressure scale of
     # the integrator's tolerance there, |p| + P_SCALE (11 kPa; 0.1-0.4 kPa off in these cases)
-    low = min(ref.peak('p1')[2], ref.peak('p2')[2])
+    low = min(np.nanmin(ref['p1']), np.nanmin(ref['p2']))
     assert row['p_min'] == pytest.approx(low, abs=1e-2 * (abs(low) + P_SCALE))
 
 

@@ -5,11 +5,13 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from radau_reference import cycle_reference
 
 from igp_sim.cli.main import main
-from igp_sim.parameters import ParameterError
+from igp_sim.parameters import ModelParameters, ParameterError
 from igp_sim.study.executors import LocalExecutor, batches
 from igp_sim.study.space import RPM, DesignSpace, parse_set, parse_vary, point_id
 from igp_sim.study.store import ResultStore, read_rows
@@ -202,20 +204,18 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
 
 
 # --- rows against simulate, plots ---------------------------------------------------------
-def test_sweep_rows_equal_simulate_and_plots(tmp_path):
+def test_sweep_rows_equal_simulate_and_plots(tmp_path, build_model):
     out, plots = tmp_path / 'g.parquet', tmp_path / 'plots'
     assert main(['sweep', *GROOVES, '--out', str(out), '--plot', str(plots), '--workers', '1',
                  '--no-progress']) == 0
     rows = pq.read_table(out).to_pylist()
     assert len(rows) == 4 and all(r['status'] == 'ok' for r in rows)
-    for row in rows[::3]:  # two of the four points, against `igp-sim simulate --json`
-        proc = subprocess.run(
-            [sys.executable, '-m', 'igp_sim', 'simulate', '--json', '--groove-outlet-edge',
-             repr(row['groove_outlet_edge']), '--groove-inlet-edge',
-             repr(row['groove_inlet_edge'])], capture_output=True, text=True, check=True)
-        ref = json.loads(proc.stdout)['pressure']
+    for row in rows[::3]:  # two of the four points, against what `igp-sim simulate` runs
+        model = build_model(ModelParameters(groove_outlet_edge=row['groove_outlet_edge'],
+                                            groove_inlet_edge=row['groove_inlet_edge']))
+        ref = cycle_reference(model, model.params.speed, rtol=1e-8, atol=1e-2, points=4001)
         for name in ('p1', 'p2'):
-            assert row[f'{name}_peak'] == pytest.approx(ref[name]['peak'], rel=5e-3)
+            assert row[f'{name}_peak'] == pytest.approx(np.nanmax(ref[name]), rel=5e-3)
     names = {p.name for p in plots.iterdir()}
     assert {'p1_peak.png', 'p2_peak.png', 'p_min.png', 'cavitation_span.png',
             'loss_power.png', 'pareto.png', 'report.md'} <= names
