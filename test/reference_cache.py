@@ -2,10 +2,10 @@
 
 A reference is stored under a key made of everything that decides its numbers: the digest of
 the source of the module that computes it and of every igp_sim module that module imports
-(followed transitively, including imports inside functions), the versions of
-Python, numpy and scipy, the model's own arrays, and the call's arguments. A change to any of
-them is a new key, so the reference is computed again; nothing is ever read back for a source
-it was not computed from.
+(followed transitively, including imports inside functions), the versions of Python, numpy,
+scipy and numba (or the plain-Python kernels), the model's own arrays, and the call's
+arguments. A change to any of them is a new key, so the reference is computed again; nothing
+is ever read back for a source it was not computed from.
 
 Where: ``$IGP_SIM_TEST_REFS`` if set, else ``~/.cache/igp_sim/test-refs`` (outside the
 repository). ``IGP_SIM_TEST_REFS=off`` computes every reference afresh and stores nothing.
@@ -21,6 +21,7 @@ import os
 import platform
 import sys
 import tempfile
+import zipfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -73,10 +74,9 @@ def _imports(path: Path) -> Iterable[str]:
             yield from ('.'.join(parts[:i]) for i in range(1, len(parts) + 1))
 
 
-@functools.cache
-def source_digest(*modules: str) -> str:
-    """sha256 of the sources of ``modules`` and of the igp_sim and test modules they import,
-    transitively (imports inside functions too: they decide the numbers as well)."""
+def source_files(*modules: str) -> list[Path]:
+    """The source files of ``modules`` and of the igp_sim and test modules they import,
+    transitively (imports inside functions too: they decide the numbers as well), sorted."""
     seen: dict[Path, None] = {}
     todo = [path for path in map(_module_file, modules) if path is not None]
     if len(todo) != len(modules):
@@ -87,8 +87,14 @@ def source_digest(*modules: str) -> str:
             continue
         seen[path] = None
         todo.extend(p for p in map(_module_file, _imports(path)) if p is not None)
+    return sorted(seen)
+
+
+@functools.cache
+def source_digest(*modules: str) -> str:
+    """sha256 of ``source_files(*modules)``: their paths and contents."""
     digest = hashlib.sha256()
-    for path in sorted(seen):
+    for path in source_files(*modules):
         digest.update(str(path.relative_to(REPO)).encode() + b'\0' + path.read_bytes() + b'\0')
     return digest.hexdigest()
 
@@ -103,6 +109,17 @@ def model_key(model: object) -> tuple:
             model.span, model.geometry.mesh_period)
 
 
+def _compiler() -> str:
+    """What runs igp_sim's kernels here: numba and its version, or their plain-Python twins."""
+    if os.environ.get('IGP_SIM_NO_JIT', '0') == '1':
+        return 'python'
+    try:
+        import numba
+    except ImportError:
+        return 'python'
+    return f'numba {numba.__version__}'
+
+
 def cached(module: str, name: str, arguments: tuple,
            compute: Callable[[], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     """The arrays ``compute()`` returns, read from the cache when this source, these versions
@@ -110,14 +127,14 @@ def cached(module: str, name: str, arguments: tuple,
     module whose source (with its imports) computes them, ``name`` the kind of reference."""
     key = hashlib.sha256(repr((
         source_digest(module), name, arguments, platform.python_version(), np.__version__,
-        scipy.__version__, sys.byteorder)).encode()).hexdigest()
+        scipy.__version__, _compiler(), sys.byteorder)).encode()).hexdigest()
     directory = cache_directory()
     path = None if directory is None else directory / f'{name}-{key[:32]}.npz'
     if path is not None and path.is_file():
         try:
             with np.load(path) as stored:
                 return {k: stored[k] for k in stored.files}
-        except (OSError, ValueError, EOFError):
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
             pass  # torn or foreign: computed again below
     result = compute()
     if path is not None:
