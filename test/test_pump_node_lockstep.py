@@ -1,8 +1,9 @@
 """pump_node with use_sim_time driven in lockstep by a test node publishing /clock and inputs:
-two runs are bit-identical, and equal a PressureStream driven offline with the same inputs; t
-counts from the stream start, also after a restart when the clock jumps back. With transducer
-noise, a filter, a resolution and faults (from the command line and set at run time) the runs are
-bit-identical too, and equal the offline stream through the same Instrument."""
+two runs (two nodes at once, each in a namespace of its own, on one clock) are bit-identical,
+and equal a PressureStream driven offline with the same inputs; t counts from the stream
+start, also after a restart when the clock jumps back. With transducer noise, a filter, a
+resolution and faults (from the command line and set at run time) the runs are bit-identical
+too, and equal the offline stream through the same Instrument."""
 
 from __future__ import annotations
 
@@ -40,9 +41,10 @@ FAULTS_AT = (6, '[{channel: both, kind: drift, value: 1e7}, {channel: p2, kind: 
                 'value: 5e4, start: 0.09}]')
 
 
-def set_faults(lis, text):
-    """Set ``faults`` through the parameter service; wait for the answer."""
-    client = lis.node.create_client(SetParameters, '/pump_node/set_parameters')
+def set_faults(lis, namespace, text):
+    """Set ``faults`` of the pump_node in ``namespace`` through its parameter service; wait
+    for the answer."""
+    client = lis.node.create_client(SetParameters, f'{namespace}/pump_node/set_parameters')
     try:
         assert client.wait_for_service(timeout_sec=10)
         pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=text)
@@ -54,55 +56,72 @@ def set_faults(lis, text):
         lis.node.destroy_client(client)
 
 
-def drive(launch_node, context, name, bench=False):
-    """One lockstep run; the pressure and volume samples (M x 4, M x 5). ``bench``: with the
-    transducer settings and faults above."""
+def drive(launch_node, context, name, bench=False, runs=2):
+    """``runs`` lockstep runs at once: as many pump_nodes (namespaces /NAME0, /NAME1, ...),
+    each started by itself, driven by one /clock and sent the same inputs; the pressure and
+    volume samples of each (M x 4, M x 5). ``bench``: with the transducer settings and faults
+    above."""
     args = ['-p', 'use_sim_time:=true']
     if bench:
         args += [a for k, v in SENSOR.items() for a in ('-p', f'{k}:={v}')]
         args += ['-p', f"faults:='{FAULTS}'"]
-    node = launch_node('igp_sim.nodes.pump_node', '--ros-args', *args)
-    lis = Listener(context, name, topics=('pressure', 'volume'), diag_prefix=None)
+    spaces = [f'/{name}{k}' for k in range(runs)]
+    nodes = [launch_node('igp_sim.nodes.pump_node', '--ros-args', *args, '-r',
+                         f'__ns:={space}', ready=None) for space in spaces]
+    for node in nodes:
+        node.wait_for('ready:')
+    lis = Listener(context, name, topics=tuple(f'{space}/{topic}' for space in spaces
+                                               for topic in ('pressure', 'volume')),
+                   diag_prefix=None)
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     clock = lis.node.create_publisher(Clock, '/clock', qos)
-    pubs = {topic: lis.node.create_publisher(Float64, topic, qos)
-            for topic in ('speed', 'outlet_pressure')}
+    pubs = {topic: [lis.node.create_publisher(Float64, f'{space}/{topic}', qos)
+                    for space in spaces] for topic in ('speed', 'outlet_pressure')}
     try:
-        assert lis.spin_until(lambda: clock.get_subscription_count() and all(
-            p.get_subscription_count() for p in pubs.values()) and all(
+        assert lis.spin_until(lambda: clock.get_subscription_count() >= runs and all(
+            p.get_subscription_count() for ps in pubs.values() for p in ps) and all(
             s.get_publisher_count() for s in lis.subs), 20)
-        hold_clock(lis, clock, node, T0_NS)
-        stream = lis.streams['pressure']
+
+        def started() -> bool:  # each stream starts at the first clock time it reads
+            tick(clock, T0_NS)
+            return all('stream started' in node.output() for node in nodes)
+
+        assert lis.spin_until(started, 20), [node.output() for node in nodes]
+        streams = list(lis.streams.values())
         for i in range(1, TICKS + 1):
             tick(clock, T0_NS + i * TICK_NS)
-            assert lis.spin_until(lambda i=i: len(stream) == i and
-                                  len(lis.streams['volume']) == i, 10), node.output()
+            assert lis.spin_until(lambda i=i: all(len(s) == i for s in streams), 10), \
+                [node.output() for node in nodes]
             for topic, value in INPUTS.get(i, ()):
-                pubs[topic].publish(Float64(data=value))
-                assert pubs[topic].wait_for_all_acked()
+                for pub in pubs[topic]:
+                    pub.publish(Float64(data=value))
+                    assert pub.wait_for_all_acked()
             if bench and i == FAULTS_AT[0]:
-                set_faults(lis, FAULTS_AT[1])
+                for space in spaces:
+                    set_faults(lis, space, FAULTS_AT[1])
             if i in INPUTS or (bench and i == FAULTS_AT[0]):
                 lis.spin_for(0.1)  # received before the next tick
         lis.spin_for(0.1)
-        assert len(stream) == TICKS  # nothing published beyond the clock
-        # the clock time of t = 0, logged once
-        starts = re.findall(r'stream started at clock t=(\S+) s', node.output())
-        assert starts == ['100.000000000'], node.output()
-        return lis.rows('pressure'), lis.rows('volume')
+        assert all(len(s) == TICKS for s in streams)  # nothing published beyond the clock
+        for node in nodes:  # the clock time of t = 0, logged once
+            starts = re.findall(r'stream started at clock t=(\S+) s', node.output())
+            assert starts == ['100.000000000'], node.output()
+        return [(lis.rows(f'{space}/pressure'), lis.rows(f'{space}/volume'))
+                for space in spaces]
     finally:
         lis.close()
-        assert node.stop() == 0
+        for node in nodes:
+            assert node.stop() == 0
 
 
 @pytest.fixture(scope='module')
 def runs(launch_node, rclpy_context):
-    return [drive(launch_node, rclpy_context, f'driver{k}') for k in range(2)]
+    return drive(launch_node, rclpy_context, 'driver')
 
 
 @pytest.fixture(scope='module')
 def bench_runs(launch_node, rclpy_context):
-    return [drive(launch_node, rclpy_context, f'bench{k}', bench=True) for k in range(2)]
+    return drive(launch_node, rclpy_context, 'bench', bench=True)
 
 
 def offline():
