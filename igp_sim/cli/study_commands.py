@@ -8,6 +8,7 @@ import math
 import sys
 from typing import Any
 
+from igp_sim.study.executors import WORKER_WAIT
 from igp_sim.study.space import (
     SAMPLINGS,
     DesignSpace,
@@ -36,6 +37,10 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                      help='local worker processes [all cores]')
     run.add_argument('--dask', metavar='ADDRESS',
                      help='Dask scheduler address, or local:N for a LocalCluster')
+    run.add_argument('--worker-wait', type=float, default=WORKER_WAIT, metavar='SECONDS',
+                     help='with --dask: how long to wait for a live worker, at the start '
+                          'or after the cluster lost them all, before stopping with the '
+                          'finished rows kept [%(default)g]')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--no-progress', dest='progress', action='store_false',
                    help='no progress bar on stderr')
@@ -99,7 +104,7 @@ def _space(args: argparse.Namespace, ranges: bool = False) -> DesignSpace:
 
 def run_sweep_command(args: argparse.Namespace) -> int:
     """Run the sweep, print its summary, write the plots."""
-    from igp_sim.study.executors import make_executor
+    from igp_sim.study.executors import NoWorkersError, make_executor
     from igp_sim.study.store import ResultStore
     from igp_sim.study.sweep import clip_mode, process_start, run_sweep
 
@@ -107,12 +112,19 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     space = _space(args)
     points = space.sample(args.sample, args.points, args.seed)
     store = ResultStore(args.out)
-    executor = make_executor(args.workers, args.dask)
+    executor = None
     try:
+        executor = make_executor(args.workers, args.dask, args.worker_wait)
         result = run_sweep(points, executor, store, clip_mode(space.names), args.progress,
                            started)
+    except NoWorkersError as exc:
+        kept = len(store.finished_ids())
+        print(f'igp-sim sweep: error: {exc}; the {kept} finished rows are kept in '
+              f'{args.out}', file=sys.stderr)
+        return 3
     finally:
-        executor.close()
+        if executor is not None:
+            executor.close()
     summary = result.summary()
     if args.plot:
         from igp_sim.study.plots import write_report
@@ -146,7 +158,7 @@ def run_optimize_command(args: argparse.Namespace) -> int:
     space = _space(args, ranges=True)
     objective = parse_objective(args.minimize)
     constraints = [parse_constraint(text) for text in args.constraints]
-    executor = make_executor(args.workers, args.dask)
+    executor = make_executor(args.workers, args.dask, args.worker_wait)
     try:
         report = optimize(space, objective, constraints, executor, maxiter=args.maxiter,
                           popsize=args.popsize, seed=args.seed, out=args.out,

@@ -12,13 +12,23 @@ on its point (and the study's ``clip`` mode), so every executor gives the same r
   to 127.0.0.1, dashboard off, shut down by ``close``;
 - ``DaskExecutor(ADDRESS)``: an existing scheduler (e.g. ``tcp://10.0.0.5:8786``); its workers
   need ``igp_sim`` installed.
+
+A Dask cluster may lose its workers (killed, or none ever started): while batches are
+outstanding the executor asks the scheduler every ``POLL_SECONDS`` how many workers it has,
+and when it has had none for ``worker_wait`` seconds it raises ``NoWorkersError`` (the sweep
+then closes its file with every finished row). A batch that killed the workers that ran it
+(``KilledWorker``) raises it too. Local worker processes end themselves when the process that
+started them dies (``_watch_parent``), so a killed command leaves none behind.
 """
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import signal
+import threading
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -27,10 +37,24 @@ from igp_sim.study.grooves import geometry_key
 from igp_sim.study.metrics import evaluate_many
 from igp_sim.study.space import full_values
 
-__all__ = ['batches', 'LocalExecutor', 'DaskExecutor', 'make_executor']
+__all__ = ['batches', 'LocalExecutor', 'DaskExecutor', 'make_executor', 'NoWorkersError',
+           'WORKER_WAIT']
 
 Batch = list[Mapping[str, Any]]
 Result = tuple[list[dict[str, Any]], float]
+
+#: Seconds a Dask executor waits for a worker (at the start, or after losing them all).
+WORKER_WAIT = 60.0
+#: Seconds between two checks of the Dask cluster's workers while batches are outstanding.
+POLL_SECONDS = 0.5
+#: Seconds between two checks, in a local worker process, that its parent is alive.
+PARENT_POLL_SECONDS = 0.5
+
+
+class NoWorkersError(TimeoutError):
+    """The Dask cluster has had no live worker for the allowed wait (or a batch killed the
+    workers that ran it); the message says which and what to do.
+    """
 
 
 def batches(points: Sequence[Mapping[str, Any]], workers: int, largest: int = 32) -> list[Batch]:
@@ -55,12 +79,26 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _worker_start() -> None:
-    """A local worker process ignores SIGINT while it waits for a batch: a Ctrl-C reaches the
-    whole process group, and a worker waiting on its queue would die of it with a traceback
-    (a short sweep is often waiting by then); the parent stops the pool.
+def _watch_parent(parent: int, interval: float) -> None:
+    """End this process (exit status 1, no clean-up) as soon as its parent is no longer
+    ``parent``: the command that started it was killed (SIGKILL, OOM killer), and no one
+    will ever send it work or stop it.
+    """
+    while os.getppid() == parent:
+        time.sleep(interval)
+    os._exit(1)
+
+
+def _worker_start(parent: int) -> None:
+    """Set up a local worker process. It ignores SIGINT while it waits for a batch: a Ctrl-C
+    reaches the whole process group, and a worker waiting on its queue would die of it with a
+    traceback (a short sweep is often waiting by then); the parent stops the pool. A daemon
+    thread ends the worker if its parent dies (``_watch_parent``: a poll of ``getppid``,
+    which unlike ``PR_SET_PDEATHSIG`` does not fire when merely the thread that forked exits).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent, PARENT_POLL_SECONDS), daemon=True,
+                     name='igp-sim-parent-watch').start()
 
 
 def _evaluate_interruptible(batch: Batch, clip: bool) -> Result:
@@ -94,7 +132,8 @@ class LocalExecutor:
             method = 'fork' if 'fork' in multiprocessing.get_all_start_methods() else 'spawn'
             self._pool = ProcessPoolExecutor(self.workers,
                                              mp_context=multiprocessing.get_context(method),
-                                             initializer=_worker_start)
+                                             initializer=_worker_start,
+                                             initargs=(os.getpid(),))
         pending = {self._pool.submit(_evaluate_interruptible, list(b), clip) for b in work}
         try:
             while pending:
@@ -113,15 +152,21 @@ class LocalExecutor:
 
 class DaskExecutor:
     """Batches on a Dask distributed cluster: ``local:N`` (a LocalCluster on 127.0.0.1) or
-    the address of a running scheduler.
+    the address of a running scheduler. ``worker_wait``: seconds to wait for a live worker
+    (at the start and whenever the cluster has none) before ``NoWorkersError``.
     """
 
-    def __init__(self, address: str) -> None:
+    def __init__(self, address: str, worker_wait: float = WORKER_WAIT) -> None:
         try:
             from distributed import Client, LocalCluster
         except ImportError:  # pragma: no cover - a runtime dependency
             raise ValueError('--dask needs the package distributed '
                              '(pip install "dask[distributed]")') from None
+        if not (worker_wait >= 0 and math.isfinite(worker_wait)):
+            raise ValueError(f'--worker-wait must be a finite number of seconds >= 0, '
+                             f'got {worker_wait!r}')
+        self.worker_wait = float(worker_wait)
+        self.address = address
         self._cluster = None
         if address.startswith('local:'):
             text = address.split(':', 1)[1]
@@ -139,18 +184,69 @@ class DaskExecutor:
                 raise ValueError(f'--dask {address!r}: cannot reach the scheduler: {exc}'
                                  ) from None
             self.description = f'Dask cluster at {address}'
-        self.workers = max(1, sum(w.get('nthreads', 1) for w in
-                                  self._client.scheduler_info()['workers'].values()))
+        try:
+            self.workers = max(1, self._threads(self._wait_for_workers(time.monotonic())))
+        except BaseException:
+            self.close()
+            raise
+
+    def _live_workers(self) -> dict[str, int]:
+        """Worker address -> threads, asked of the scheduler now."""
+        try:
+            return dict(self._client.nthreads())
+        except (OSError, TimeoutError) as exc:
+            raise NoWorkersError(f'lost the Dask scheduler at {self.address}: {exc}') from None
+
+    @staticmethod
+    def _threads(workers: Mapping[str, int]) -> int:
+        return sum(workers.values())
+
+    def _wait_for_workers(self, since: float) -> dict[str, int]:
+        """The live workers, waiting up to ``worker_wait`` seconds from ``since`` for one."""
+        while True:
+            workers = self._live_workers()
+            if workers:
+                return workers
+            if time.monotonic() - since >= self.worker_wait:
+                raise NoWorkersError(
+                    f'the Dask cluster at {self.address} has had no live worker for '
+                    f'{self.worker_wait:g} s (--worker-wait): start workers '
+                    f'(dask worker {self.address}) and run the same command again; it '
+                    f'resumes')
+            time.sleep(min(POLL_SECONDS, self.worker_wait))
 
     def run(self, work: Sequence[Batch], clip: bool) -> Iterator[Result]:
-        from distributed import as_completed
+        from distributed import KilledWorker
+        from distributed import wait as wait_futures
 
-        futures = [self._client.submit(evaluate_many, list(b), clip, pure=False) for b in work]
+        sizes = {self._client.submit(evaluate_many, list(b), clip, pure=False): len(b)
+                 for b in work}
+        pending = set(sizes)
+        alone_since: float | None = None
         try:
-            for future in as_completed(futures):
-                yield future.result()
+            while pending:
+                try:
+                    finished, pending = wait_futures(pending, timeout=POLL_SECONDS,
+                                                     return_when='FIRST_COMPLETED')
+                except TimeoutError:
+                    finished = set()
+                if not finished:  # nothing came for a while: is anyone working?
+                    if self._live_workers():
+                        alone_since = None
+                    else:
+                        alone_since = alone_since or time.monotonic()
+                        self._wait_for_workers(alone_since)
+                    continue
+                for future in finished:
+                    try:
+                        yield future.result()
+                    except KilledWorker as exc:
+                        raise NoWorkersError(
+                            f'a batch of {sizes[future]} points killed every Dask worker '
+                            f'that ran it ({exc}); the workers may lack memory or igp_sim'
+                        ) from None
         finally:
-            self._client.cancel([f for f in futures if not f.done()])
+            self._client.cancel([f for f in sizes if not f.done()])
 
     def close(self) -> None:
         self._client.close()
@@ -158,9 +254,9 @@ class DaskExecutor:
             self._cluster.close()
 
 
-def make_executor(workers: int | None = None, dask: str | None = None
-                  ) -> LocalExecutor | DaskExecutor:
+def make_executor(workers: int | None = None, dask: str | None = None,
+                  worker_wait: float = WORKER_WAIT) -> LocalExecutor | DaskExecutor:
     """The executor the command line asks for (``--dask`` wins over ``--workers``)."""
     if dask:
-        return DaskExecutor(dask)
+        return DaskExecutor(dask, worker_wait)
     return LocalExecutor(workers)
