@@ -13,6 +13,7 @@ whose ``point_id`` is in the file or a part is finished and skipped.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import os
 import signal
@@ -26,9 +27,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from igp_sim.parameters import MODEL_PARAMETERS
+from igp_sim.study import provenance as prov
 from igp_sim.study.metrics import METRICS, row_columns
 
-__all__ = ['ResultStore', 'read_rows', 'SCHEMA']
+__all__ = ['ResultStore', 'read_rows', 'read_provenance', 'SCHEMA']
 
 
 @contextlib.contextmanager
@@ -59,7 +61,7 @@ def _schema() -> pa.Schema:
     types.update({name: pa.float64() for name in METRICS})
     fields = [pa.field(name, types.get(name, pa.string())) for name in row_columns()]
     units = {row.name: row.unit for row in MODEL_PARAMETERS} | METRICS
-    metadata = {b'igp_sim.units': repr(units).encode()}
+    metadata = {b'igp_sim.units': json.dumps(units).encode()}
     return pa.schema(fields, metadata=metadata)
 
 
@@ -83,6 +85,8 @@ def _coerce(row: Mapping[str, Any]) -> dict[str, Any]:
                 value = int(number) if number == int(number) else None
             elif pa.types.is_floating(field.type):
                 value = float(value)
+                if math.isnan(value):
+                    value = None  # missing, as SQL aggregates expect (max ignores null)
             elif pa.types.is_string(field.type):
                 value = str(value)
         except (TypeError, ValueError, OverflowError):
@@ -91,29 +95,84 @@ def _coerce(row: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _table(rows: Iterable[Mapping[str, Any]]) -> pa.Table:
-    return pa.Table.from_pylist([_coerce(r) for r in rows], schema=SCHEMA)
+def _table(rows: Iterable[Mapping[str, Any]], provenance: Mapping[str, Any]) -> pa.Table:
+    schema = SCHEMA.with_metadata({**SCHEMA.metadata,
+                                   prov.KEY: json.dumps(provenance).encode()})
+    return pa.Table.from_pylist([_coerce(r) for r in rows], schema=schema)
 
 
 def _read(path: Path) -> pa.Table | None:
+    """The study rows of ``path``, or None if it is not a study's Parquet file."""
     try:
         table = pq.read_table(path)
     except (OSError, pa.ArrowInvalid):
         return None  # a part cut short by a hard kill before its rename never exists; ignore
-    return table.select([f.name for f in SCHEMA]).cast(SCHEMA)
+    if not set(SCHEMA.names) <= set(table.schema.names):
+        return None
+    try:
+        return table.select(SCHEMA.names).cast(SCHEMA)
+    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+        return None
+
+
+def _check_target(path: Path) -> None:
+    """Refuse an ``--out`` that cannot be a study file (a directory, a file that is not a
+    study's Parquet file, a place that cannot be written) before anything is evaluated.
+    """
+    if path.is_dir():
+        raise ValueError(f'--out {path}: is a directory; give a file name such as '
+                         f'{path / "study.parquet"}')
+    if path.exists():
+        if not path.is_file():
+            raise ValueError(f'--out {path}: is not a regular file')
+        if _read(path) is None:
+            raise ValueError(f'--out {path}: exists but is not the Parquet file of a study '
+                             f'(it needs the columns {", ".join(SCHEMA.names[:3])}, ... '
+                             f'status); choose another --out')
+    parent = path.parent
+    if parent.exists() and not parent.is_dir():
+        raise ValueError(f'--out {path}: {parent} is not a directory')
+
+
+def _write(table: pa.Table, path: Path, final: Path) -> None:
+    """Write ``table`` to ``path`` (a temporary name) and rename it to ``final``; an OSError
+    (disk full, no permission) names the file and leaves no temporary file behind.
+    """
+    try:
+        pq.write_table(table, path)
+        os.replace(path, final)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            path.unlink()
+        raise OSError(exc.errno, f'cannot write {final} ({exc.strerror or exc}); the rows '
+                                 'written before are kept') from None
 
 
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
-    """All rows of a study file (and of any parts a killed run left), NaN metrics as NaN."""
-    store = ResultStore(path)
-    return store.finished_rows()
+    """All rows of a study file (and of any parts a killed run left), whatever version wrote
+    them; missing metrics (null in the file) as NaN.
+    """
+    return ResultStore(path, resume=False).finished_rows()
+
+
+def read_provenance(path: str | Path) -> dict[str, Any] | None:
+    """The provenance (``provenance.provenance``) stored in a study file, None if it has none."""
+    try:
+        return prov.read(pq.read_schema(path).metadata)
+    except (OSError, pa.ArrowInvalid):
+        return None
 
 
 class ResultStore:
-    """Appends rows to ``path`` (a ``.parquet`` file) as they complete; see the module doc."""
+    """Appends rows to ``path`` (a ``.parquet`` file) as they complete; see the module doc.
 
-    def __init__(self, path: str | Path, flush_rows: int = 4096, flush_seconds: float = 2.0
-                 ) -> None:
+    ``command``: the argument vector recorded in the file's provenance (default
+    ``sys.argv``). ``resume`` (default): refuse, with ``ValueError``, a file or part written
+    by another version (``provenance.mismatch``); ``resume=False`` only reads.
+    """
+
+    def __init__(self, path: str | Path, flush_rows: int = 4096, flush_seconds: float = 2.0,
+                 command: list[str] | None = None, resume: bool = True) -> None:
         self.path = Path(path)
         self.parts = self.path.with_name(self.path.name + '.parts')
         self.flush_rows = flush_rows
@@ -121,9 +180,23 @@ class ResultStore:
         self._pending: list[dict[str, Any]] = []
         self._last_flush = time.monotonic()
         self._part_count = 0
-        if self.path.exists() and _read(self.path) is None:
-            raise ValueError(f'{self.path}: exists but is not a Parquet file of a study; '
-                             'choose another --out')
+        _check_target(self.path)
+        found = read_provenance(self.path) if self.path.exists() else None
+        self.provenance = prov.provenance(command, created=(found or {}).get('created'))
+        if resume:
+            self._check_versions()
+
+    def _check_versions(self) -> None:
+        """Refuse rows of another version in the file or its parts (see the class doc)."""
+        files = [self.path] if self.path.exists() else []
+        if self.parts.is_dir():
+            files += sorted(self.parts.glob('*.parquet'))
+        for path in files:
+            if _read(path) is None:
+                continue  # a part cut short: ignored when reading as well
+            why = prov.mismatch(read_provenance(path), self.provenance, str(path))
+            if why:
+                raise ValueError(why)
 
     # --- reading -----------------------------------------------------------------------------
     def _tables(self) -> list[pa.Table]:
@@ -174,9 +247,8 @@ class ResultStore:
         self.parts.mkdir(parents=True, exist_ok=True)
         self._part_count += 1
         name = f'{time.time_ns():020d}-{os.getpid()}-{self._part_count:06d}.parquet'
-        tmp = self.parts / (name + '.tmp')
-        pq.write_table(_table(self._pending), tmp)
-        os.replace(tmp, self.parts / name)
+        _write(_table(self._pending, self.provenance), self.parts / (name + ".tmp"),
+               self.parts / name)
         self._pending = []
 
     def close(self) -> int:
@@ -191,9 +263,8 @@ class ResultStore:
         self.flush()
         rows = self.finished_rows()
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(self.path.name + '.tmp')
-        pq.write_table(_table(rows), tmp)
-        os.replace(tmp, self.path)
+        _write(_table(rows, self.provenance), self.path.with_name(self.path.name + ".tmp"),
+               self.path)
         if self.parts.is_dir():
             for part in self.parts.iterdir():
                 part.unlink()
