@@ -204,3 +204,68 @@ def test_a_resume_by_another_version_is_refused(tmp_path, capsys, monkeypatch):
     pq.write_table(pa.Table.from_pylist([], schema=SCHEMA), old)
     assert main(['sweep', '--vary', 'speed=100,200', '--out', str(old), '--no-progress']) == 2
     assert 'without a recorded igp_sim version' in capsys.readouterr().err
+
+
+# --- the size of a study, known and bounded before it starts ----------------------------------
+@pytest.mark.parametrize('vary, extra, asked, size', [
+    (['speed=100:200:10000000'], [], 'a grid of 10000000 speed', '10,000,000'),
+    (['speed=100:200:1000', 'backlash=0:6e-5:1000', 'groove_outlet_edge=0.001:0.006:1000'], [],
+     'a grid of 1000 speed x 1000 backlash x 1000 groove_outlet_edge', '1,000,000,000'),
+    (['speed=100:200:2', 'backlash=0:6e-5:2'], ['--sample', 'lhs', '--points', '100000000'],
+     '--sample lhs --points 100000000 over speed, backlash', '100,000,000'),
+])
+def test_an_oversized_study_is_refused_with_its_size_before_anything_is_made(
+        tmp_path, capsys, vary, extra, asked, size):
+    import tracemalloc
+
+    out = tmp_path / 'big.parquet'
+    args = ['sweep', *sum((['--vary', v] for v in vary), []), *extra, '--out', str(out),
+            '--no-progress']
+    tracemalloc.start()
+    began = time.monotonic()
+    code = main(args)
+    took = time.monotonic() - began
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    err = capsys.readouterr().err
+    assert code == 2 and 'Traceback' not in err
+    assert f'{asked} is {size} points; the limit is 1,000,000 points (--max-points)' in err
+    assert took < 5 and peak < 50e6 and not out.exists()
+
+
+def test_the_limit_can_be_set_and_memory_bounds_it(tmp_path, capsys, monkeypatch):
+    from igp_sim.study import limits
+
+    args = ['sweep', '--vary', 'speed=100:200:3', '--out', str(tmp_path / 's.parquet'),
+            '--no-progress', '--workers', '1']
+    assert main([*args, '--max-points', '2']) == 2
+    assert 'a grid of 3 speed is 3 points; the limit is 2 points' in capsys.readouterr().err
+    monkeypatch.setattr(limits, 'available_memory', lambda: 5 * limits.BYTES_PER_POINT)
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert 'the limit is 2 points (half of the 0.0 GiB of memory available' in err
+
+
+def test_points_are_generated_as_the_sweep_takes_them(tmp_path, monkeypatch):
+    from igp_sim.study import sweep
+    from igp_sim.study.executors import LocalExecutor
+
+    monkeypatch.setattr(sweep, 'CHUNK', 2)
+    space = DesignSpace((parse_vary('groove_outlet_edge=0.002:0.006:5'),))
+    drawn = []
+
+    def points():
+        for point in space.grid():
+            drawn.append(point)
+            yield point
+
+    seen = []
+
+    class Watching(LocalExecutor):
+        def run(self, work, clip):
+            seen.append(len(drawn))
+            yield from super().run(work, clip)
+
+    result = sweep.run_sweep(points(), Watching(1), ResultStore(tmp_path / 'g.parquet'),
+                             clip=True, progress=False, total=space.size())
+    assert seen == [2, 4, 5] and len(result.rows) == 5

@@ -43,11 +43,12 @@ def test_vary_errors_name_the_problem(text, words):
 def test_grid_lhs_and_ids():
     space = DesignSpace((parse_vary('backlash=4e-5:6e-5:2'),
                          parse_vary('speed=100:300:3')), {'outlet_pressure': 5e6})
-    grid = space.grid()
+    assert space.size() == 6 and space.size('lhs', 10) == 10
+    grid = list(space.grid())
     assert len(grid) == 6 and grid[1] == {'outlet_pressure': 5e6, 'backlash': 4e-5,
                                           'speed': 200.0}
-    lhs = space.lhs(10, seed=3)
-    assert lhs == space.lhs(10, seed=3) and len(lhs) == 10
+    lhs = list(space.lhs(10, seed=3))
+    assert lhs == list(space.lhs(10, seed=3)) and len(lhs) == 10
     assert all(4e-5 <= p['backlash'] <= 6e-5 and 100 <= p['speed'] <= 300 for p in lhs)
     # the id is of the complete parameter set: a default given explicitly is the same point
     assert point_id({'speed': 157.08}) == point_id({})
@@ -82,7 +83,7 @@ def test_resume_after_an_interrupted_run(tmp_path):
     out = tmp_path / 'study.parquet'
     space = DesignSpace((parse_vary('groove_outlet_edge=0.002:0.006:3'),
                          parse_vary('groove_inlet_edge=0.003:0.005:2')))
-    points = space.grid()
+    points = list(space.grid())
     with pytest.raises(KeyboardInterrupt):
         run_sweep(points, _Interrupting(after=2), ResultStore(out, flush_rows=1), clip=True,
                   progress=False)

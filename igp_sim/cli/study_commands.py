@@ -8,7 +8,7 @@ import math
 import sys
 from typing import Any
 
-from igp_sim.study.executors import WORKER_WAIT
+from igp_sim.study.limits import MAX_POINTS, WORKER_WAIT
 from igp_sim.study.space import (
     SAMPLINGS,
     DesignSpace,
@@ -63,6 +63,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--points', type=int, default=None, metavar='N',
                    help='number of points of --sample lhs')
     p.add_argument('--seed', type=int, default=0, help='seed of --sample lhs [0]')
+    p.add_argument('--max-points', type=int, default=MAX_POINTS, metavar='N',
+                   help='refuse a study of more points (also refused: more than half the '
+                        'available memory holds) [%(default)s]')
     p.add_argument('--out', required=True, metavar='FILE.parquet',
                    help='result file (resumed if it exists)')
     p.add_argument('--plot', metavar='DIR', help='write figures and report.md to DIR')
@@ -105,18 +108,20 @@ def _space(args: argparse.Namespace, ranges: bool = False) -> DesignSpace:
 def run_sweep_command(args: argparse.Namespace) -> int:
     """Run the sweep, print its summary, write the plots."""
     from igp_sim.study.executors import NoWorkersError, make_executor
+    from igp_sim.study.limits import check_size
     from igp_sim.study.store import ResultStore
     from igp_sim.study.sweep import clip_mode, process_start, run_sweep
 
     started = process_start()  # the time it took is the command's, imports and workers in
     space = _space(args)
+    total = check_size(space, args.sample, args.points, args.max_points)
     points = space.sample(args.sample, args.points, args.seed)
     store = ResultStore(args.out)
     executor = None
     try:
         executor = make_executor(args.workers, args.dask, args.worker_wait)
         result = run_sweep(points, executor, store, clip_mode(space.names), args.progress,
-                           started)
+                           started, total)
     except NoWorkersError as exc:
         kept = len(store.finished_ids())
         print(f'igp-sim sweep: error: {exc}; the {kept} finished rows are kept in '

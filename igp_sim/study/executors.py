@@ -34,6 +34,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
 from igp_sim.study.grooves import geometry_key
+from igp_sim.study.limits import WORKER_WAIT
 from igp_sim.study.metrics import evaluate_many
 from igp_sim.study.space import full_values
 
@@ -43,8 +44,6 @@ __all__ = ['batches', 'LocalExecutor', 'DaskExecutor', 'make_executor', 'NoWorke
 Batch = list[Mapping[str, Any]]
 Result = tuple[list[dict[str, Any]], float]
 
-#: Seconds a Dask executor waits for a worker (at the start, or after losing them all).
-WORKER_WAIT = 60.0
 #: Seconds between two checks of the Dask cluster's workers while batches are outstanding.
 POLL_SECONDS = 0.5
 #: Seconds between two checks, in a local worker process, that its parent is alive.

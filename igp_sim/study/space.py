@@ -11,11 +11,12 @@ recognised again (resume) whatever order it was produced in.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import itertools
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -116,12 +117,22 @@ def params_file(path: str) -> dict[str, Any]:
 
 @dataclasses.dataclass(frozen=True)
 class Dimension:
-    """One varied parameter: its values in SI units (``values``) and its range for sampling."""
+    """One varied parameter: its values in SI units and its range for sampling.
+
+    A list (``NAME=A,B,C``) holds its ``listed`` values; a range (``NAME=START:STOP:N``) only
+    its ends and ``count``: ``values`` are generated when first asked for, so that the size of
+    a study is known (``size``) before any value exists.
+    """
 
     name: str
-    values: tuple[Any, ...]
+    listed: tuple[Any, ...] = ()
     low: float | None = None
     high: float | None = None
+    #: a range's number of values (None for a list)
+    count: int | None = None
+    #: a range's first and last value (START, STOP: STOP may be below START)
+    start: float | None = None
+    stop: float | None = None
 
     @property
     def is_range(self) -> bool:
@@ -131,6 +142,32 @@ class Dimension:
     @property
     def unit(self) -> str:
         return spec(self.name).unit
+
+    @property
+    def size(self) -> int:
+        """Number of distinct values (without generating them for a float range)."""
+        if self.count is None:
+            return len(self.listed)
+        if spec(self.name).kind is int and self.count > 1:
+            whole = abs(round(self.stop) - round(self.start)) + 1
+            return whole if self.count >= whole else len(self.values)
+        return self.count
+
+    @functools.cached_property
+    def values(self) -> tuple[Any, ...]:
+        """Every value, in order (a range: N evenly spaced, integers rounded, repeats once)."""
+        if self.count is None:
+            return self.listed
+        start, stop, count = self.start, self.stop, self.count
+        if spec(self.name).kind is int:
+            if count > 1 and count >= abs(round(stop) - round(start)) + 1:
+                step = 1 if stop >= start else -1
+                return tuple(range(round(start), round(stop) + step, step))
+            spaced = np.linspace(start, stop, count) if count > 1 else [start]
+            return tuple(dict.fromkeys(int(round(v)) for v in spaced))
+        if count == 1:
+            return (float(start),)
+        return tuple(float(v) for v in np.linspace(start, stop, count))
 
     def sample(self, u: np.ndarray) -> list[Any]:
         """Values at unit-interval positions ``u`` (Latin hypercube): a range is scaled
@@ -166,12 +203,7 @@ def parse_vary(text: str) -> Dimension:
         if count < 1 or str(count) != parts[2].strip():
             raise ParameterError(f'--vary {text!r}: N must be a positive integer, '
                                  f'got {parts[2]!r}')
-        values: list[Any] = list(np.linspace(start, stop, count)) if count > 1 else [start]
-        if row.kind is int:
-            values = list(dict.fromkeys(int(round(v)) for v in values))
-        else:
-            values = [float(v) for v in values]
-        return Dimension(name, tuple(values), min(start, stop), max(start, stop))
+        return Dimension(name, (), min(start, stop), max(start, stop), count, start, stop)
     values = [parse_value(name, p) for p in rest.split(',') if p.strip()]
     if not values:
         raise ParameterError(f'--vary {text!r}: no values')
@@ -208,32 +240,65 @@ class DesignSpace:
     def names(self) -> tuple[str, ...]:
         return tuple(d.name for d in self.dimensions)
 
-    def grid(self) -> list[dict[str, Any]]:
-        """Every combination of the dimensions' values (the last dimension varies fastest)."""
-        return [self._point(combo) for combo in
-                itertools.product(*(d.values for d in self.dimensions))]
+    def size(self, method: str = 'grid', points: int | None = None) -> int:
+        """How many points ``sample`` gives at most, known before any is generated: the
+        product of the dimensions' sizes for a grid, ``points`` for a Latin hypercube.
+        """
+        self._check_method(method, points)
+        if method == 'lhs':
+            return int(points)
+        return math.prod(d.size for d in self.dimensions)
 
-    def lhs(self, points: int, seed: int = 0) -> list[dict[str, Any]]:
-        """``points`` Latin hypercube samples (scipy.stats.qmc, reproducible by ``seed``)."""
+    def describe(self, method: str = 'grid', points: int | None = None) -> str:
+        """What ``sample`` is asked for, in words (for messages)."""
+        if method == 'lhs':
+            return f'--sample lhs --points {points} over {", ".join(self.names)}'
+        return 'a grid of ' + ' x '.join(f'{d.size} {d.name}' for d in self.dimensions)
+
+    def grid(self) -> Iterator[dict[str, Any]]:
+        """Every combination of the dimensions' values (the last dimension varies fastest),
+        one point at a time.
+        """
+        for combo in itertools.product(*(d.values for d in self.dimensions)):
+            yield self._point(combo)
+
+    def lhs(self, points: int, seed: int = 0) -> Iterator[dict[str, Any]]:
+        """``points`` Latin hypercube samples (scipy.stats.qmc, reproducible by ``seed``), a
+        sample that repeats an earlier one (integer or listed parameters) left out.
+        """
         from scipy.stats import qmc
 
         if points < 1:
             raise ParameterError(f'--points must be a positive integer, got {points}')
         u = qmc.LatinHypercube(d=len(self.dimensions), seed=seed).random(points)
         columns = [d.sample(u[:, i]) for i, d in enumerate(self.dimensions)]
-        unique = dict.fromkeys(tuple(col[j] for col in columns) for j in range(points))
-        return [self._point(combo) for combo in unique]
+        del u
+        seen: set[tuple[Any, ...]] = set()
+        for j in range(points):
+            combo = tuple(col[j] for col in columns)
+            if combo not in seen:
+                seen.add(combo)
+                yield self._point(combo)
 
     def sample(self, method: str = 'grid', points: int | None = None, seed: int = 0
-               ) -> list[dict[str, Any]]:
-        """Design points by ``method``: 'grid' or 'lhs' (``points`` required)."""
+               ) -> Iterator[dict[str, Any]]:
+        """Design points by ``method``: 'grid' or 'lhs' (``points`` required), generated as
+        they are taken (``size`` says how many beforehand).
+        """
+        self._check_method(method, points)
         if method == 'grid':
             return self.grid()
+        return self.lhs(points, seed)
+
+    @staticmethod
+    def _check_method(method: str, points: int | None) -> None:
+        if method not in SAMPLINGS:
+            raise ParameterError(f'--sample {method!r}: valid: {", ".join(SAMPLINGS)}')
         if method == 'lhs':
             if points is None:
                 raise ParameterError('--sample lhs needs --points N')
-            return self.lhs(points, seed)
-        raise ParameterError(f'--sample {method!r}: valid: {", ".join(SAMPLINGS)}')
+            if points < 1:
+                raise ParameterError(f'--points must be a positive integer, got {points}')
 
     def _point(self, combo: Sequence[Any]) -> dict[str, Any]:
         point = dict(self.fixed)

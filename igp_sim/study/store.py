@@ -23,6 +23,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -212,15 +213,25 @@ class ResultStore:
                     tables.append(table)
         return tables
 
+    def finished_table(self) -> pa.Table:
+        """Rows already stored (file and parts), plus pending, as one Arrow table: the first
+        row of a repeated id, in the order written.
+        """
+        tables = self._tables()
+        if self._pending:
+            tables.append(_table(self._pending, self.provenance))
+        if not tables:
+            return _table([], self.provenance)
+        table = pa.concat_tables([t.cast(SCHEMA) for t in tables])
+        ids = table.column('point_id').to_numpy(zero_copy_only=False)
+        _, first = np.unique(ids, return_index=True)
+        if len(first) < len(ids):
+            table = table.take(pa.array(np.sort(first)))
+        return table
+
     def finished_rows(self) -> list[dict[str, Any]]:
-        """Rows already stored (file and parts; the first of a repeated id), plus pending."""
-        seen: dict[str, dict[str, Any]] = {}
-        for table in self._tables():
-            for row in table.to_pylist():
-                seen.setdefault(row['point_id'], row)
-        for row in self._pending:
-            seen.setdefault(row['point_id'], _coerce(row))
-        rows = list(seen.values())
+        """``finished_table`` as row mappings, missing metrics (null in the file) as NaN."""
+        rows = self.finished_table().to_pylist()
         for row in rows:
             for name in METRICS:
                 if row[name] is None:
@@ -229,7 +240,7 @@ class ResultStore:
 
     def finished_ids(self) -> set[str]:
         """Ids of the points already stored."""
-        return {r['point_id'] for r in self.finished_rows()}
+        return set(self.finished_table().column('point_id').to_pylist())
 
     # --- writing -----------------------------------------------------------------------------
     def add(self, rows: Iterable[Mapping[str, Any]]) -> None:
@@ -247,7 +258,7 @@ class ResultStore:
         self.parts.mkdir(parents=True, exist_ok=True)
         self._part_count += 1
         name = f'{time.time_ns():020d}-{os.getpid()}-{self._part_count:06d}.parquet'
-        _write(_table(self._pending, self.provenance), self.parts / (name + ".tmp"),
+        _write(_table(self._pending, self.provenance), self.parts / (name + '.tmp'),
                self.parts / name)
         self._pending = []
 
@@ -261,12 +272,12 @@ class ResultStore:
 
     def _merge(self) -> int:
         self.flush()
-        rows = self.finished_rows()
+        table = self.finished_table().replace_schema_metadata(_table([], self.provenance)
+                                                              .schema.metadata)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        _write(_table(rows, self.provenance), self.path.with_name(self.path.name + ".tmp"),
-               self.path)
+        _write(table, self.path.with_name(self.path.name + '.tmp'), self.path)
         if self.parts.is_dir():
             for part in self.parts.iterdir():
                 part.unlink()
             self.parts.rmdir()
-        return len(rows)
+        return table.num_rows

@@ -8,10 +8,11 @@ batches, adds each batch's rows to the store as it completes, and always closes 
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +23,11 @@ from igp_sim.study.progress import Progress
 from igp_sim.study.space import point_id
 from igp_sim.study.store import ResultStore
 
-__all__ = ['run_sweep', 'SweepResult', 'best_rows', 'clip_mode']
+__all__ = ['run_sweep', 'SweepResult', 'best_rows', 'clip_mode', 'CHUNK']
 
+#: Points taken from the design space at a time: their batches are sent, their rows stored,
+#: before the next are generated (memory stays bounded whatever the study's size).
+CHUNK = 8192
 #: Metrics for which less is better (``best`` reports the row minimising each).
 MINIMISED = ('p1_peak', 'p2_peak', 'cavitation_span', 'loss_power')
 
@@ -89,33 +93,43 @@ def process_start() -> float:
     return now - age if 0.0 <= age < 86400.0 * 365 else now
 
 
-def run_sweep(points: Sequence[Mapping[str, Any]], executor: Any, store: ResultStore,
-              clip: bool, progress: bool = True, started: float | None = None) -> SweepResult:
+def run_sweep(points: Iterable[Mapping[str, Any]], executor: Any, store: ResultStore,
+              clip: bool, progress: bool = True, started: float | None = None,
+              total: int | None = None) -> SweepResult:
     """Evaluate the points not yet in ``store`` on ``executor``; see the module docstring.
-    The result's wall seconds run from ``started`` (``time.monotonic``; default: now) until
-    the file is closed.
+    ``points`` is taken ``CHUNK`` points at a time (a generator is never expanded whole;
+    ``total``, e.g. ``DesignSpace.size``, sizes the progress bar). The result's wall seconds
+    run from ``started`` (``time.monotonic``; default: now) until the file is closed.
     """
-    ids = [point_id(p) for p in points]
-    wanted = dict(zip(ids, points))
-    finished = store.finished_ids()
-    todo = [p for i, p in wanted.items() if i not in finished]
-    bar = Progress(len(todo), enabled=progress)
     start = time.monotonic() if started is None else started
+    finished = store.finished_ids()
+    order: dict[str, int] = {}
+    if total is None and isinstance(points, Sequence):
+        total = len(points)
+    bar = Progress(max(0, (total or 0) - len(finished)), enabled=progress)
     cpu = 0.0
     evaluated = 0
+    stream = iter(points)
     try:
-        for rows, seconds in executor.run(batches(todo, executor.workers), clip):
-            store.add(rows)
-            evaluated += len(rows)
-            cpu += seconds
-            bar.update(len(rows))
+        while chunk := list(itertools.islice(stream, CHUNK)):
+            todo = []
+            for point in chunk:
+                key = point_id(point)
+                if key not in order:
+                    order[key] = len(order)
+                    if key not in finished:
+                        todo.append(point)
+            for rows, seconds in executor.run(batches(todo, executor.workers), clip):
+                store.add(rows)
+                evaluated += len(rows)
+                cpu += seconds
+                bar.update(len(rows))
     finally:  # also on Ctrl-C: the file holds every finished row (the store first)
         try:
             store.close()
         finally:
             bar.close()
     elapsed = time.monotonic() - start
-    order = {i: k for k, i in enumerate(wanted)}
     rows = sorted((r for r in store.finished_rows() if r['point_id'] in order),
                   key=lambda r: order[r['point_id']])
     return SweepResult(rows, evaluated, elapsed, cpu)
