@@ -366,3 +366,78 @@ def test_missing_params_file_is_named(tmp_path, capsys):
                  str(tmp_path / 'x.parquet'), '--no-progress']) == 2
     err = capsys.readouterr().err
     assert f'--params {missing}' in err and 'No such file' in err
+
+
+# --- groove edges relative to the gears ------------------------------------------------------
+def test_relative_groove_edges_resolve_per_point_from_its_own_gears():
+    import math
+
+    from igp_sim.study.relative import Relative
+
+    d = parse_vary('groove_outlet_edge=0.4pb:0.6pb:3')
+    assert d.basis == 'pb' and d.values == pytest.approx((0.4, 0.5, 0.6)) and d.unit == 'pb'
+    assert parse_set('groove_inlet_edge=1.5module') == ('groove_inlet_edge',
+                                                        Relative(1.5, 'module'))
+    space = DesignSpace((parse_vary('module=0.002,0.004'), d),
+                        dict([parse_set('groove_inlet_edge=1.5module')]))
+    for point in space.grid():
+        m = point['module']
+        pb = math.pi * m * math.cos(math.radians(20))
+        assert point['groove_inlet_edge'] == 1.5 * m
+        assert min(abs(point['groove_outlet_edge'] / pb - f) for f in (0.4, 0.5, 0.6)) < 1e-12
+    assert space.bases == {'module': None, 'groove_outlet_edge': 'pb'}
+    # 0.5 pi modules at m = 3 mm is the default edge, to the bit: the same point
+    half_pi = DesignSpace((parse_vary(f'groove_outlet_edge={0.5 * math.pi!r}module,0.003'),),
+                          {'groove_inlet_edge': Relative(0.5 * math.pi, 'module')})
+    assert point_id(next(half_pi.grid())) == point_id({})
+
+
+@pytest.mark.parametrize('text, words', [
+    ('backlash=1pb:2pb:2', "'pb' applies to groove_outlet_edge and groove_inlet_edge only"),
+    ('groove_outlet_edge=0.4pb:0.002:2', 'START and STOP must be in the same unit'),
+    ('groove_outlet_edge=xpb:1pb:2', 'not a number'),
+])
+def test_relative_edge_errors_name_the_problem(text, words):
+    with pytest.raises(ParameterError, match=words):
+        parse_vary(text)
+
+
+def test_a_module_sweep_warns_of_absolute_edges_and_plots_relative_ones(tmp_path, capsys):
+    args = ['sweep', '--vary', 'module=0.0025,0.0035', '--out', str(tmp_path / 'a.parquet'),
+            '--workers', '1', '--no-progress', '--json']
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    absolute = [r['p1_peak'] for r in pq.read_table(tmp_path / 'a.parquet').to_pylist()]
+    assert absolute[0] > 5 * absolute[1]  # 159 against 17.6 MPa: mostly the groove's doing
+    assert 'warning: the study varies module' in err
+    assert 'groove_outlet_edge = 4.712 mm' in err and '0.532pb' in err
+    plots = tmp_path / 'plots'
+    out = tmp_path / 'r.parquet'
+    assert main(['sweep', '--vary', 'module=0.0025,0.0035', '--vary',
+                 'groove_outlet_edge=0.45pb,0.55pb', '--set', 'groove_inlet_edge=0.532pb',
+                 '--out', str(out), '--workers', '1', '--no-progress', '--json', '--plot',
+                 str(plots), '--color-scale', 'log']) == 0
+    assert 'warning' not in capsys.readouterr().err
+    rows = pq.read_table(out).to_pylist()
+    assert len(rows) == 4 and all(r['status'] == 'ok' for r in rows)
+    # the groove scales with the gears: at one factor the two modules' peaks are within
+    # 5 % (15.8 and 70-73 MPa at 0.45 and 0.55 p_b)
+    for small, large in ((rows[0], rows[2]), (rows[1], rows[3])):
+        assert small['groove_outlet_edge'] / small['module'] == pytest.approx(
+            large['groove_outlet_edge'] / large['module'])
+        assert small['p1_peak'] == pytest.approx(large['p1_peak'], rel=0.05)
+    assert (plots / 'p1_peak.png').exists()  # a grid of module x factor: heat maps
+    report = (plots / 'report.md').read_text()
+    assert '0.45, 0.55 x p_b' in report and 'base pitch' in report
+
+
+def test_log_colour_scale_of_the_heat_maps():
+    import numpy as np
+    from matplotlib.colors import LogNorm, SymLogNorm
+
+    from igp_sim.study.plots import _norm
+
+    assert _norm(np.array([10.0, 665.0, np.nan]), log=False) is None
+    positive = _norm(np.array([10.0, 665.0, np.nan]), log=True)
+    assert isinstance(positive, LogNorm) and (positive.vmin, positive.vmax) == (10.0, 665.0)
+    assert isinstance(_norm(np.array([-0.2, 0.0, 0.5]), log=True), SymLogNorm)

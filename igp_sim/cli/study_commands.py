@@ -9,6 +9,7 @@ import sys
 from typing import Any
 
 from igp_sim.study.limits import MAX_POINTS, WORKER_WAIT
+from igp_sim.study.relative import gear_scale_warning
 from igp_sim.study.space import (
     SAMPLINGS,
     DesignSpace,
@@ -31,7 +32,8 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                         '--set and --vary override it')
     p.add_argument('--set', dest='fixed', action='append', default=[], metavar='NAME=VALUE',
                    help='fix a parameter for every point, over --params (speed may be given '
-                        'in rpm)')
+                        'in rpm; a groove edge in modules or base pitches, e.g. '
+                        'groove_inlet_edge=0.532pb)')
     run = p.add_argument_group('execution', _EXECUTION)
     run.add_argument('--workers', type=int, default=None, metavar='N',
                      help='local worker processes [all cores]')
@@ -56,7 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     'recorded with their reason. SI units; pressures gauge.')
     p.add_argument('--vary', action='append', default=[], metavar='NAME=START:STOP:N',
                    help='vary a parameter over N values from START to STOP (or NAME=A,B,C); '
-                        'speed values may carry rpm, e.g. speed=1000rpm:3000rpm:3')
+                        'speed values may carry rpm, e.g. speed=1000rpm:3000rpm:3; groove '
+                        'edges may be relative to each point\'s gears, in modules or base '
+                        'pitches: groove_outlet_edge=0.4pb:0.7pb:4 or =1.2module,1.6module')
     p.add_argument('--sample', choices=SAMPLINGS, default='grid',
                    help='grid: every combination; lhs: --points Latin hypercube samples '
                         '[%(default)s]')
@@ -69,6 +73,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--out', required=True, metavar='FILE.parquet',
                    help='result file (resumed if it exists)')
     p.add_argument('--plot', metavar='DIR', help='write figures and report.md to DIR')
+    p.add_argument('--color-scale', choices=('linear', 'log'), default='linear',
+                   help='colour scale of the heat maps: log when a few extreme points '
+                        '(a 600 MPa peak) would darken the rest (p_min: symmetric log) '
+                        '[%(default)s]')
     _add_common(p)
     p.set_defaults(func=run_sweep_command)
 
@@ -102,7 +110,11 @@ def _space(args: argparse.Namespace, ranges: bool = False) -> DesignSpace:
         dims = tuple(parse_bounds(text) for text in args.vary)
     else:
         dims = tuple(parse_vary(text) for text in args.vary)
-    return study_space(dims, fixed, file_values, args.params)
+    space = study_space(dims, fixed, file_values, args.params)
+    warning = gear_scale_warning(space.bases, space.fixed)
+    if warning:
+        print(f'igp-sim {args.command}: {warning}', file=sys.stderr)
+    return space
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
@@ -134,7 +146,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     if args.plot:
         from igp_sim.study.plots import write_report
         write_report(result.rows, space, args.plot, summary=summary,
-                     executor=executor.description)
+                     executor=executor.description, log=args.color_scale == 'log')
     if args.json:
         json.dump(_clean(summary), sys.stdout, allow_nan=False)
         sys.stdout.write('\n')

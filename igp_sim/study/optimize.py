@@ -24,6 +24,7 @@ import numpy as np
 from igp_sim.parameters import ParameterError, spec
 from igp_sim.study.metrics import METRICS
 from igp_sim.study.progress import Progress
+from igp_sim.study.relative import Relative
 from igp_sim.study.space import DesignSpace, Dimension, model_spec, parse_value, point_id
 from igp_sim.study.store import ResultStore
 from igp_sim.study.sweep import clip_mode
@@ -48,10 +49,14 @@ def parse_bounds(text: str) -> Dimension:
     row = model_spec(name)
     if row.kind is str:
         raise ParameterError(f'--vary {text!r}: {name} is not numeric ({row.range_text})')
-    low, high = sorted(float(parse_value(name, p)) for p in parts[:2])
+    ends = [parse_value(name, p) for p in parts[:2]]
+    bases = {e.basis if isinstance(e, Relative) else None for e in ends}
+    if len(bases) > 1:
+        raise ParameterError(f'--vary {text!r}: LOW and HIGH must be in the same unit')
+    low, high = sorted(float(e.factor if isinstance(e, Relative) else e) for e in ends)
     if not high > low:
         raise ParameterError(f'--vary {text!r}: HIGH must be greater than LOW')
-    return Dimension(name, (low, high), low, high)
+    return Dimension(name, (low, high), low, high, basis=bases.pop())
 
 
 def _metric_value(row: Mapping[str, Any], name: str) -> float:
@@ -128,10 +133,8 @@ def optimize(space: DesignSpace, objective: tuple[str, float], constraints: Sequ
     start = time.monotonic()
 
     def point_of(x: np.ndarray) -> dict[str, Any]:
-        point = dict(space.fixed)
-        for d, value in zip(dims, x):
-            point[d.name] = int(round(value)) if spec(d.name).kind is int else float(value)
-        return point
+        return space.point([int(round(value)) if spec(d.name).kind is int else float(value)
+                            for d, value in zip(dims, x)])
 
     def score(row: Mapping[str, Any]) -> float:
         if row['status'] != 'ok':

@@ -21,6 +21,7 @@ import numpy as np
 
 from igp_sim.parameters import spec
 from igp_sim.study.metrics import METRICS
+from igp_sim.study.relative import BASES, Relative, axis_value
 from igp_sim.study.space import DesignSpace
 
 __all__ = ['write_report', 'pareto_front', 'PLOTTED']
@@ -35,8 +36,12 @@ _LOWER_IS_BETTER = {'p1_peak': True, 'p2_peak': True, 'p_min': False,
                     'cavitation_span': True, 'loss_power': True}
 
 
-def _display(name: str) -> tuple[float, str]:
-    """(scale, unit) to show a parameter or metric in."""
+def _display(name: str, basis: str | None = None) -> tuple[float, str]:
+    """(scale, unit) to show a parameter or metric in (``basis``: a groove edge relative to
+    the gears, shown as the factor of that length).
+    """
+    if basis:
+        return 1.0, {'module': 'x m', 'pb': 'x p_b'}[basis]
     unit = METRICS.get(name) or spec(name).unit
     if name == 'speed':
         return 60.0 / (2.0 * math.pi), 'rpm'
@@ -44,8 +49,8 @@ def _display(name: str) -> tuple[float, str]:
             'rad': (1.0, 'rad'), 'W': (1.0, 'W')}.get(unit, (1.0, unit))
 
 
-def _label(name: str) -> str:
-    scale, unit = _display(name)
+def _label(name: str, basis: str | None = None) -> str:
+    scale, unit = _display(name, basis)
     return f'{name} [{unit}]' if unit not in ('-', '') else name
 
 
@@ -75,15 +80,49 @@ def pareto_front(peak: np.ndarray, cavitation: np.ndarray) -> np.ndarray:
     return np.array(front, dtype=int)
 
 
-def _heatmaps(rows: Sequence[Mapping[str, Any]], names: Sequence[str], out: Path
-              ) -> list[Path]:
+def _on_axes(rows: Sequence[Mapping[str, Any]], bases: Mapping[str, str | None]
+             ) -> list[dict[str, Any]]:
+    """The rows with each varied relative groove edge as its axis shows it (a factor of the
+    row's module or base pitch, ``relative.axis_value``), rounded to 12 digits so that one
+    factor is one grid line whatever the module.
+    """
+    relative = {n: b for n, b in bases.items() if b}
+    if not relative:
+        return list(rows)
+    out = []
+    for r in rows:
+        r = dict(r)
+        for name, basis in relative.items():
+            r[name] = float(f'{axis_value(r, name, basis):.12g}')
+        out.append(r)
+    return out
+
+
+def _norm(values: np.ndarray, log: bool) -> Any:
+    """The colour scale: linear, or logarithmic (``log``) for positive values, symmetric-log
+    for values of both signs (p_min), so one extreme point does not darken the whole map.
+    """
+    from matplotlib.colors import LogNorm, SymLogNorm
+
+    finite = values[np.isfinite(values)]
+    if not log or not finite.size or finite.max() == finite.min():
+        return None
+    if finite.min() > 0:
+        return LogNorm(vmin=finite.min(), vmax=finite.max())
+    small = np.abs(finite[finite != 0])
+    return SymLogNorm(linthresh=float(small.min()) if small.size else 1.0,
+                      vmin=finite.min(), vmax=finite.max())
+
+
+def _heatmaps(rows: Sequence[Mapping[str, Any]], names: Sequence[str], out: Path,
+              bases: Mapping[str, str | None], log: bool = False) -> list[Path]:
     import matplotlib.pyplot as plt
 
     xs_name, ys_name = names
     xs = np.unique(_values(rows, xs_name))
     ys = np.unique(_values(rows, ys_name))
-    sx, _ = _display(xs_name)
-    sy, _ = _display(ys_name)
+    sx, _ = _display(xs_name, bases.get(xs_name))
+    sy, _ = _display(ys_name, bases.get(ys_name))
     files = []
     for metric, title in PLOTTED.items():
         grid = np.full((len(ys), len(xs)), np.nan)
@@ -99,15 +138,18 @@ def _heatmaps(rows: Sequence[Mapping[str, Any]], names: Sequence[str], out: Path
         fig, ax = plt.subplots(figsize=(6.4, 5.0))
         cmap = plt.get_cmap('viridis' if _LOWER_IS_BETTER[metric] else 'viridis_r')
         cmap = cmap.with_extremes(bad='#dddddd')
+        norm = _norm(grid * scale, log)
         mesh = ax.pcolormesh(xs * sx, ys * sy, np.ma.masked_invalid(grid * scale),
-                             shading='nearest', cmap=cmap)
+                             shading='nearest', cmap=cmap, norm=norm)
         bar = fig.colorbar(mesh, ax=ax)
-        bar.set_label(f'{metric} [{unit}]')
+        bar.set_label(f'{metric} [{unit}]' + (', log scale' if norm is not None else ''))
         finite = np.isfinite(grid)
         if len(xs) > 2 and len(ys) > 2 and finite.sum() > 4 and \
                 np.nanmax(grid) > np.nanmin(grid):
-            contours = ax.contour(xs * sx, ys * sy, grid * scale, levels=6, colors='white',
-                                  linewidths=0.7, alpha=0.8)
+            levels = (np.geomspace(norm.vmin, norm.vmax, 8)[1:-1]
+                      if norm is not None and norm.vmin > 0 else 6)
+            contours = ax.contour(xs * sx, ys * sy, grid * scale, levels=levels,
+                                  colors='white', linewidths=0.7, alpha=0.8)
             ax.clabel(contours, fontsize=7, fmt='%.3g')
         if bad:
             bx, by = np.array(bad).T
@@ -119,8 +161,8 @@ def _heatmaps(rows: Sequence[Mapping[str, Any]], names: Sequence[str], out: Path
             ax.plot(r[xs_name] * sx, r[ys_name] * sy, marker='*', ms=18, color='#ff4136',
                     mec='black', ls='none',
                     label=f'optimum {r[metric] * scale:.4g} {unit}')
-        ax.set_xlabel(_label(xs_name))
-        ax.set_ylabel(_label(ys_name))
+        ax.set_xlabel(_label(xs_name, bases.get(xs_name)))
+        ax.set_ylabel(_label(ys_name, bases.get(ys_name)))
         ax.set_title(title)
         ax.legend(loc='upper right', fontsize=8, framealpha=0.85)
         fig.tight_layout()
@@ -131,10 +173,11 @@ def _heatmaps(rows: Sequence[Mapping[str, Any]], names: Sequence[str], out: Path
     return files
 
 
-def _lines(rows: Sequence[Mapping[str, Any]], name: str, out: Path) -> list[Path]:
+def _lines(rows: Sequence[Mapping[str, Any]], name: str, out: Path, basis: str | None
+           ) -> list[Path]:
     import matplotlib.pyplot as plt
 
-    sx, _ = _display(name)
+    sx, _ = _display(name, basis)
     order = np.argsort(_values(rows, name))
     rows = [rows[i] for i in order]
     x = _values(rows, name) * sx
@@ -155,7 +198,7 @@ def _lines(rows: Sequence[Mapping[str, Any]], name: str, out: Path) -> list[Path
         ax.set_ylabel(f'{metric}\n[{unit}]', fontsize=8)
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3)
-    axes[-1].set_xlabel(_label(name))
+    axes[-1].set_xlabel(_label(name, basis))
     fig.tight_layout()
     path = out / 'metrics.png'
     fig.savefig(path, dpi=120)
@@ -197,9 +240,11 @@ def _is_grid(rows: Sequence[Mapping[str, Any]], names: Sequence[str]) -> bool:
     return math.prod(counts) == len(rows)
 
 
-def figures(rows: Sequence[Mapping[str, Any]], space: DesignSpace, out: str | Path
-            ) -> list[Path]:
-    """Write the figures of the study to ``out``; returns their paths."""
+def figures(rows: Sequence[Mapping[str, Any]], space: DesignSpace, out: str | Path,
+            log: bool = False) -> list[Path]:
+    """Write the figures of the study to ``out``; returns their paths. ``log``: heat maps
+    on a logarithmic colour scale (``_norm``).
+    """
     from igp_sim import plots  # noqa: F401  (selects the Agg backend)
 
     out = Path(out)
@@ -207,32 +252,48 @@ def figures(rows: Sequence[Mapping[str, Any]], space: DesignSpace, out: str | Pa
     names = [n for n in space.names if spec(n).kind is not str]
     if not rows:
         return []
-    if len(names) == 2 and _is_grid(rows, names):
-        return _heatmaps(rows, names, out) + _pareto(rows, out)
+    bases = space.bases
+    shown = _on_axes(rows, bases)
+    if len(names) == 2 and _is_grid(shown, names):
+        return _heatmaps(shown, names, out, bases, log) + _pareto(rows, out)
     if len(names) == 1:
-        return _lines(rows, names[0], out) + _pareto(rows, out)
+        return _lines(shown, names[0], out, bases.get(names[0])) + _pareto(rows, out)
     return _pareto(rows, out)
 
 
+def _shown_value(value: Any, scale: float) -> str:
+    """A varied value as the report lists it (a relative edge: its factor)."""
+    if isinstance(value, Relative):
+        return f'{value.factor:.4g}'
+    return f'{value * scale:.4g}' if isinstance(value, (int, float)) else str(value)
+
+
 def write_report(rows: Sequence[Mapping[str, Any]], space: DesignSpace, out: str | Path,
-                 summary: Mapping[str, Any] | None = None, executor: str = '') -> Path:
+                 summary: Mapping[str, Any] | None = None, executor: str = '',
+                 log: bool = False) -> Path:
     """Figures plus ``report.md`` (the study, the best points, the figures) in ``out``."""
     out = Path(out)
-    files = figures(rows, space, out)
+    files = figures(rows, space, out, log)
+    bases = space.bases
     lines = ['# Design study', '']
     for d in space.dimensions:
-        scale, unit = _display(d.name)
-        values = ', '.join(f'{v * scale:.4g}' if not isinstance(v, str) else v
-                           for v in d.values[:8]) + (' ...' if len(d.values) > 8 else '')
+        scale, unit = _display(d.name, bases.get(d.name))
+        values = ', '.join(_shown_value(v, scale) for v in d.values[:8]) + \
+            (' ...' if d.size > 8 else '')
         span = (f'{d.low * scale:.4g} .. {d.high * scale:.4g} {unit}' if d.is_range
                 else f'{values} {unit}')
-        lines.append(f'- varied `{d.name}`: {span} ({len(d.values)} values)')
+        lines.append(f'- varied `{d.name}`: {span} ({d.size} values)'
+                     + (f' of the {BASES[bases[d.name]]} of each point' if bases[d.name]
+                        else ''))
     if space.params_file:
         lines.append(f'- parameters from `{space.params_file}` (where they differ from the '
                      'defaults: fixed below, unless varied or set)')
     for name, value in space.fixed.items():
         scale, unit = _display(name)
-        shown = f'{value * scale:.6g} {unit}' if not isinstance(value, str) else value
+        shown = f'{value * scale:.6g} {unit}' if isinstance(value, (int, float)) else str(value)
+        if isinstance(value, Relative):
+            shown += f' ({BASES[value.basis]} of each point)'
+
         lines.append(f'- fixed `{name}` = {shown}')
     lines.append('- everything else at the defaults of the parameter table')
     if summary:

@@ -30,6 +30,7 @@ from igp_sim.parameters import (
     spec,
     validate_value,
 )
+from igp_sim.study.relative import Relative, resolve, split_basis
 
 __all__ = ['Dimension', 'DesignSpace', 'parse_vary', 'parse_set', 'parse_value', 'model_spec',
            'params_file', 'study_space', 'point_id', 'full_values']
@@ -54,12 +55,17 @@ def model_spec(name: str):
     return row
 
 
-def parse_value(name: str, text: str) -> float | int | str:
-    """One value of parameter ``name`` from the command line (``rpm`` allowed for speed)."""
+def parse_value(name: str, text: str) -> float | int | str | Relative:
+    """One value of parameter ``name`` from the command line (``rpm`` allowed for speed; a
+    groove edge relative to the gear with the suffix ``module`` or ``pb``: ``relative``).
+    """
     row = model_spec(name)
     text = text.strip()
     if row.kind is str:
         return text
+    number, basis = split_basis(name, text)
+    if basis is not None:
+        return Relative(float(parse_value(name, number)), basis)
     scale = 1.0
     if text.lower().endswith('rpm'):
         if name != 'speed':
@@ -133,6 +139,8 @@ class Dimension:
     #: a range's first and last value (START, STOP: STOP may be below START)
     start: float | None = None
     stop: float | None = None
+    #: a range's values are factors of this length of each point's gears (``relative``)
+    basis: str | None = None
 
     @property
     def is_range(self) -> bool:
@@ -141,7 +149,13 @@ class Dimension:
 
     @property
     def unit(self) -> str:
-        return spec(self.name).unit
+        return self.basis or spec(self.name).unit
+
+    def value(self, raw: Any) -> Any:
+        """The point's value for one of ``values``: a factor of a range with a basis as the
+        ``Relative`` edge it stands for, else as it is.
+        """
+        return Relative(raw, self.basis) if self.basis else raw
 
     @property
     def size(self) -> int:
@@ -195,7 +209,12 @@ def parse_vary(text: str) -> Dimension:
         if row.kind is str:
             raise ParameterError(f'--vary {text!r}: {name} takes names '
                                  f'({row.range_text}): list them as {name}=A,B')
-        start, stop = (float(parse_value(name, p)) for p in parts[:2])
+        ends = [parse_value(name, p) for p in parts[:2]]
+        bases = {e.basis if isinstance(e, Relative) else None for e in ends}
+        if len(bases) > 1:
+            raise ParameterError(f'--vary {text!r}: START and STOP must be in the same unit')
+        basis = bases.pop()
+        start, stop = (float(e.factor if isinstance(e, Relative) else e) for e in ends)
         try:
             count = int(parts[2])
         except ValueError:
@@ -203,7 +222,8 @@ def parse_vary(text: str) -> Dimension:
         if count < 1 or str(count) != parts[2].strip():
             raise ParameterError(f'--vary {text!r}: N must be a positive integer, '
                                  f'got {parts[2]!r}')
-        return Dimension(name, (), min(start, stop), max(start, stop), count, start, stop)
+        return Dimension(name, (), min(start, stop), max(start, stop), count, start, stop,
+                         basis)
     values = [parse_value(name, p) for p in rest.split(',') if p.strip()]
     if not values:
         raise ParameterError(f'--vary {text!r}: no values')
@@ -260,7 +280,7 @@ class DesignSpace:
         one point at a time.
         """
         for combo in itertools.product(*(d.values for d in self.dimensions)):
-            yield self._point(combo)
+            yield self.point(combo)
 
     def lhs(self, points: int, seed: int = 0) -> Iterator[dict[str, Any]]:
         """``points`` Latin hypercube samples (scipy.stats.qmc, reproducible by ``seed``), a
@@ -278,7 +298,7 @@ class DesignSpace:
             combo = tuple(col[j] for col in columns)
             if combo not in seen:
                 seen.add(combo)
-                yield self._point(combo)
+                yield self.point(combo)
 
     def sample(self, method: str = 'grid', points: int | None = None, seed: int = 0
                ) -> Iterator[dict[str, Any]]:
@@ -300,10 +320,25 @@ class DesignSpace:
             if points < 1:
                 raise ParameterError(f'--points must be a positive integer, got {points}')
 
-    def _point(self, combo: Sequence[Any]) -> dict[str, Any]:
+    def point(self, combo: Sequence[Any]) -> dict[str, Any]:
+        """The design point of one value per dimension (in ``dimensions`` order) over the
+        fixed values, relative groove edges resolved to metres from the point's own gears.
+        """
         point = dict(self.fixed)
-        point.update(zip(self.names, combo))
-        return point
+        point.update((d.name, d.value(v)) for d, v in zip(self.dimensions, combo))
+        return resolve(point)
+
+    @property
+    def bases(self) -> dict[str, str | None]:
+        """Varied name -> the basis its axis is in (``relative``), None for its own unit."""
+        return {d.name: d.basis if d.count is not None else _listed_basis(d)
+                for d in self.dimensions}
+
+
+def _listed_basis(dimension: Dimension) -> str | None:
+    """The basis shared by all of a listed dimension's values, if they are all relative."""
+    bases = {v.basis if isinstance(v, Relative) else None for v in dimension.listed}
+    return bases.pop() if len(bases) == 1 else None
 
 
 def study_space(dimensions: Sequence[Dimension], fixed: Mapping[str, Any],
