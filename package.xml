@@ -28,8 +28,9 @@
        them with `pip install -r requirements.txt`.
        `shapely` must be version 2 or later (GEOS polygon booleans for the trapped cells); older
        distributions ship 1.x, so prefer `pip install -r requirements.txt` there too. -->
-  <!-- Design studies (igp-sim sweep/optimize): `pyarrow` (Parquet) and `dask[distributed]`
-       (clusters) from pip, also in requirements.txt. -->
+  <!-- Design studies (igp-sim sweep/optimize/sensitivity/tolerance): `pyarrow` (Parquet),
+       `dask[distributed]` (clusters), `SALib` (Morris, Sobol) and `pymoo` (NSGA-II) from pip,
+       also in requirements.txt. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -1,4 +1,6 @@
-"""``igp-sim sweep`` and ``igp-sim optimize``: design studies over the parameter table."""
+"""``igp-sim sweep``, ``optimize``, ``sensitivity`` and ``tolerance``: design studies over the
+parameter table.
+"""
 
 from __future__ import annotations
 
@@ -49,7 +51,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``sweep`` and ``optimize`` sub-commands."""
+    """Add the ``sweep``, ``optimize``, ``sensitivity`` and ``tolerance`` sub-commands."""
     p = sub.add_parser(
         'sweep', help='evaluate a grid or Latin hypercube of design points',
         description='Steady-state trapped-pressure metrics for many design points: any model '
@@ -88,9 +90,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                     'found.')
     o.add_argument('--vary', action='append', default=[], metavar='NAME=LOW:HIGH',
                    help='a parameter and its bounds (speed may be given in rpm)')
-    o.add_argument('--minimize', required=True, metavar='METRIC',
+    o.add_argument('--minimize', required=True, action='append', metavar='METRIC',
                    help='metric to minimise (p1_peak, p2_peak, peak, cavitation_span, '
-                        'loss_power; -p_min maximises p_min)')
+                        'loss_power; -p_min maximises p_min); given twice or more: several '
+                        'objectives at once (NSGA-II), the Pareto set the result')
     o.add_argument('--subject-to', dest='constraints', action='append', default=[],
                    metavar='"METRIC<=VALUE"', help='constraint (<=, >=, <, >) on a metric')
     o.add_argument('--maxiter', type=int, default=15, help='generations at most [15]')
@@ -98,13 +101,76 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='population per varied parameter [8]')
     o.add_argument('--seed', type=int, default=0, help='random seed [0]')
     o.add_argument('--out', metavar='FILE.parquet', help='also store every evaluated point')
+    o.add_argument('--pareto', metavar='FILE.parquet',
+                   help='several objectives: write the Pareto set to this study file '
+                        '(replaced if it is one)')
+    o.add_argument('--plot', metavar='DIR',
+                   help='several objectives: the Pareto front figure and report.md in DIR')
     _add_common(o)
     o.set_defaults(func=run_optimize_command)
 
+    metrics_help = ('metrics to analyse, comma-separated [p1_peak,p2_peak,p_min,'
+                    'cavitation_span,loss_power]')
+    s = sub.add_parser(
+        'sensitivity', help='Morris screening or Sobol indices of the metrics',
+        description='Global sensitivity of the steady-state metrics to parameters varied '
+                    'uniformly over ranges: Morris screening (mu*, sigma) or Sobol first '
+                    'and total indices, with SALib; the runs on the chosen executor, stored '
+                    'in a resumable study file.')
+    s.add_argument('--vary', action='append', default=[], metavar='NAME=LOW:HIGH',
+                   help='a parameter and its range (rpm for speed; module or pb for a '
+                        'groove edge)')
+    s.add_argument('--method', choices=('morris', 'sobol'), default='morris',
+                   help='morris: a ranking in (D+1) runs per trajectory; sobol: variance '
+                        'shares in N (D+2) runs [%(default)s]')
+    s.add_argument('--samples', type=int, default=None, metavar='N',
+                   help='Morris trajectories [10] or Sobol base points, a power of 2 [64]')
+    s.add_argument('--metrics', default=None, metavar='LIST', help=metrics_help)
+    s.add_argument('--seed', type=int, default=0, help='random seed [0]')
+    s.add_argument('--max-points', type=int, default=MAX_POINTS, metavar='N',
+                   help='refuse a study of more runs [%(default)s]')
+    s.add_argument('--out', required=True, metavar='FILE.parquet',
+                   help='study file of the runs (resumed if it exists)')
+    s.add_argument('--plot', metavar='DIR', help='bar charts and report.md in DIR')
+    _add_common(s)
+    s.set_defaults(func=run_sensitivity_command)
+
+    t = sub.add_parser(
+        'tolerance', help='propagate tolerances (distributions) to the metrics',
+        description='Manufacturing tolerances and operating scatter as distributions of '
+                    'parameters, propagated by Monte Carlo or a Latin hypercube to the '
+                    'distribution of each metric and the probability of exceeding limits, '
+                    'with 95 % intervals.')
+    t.add_argument('--dist', action='append', default=[], metavar='NAME=KIND:ARGS',
+                   help='a distribution: normal:MEAN:SD, truncnormal:MEAN:SD:LOW:HIGH, '
+                        'uniform:LOW:HIGH or triangular:LOW:MODE:HIGH (SI; rpm for speed; '
+                        'module or pb for a groove edge)')
+    t.add_argument('--samples', type=int, default=1000, metavar='N',
+                   help='points drawn [%(default)s]')
+    t.add_argument('--design', choices=('mc', 'lhs'), default='mc',
+                   help='mc: independent draws; lhs: a Latin hypercube [%(default)s]')
+    t.add_argument('--limit', action='append', default=[], metavar='"METRIC>VALUE"',
+                   help='a limit (>, >=, <, <=) whose probability is estimated, e.g. '
+                        '"p1_peak>40e6"')
+    t.add_argument('--metrics', default=None, metavar='LIST', help=metrics_help)
+    t.add_argument('--seed', type=int, default=0, help='random seed [0]')
+    t.add_argument('--max-points', type=int, default=MAX_POINTS, metavar='N',
+                   help='refuse a study of more points [%(default)s]')
+    t.add_argument('--out', required=True, metavar='FILE.parquet',
+                   help='study file of the points (resumed if it exists)')
+    t.add_argument('--plot', metavar='DIR', help='histograms and report.md in DIR')
+    _add_common(t)
+    t.set_defaults(func=run_tolerance_command)
+
+
+def _fixed(args: argparse.Namespace) -> tuple[dict[str, Any] | None, dict[str, Any]]:
+    """(values of the --params file, --set values)."""
+    file_values = params_file(args.params) if args.params else None
+    return file_values, dict(parse_set(text) for text in args.fixed)
+
 
 def _space(args: argparse.Namespace, ranges: bool = False) -> DesignSpace:
-    file_values = params_file(args.params) if args.params else None
-    fixed = dict(parse_set(text) for text in args.fixed)
+    file_values, fixed = _fixed(args)
     if ranges:
         from igp_sim.study.optimize import parse_bounds
         dims = tuple(parse_bounds(text) for text in args.vary)
@@ -173,8 +239,13 @@ def run_optimize_command(args: argparse.Namespace) -> int:
     from igp_sim.study.optimize import optimize, parse_constraint, parse_objective
 
     space = _space(args, ranges=True)
-    objective = parse_objective(args.minimize)
+    objectives = [parse_objective(text) for text in args.minimize]
     constraints = [parse_constraint(text) for text in args.constraints]
+    if len(objectives) > 1:
+        return _run_pareto(args, space, objectives, constraints)
+    if args.pareto or args.plot:
+        raise ValueError('--pareto and --plot need two or more --minimize objectives')
+    objective = objectives[0]
     executor = make_executor(args.workers, args.dask, args.worker_wait)
     try:
         report = optimize(space, objective, constraints, executor, maxiter=args.maxiter,
@@ -200,6 +271,176 @@ def run_optimize_command(args: argparse.Namespace) -> int:
     metrics = ', '.join(f'{k}={best[k]:.6g}' for k in
                         ('p1_peak', 'p2_peak', 'p_min', 'cavitation_span', 'loss_power'))
     print(f'  metrics: {metrics}')
+    return 0
+
+
+def _run_pareto(args: argparse.Namespace, space: DesignSpace, objectives: list,
+                constraints: list) -> int:
+    """``optimize`` with several objectives: NSGA-II, the Pareto set printed and stored."""
+    from igp_sim.study.executors import make_executor
+    from igp_sim.study.optimize import optimize_pareto
+    from igp_sim.study.store import ResultStore, write_rows
+
+    if args.pareto:
+        ResultStore(args.pareto, resume=False)  # refuse a directory or a non-study file now
+    executor = make_executor(args.workers, args.dask, args.worker_wait)
+    try:
+        report = optimize_pareto(space, objectives, constraints, executor,
+                                 generations=args.maxiter, popsize=args.popsize,
+                                 seed=args.seed, out=args.out, progress=args.progress)
+    finally:
+        executor.close()
+    if args.pareto:
+        write_rows(args.pareto, report['pareto'])
+    if args.plot:
+        from igp_sim.study.store import read_rows
+        from igp_sim.study.study_reports import pareto_report
+
+        rows = read_rows(args.out) if args.out else report['pareto']
+        pareto_report(report, rows, space.names, args.plot)
+    if args.json:
+        json.dump(_clean(report), sys.stdout, allow_nan=False)
+        sys.stdout.write('\n')
+        return 0 if report['pareto'] else 1
+    if not report['pareto']:
+        print(f"no feasible point found in {report['evaluations']} evaluations "
+              f"({report['method']})")
+        return 1
+    names = report['objectives']
+    print(f"Pareto set of {', '.join(names)}: {len(report['pareto'])} points of "
+          f"{report['evaluations']} evaluations ({report['method']}, "
+          f"{report['seconds']:.1f} s on {executor.description})")
+    for row in report['pareto']:
+        mark = '  <- chosen (knee)' if row is report['chosen'] else ''
+        print('  ' + ', '.join(f'{n}={row[n]:.6g}' for n in space.names) + ': '
+              + ', '.join(f'{m}={_objective(row, m):.6g}' for m in names) + mark)
+    if args.pareto:
+        print(f'  Pareto set in {args.pareto}')
+    return 0
+
+
+def _objective(row: dict[str, Any], name: str) -> float:
+    from igp_sim.study.optimize import _metric_value
+
+    return _metric_value(row, name.lstrip('-'))
+
+
+def _metrics(args: argparse.Namespace) -> list[str]:
+    from igp_sim.study.optimize import DERIVED
+    from igp_sim.study.plots import PLOTTED
+
+    if not args.metrics:
+        return list(PLOTTED)
+    from igp_sim.study.metrics import METRICS
+
+    names = [m.strip() for m in args.metrics.split(',') if m.strip()]
+    valid = list(METRICS) + list(DERIVED)
+    wrong = [m for m in names if m not in valid]
+    if wrong or not names:
+        raise ValueError(f'--metrics {args.metrics!r}: {", ".join(wrong) or "none given"} '
+                         f'not metrics; valid: {", ".join(valid)}')
+    return names
+
+
+def _sweep_evaluator(args: argparse.Namespace, executor: Any, names: Any) -> Any:
+    """``evaluate(points) -> rows`` by a sweep on ``executor`` into ``--out``."""
+    from igp_sim.study.store import ResultStore
+    from igp_sim.study.sweep import clip_mode, run_sweep
+
+    store = ResultStore(args.out)
+
+    def evaluate(points: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        return run_sweep(points, executor, store, clip_mode(names), args.progress).rows
+
+    return evaluate
+
+
+def _emit(args: argparse.Namespace, result: dict[str, Any], text: list[str]) -> None:
+    if args.json:
+        json.dump(_clean(result), sys.stdout, allow_nan=False)
+        sys.stdout.write('\n')
+    else:
+        print('\n'.join(text))
+
+
+def run_sensitivity_command(args: argparse.Namespace) -> int:
+    """Sample, evaluate and analyse; print the indices per metric."""
+    from igp_sim.study.executors import make_executor
+    from igp_sim.study.limits import check_count
+    from igp_sim.study.sensitivity import run_sensitivity
+
+    space = _space(args, ranges=True)
+    metrics = _metrics(args)
+    samples = args.samples or (10 if args.method == 'morris' else 64)
+    d = len(space.dimensions)
+    runs = samples * (d + 1 if args.method == 'morris' else d + 2)
+    check_count(runs, f'--method {args.method} --samples {samples} over {d} parameters',
+                args.max_points)
+    executor = make_executor(args.workers, args.dask, args.worker_wait)
+    try:
+        evaluate = _sweep_evaluator(args, executor, space.names)
+        result = run_sensitivity(space, args.method, samples, metrics, evaluate, args.seed)
+    finally:
+        executor.close()
+    if args.plot:
+        from igp_sim.study.study_reports import sensitivity_report
+
+        sensitivity_report(result, args.plot)
+    key = 'ST' if args.method == 'sobol' else 'mu_star'
+    text = [f"{result['how']}; {result['runs']} runs ({result['distinct_points']} distinct) "
+            f"on {executor.description}; rows in {args.out}"]
+    for metric, entry in result['metrics'].items():
+        if entry['indices'] is None:
+            text.append(f'  {metric}: {entry["reason"]}')
+            continue
+        ranked = sorted(entry['indices'].items(), key=lambda kv: -kv[1][key])
+        text.append(f'  {metric} ({key}): ' + ', '.join(
+            f"{n} {i[key]:.3g}" + (f" (S1 {i['S1']:.3g})" if key == 'ST' else '')
+            for n, i in ranked))
+    _emit(args, result, text)
+    return 0
+
+
+def run_tolerance_command(args: argparse.Namespace) -> int:
+    """Draw, evaluate and summarise; print each metric's distribution and probabilities."""
+    from igp_sim.study.executors import make_executor
+    from igp_sim.study.limits import check_count
+    from igp_sim.study.metrics import METRICS
+    from igp_sim.study.tolerance import parse_distribution, parse_limit, run_tolerance
+
+    if not args.dist:
+        raise ValueError('nothing to propagate: give at least one --dist NAME=KIND:ARGS')
+    distributions = [parse_distribution(text) for text in args.dist]
+    limits = [parse_limit(text, list(METRICS)) for text in args.limit]
+    metrics = _metrics(args)
+    metrics += [lim.metric for lim in limits if lim.metric not in metrics]
+    file_values, fixed = _fixed(args)
+    names = {d.name for d in distributions}
+    base = {k: v for k, v in (file_values or {}).items() if k not in names}
+    base.update(fixed)
+    check_count(args.samples, f'--samples {args.samples}', args.max_points)
+    executor = make_executor(args.workers, args.dask, args.worker_wait)
+    try:
+        evaluate = _sweep_evaluator(args, executor, sorted(names))
+        result = run_tolerance(distributions, base, args.samples, metrics, limits, evaluate,
+                               args.design, args.seed)
+    finally:
+        executor.close()
+    if args.plot:
+        from igp_sim.study.study_reports import tolerance_report
+
+        tolerance_report(result, args.plot)
+    text = [f"{args.samples} points ({args.design}, seed {args.seed}), {result['not_ok']} not "
+            f"ok, on {executor.description}; rows in {args.out}"]
+    for metric, entry in result['metrics'].items():
+        text.append(f"  {metric}: mean {entry['mean']:.6g}, sd {entry['std']:.3g}, "
+                    f"5/50/95 % {entry['q05']:.6g} / {entry['median']:.6g} / "
+                    f"{entry['q95']:.6g}")
+        for limit, p in entry['limits'].items():
+            text.append(f"    P({limit}) = {p['probability']:.4g} (95 %: {p['ci95'][0]:.4g}"
+                        f" .. {p['ci95'][1]:.4g}; {p['beyond']} of {p['of']})")
+    result = {k: v for k, v in result.items() if k != 'values'}
+    _emit(args, result, text)
     return 0
 
 

@@ -13,7 +13,8 @@ from pathlib import Path
 from igp_sim.parameters import ParameterError
 from igp_sim.study.space import DesignSpace
 
-__all__ = ['MAX_POINTS', 'BYTES_PER_POINT', 'WORKER_WAIT', 'available_memory', 'check_size']
+__all__ = ['MAX_POINTS', 'BYTES_PER_POINT', 'WORKER_WAIT', 'available_memory', 'check_size',
+           'check_count']
 
 #: Memory a point of a sweep needs until the end (its row in the result and the merged
 #: file, its id), bytes: what ``check_size`` divides the available memory by.
@@ -39,12 +40,19 @@ def available_memory() -> int | None:
 def check_size(space: DesignSpace, method: str, points: int | None,
                max_points: int = MAX_POINTS) -> int:
     """The number of points of the study (``DesignSpace.size``, nothing generated), or
-    ``ParameterError`` naming what was asked, its size and the limit if it exceeds
-    ``max_points`` or what half the available memory holds at ``BYTES_PER_POINT``.
+    ``ParameterError`` as ``check_count``.
+    """
+    return check_count(space.size(method, points), space.describe(method, points),
+                       max_points)
+
+
+def check_count(size: int, asked: str, max_points: int = MAX_POINTS) -> int:
+    """``size`` if a study of that many points (``asked``: what was asked, in words) fits,
+    else ``ParameterError`` naming what was asked, its size and the limit: ``max_points`` or
+    what half the available memory holds at ``BYTES_PER_POINT``, whichever is lower.
     """
     if max_points < 1:
         raise ParameterError(f'--max-points must be a positive integer, got {max_points}')
-    size = space.size(method, points)
     limit, why = max_points, '--max-points'
     memory = available_memory()
     if memory is not None and memory // 2 // BYTES_PER_POINT < limit:
@@ -53,7 +61,7 @@ def check_size(space: DesignSpace, method: str, points: int | None,
                f'{BYTES_PER_POINT} bytes a point')
     if size > limit:
         raise ParameterError(
-            f'{space.describe(method, points)} is {size:,} points; the limit is {limit:,} '
-            f'points ({why}): narrow the ranges, or split the study over several --out '
-            'files' + (', or raise --max-points' if why == '--max-points' else ''))
+            f'{asked} is {size:,} points; the limit is {limit:,} points ({why}): narrow the '
+            'ranges, or split the study over several --out files'
+            + (', or raise --max-points' if why == '--max-points' else ''))
     return size

@@ -30,7 +30,7 @@ from igp_sim.study.store import ResultStore
 from igp_sim.study.sweep import clip_mode
 
 __all__ = ['parse_bounds', 'parse_constraint', 'parse_objective', 'optimize', 'Constraint',
-           'PENALTY']
+           'PENALTY', 'optimize_pareto', 'pareto_indices', 'knee']
 
 PENALTY = 1e30
 _OPS: dict[str, Callable[[float, float], bool]] = {
@@ -190,3 +190,131 @@ def optimize(space: DesignSpace, objective: tuple[str, float], constraints: Sequ
         'message': str(result.message),
         'seconds': time.monotonic() - start,
     }
+
+
+def pareto_indices(values: np.ndarray) -> np.ndarray:
+    """Indices of the rows of ``values`` (points x objectives, all minimised, finite) that no
+    other row dominates (no worse in every objective, better in one); a repeated row once.
+    """
+    values = np.asarray(values, dtype=float)
+    order = np.lexsort(values.T[::-1])
+    kept: list[int] = []
+    for i in order:
+        v = values[i]
+        if any(np.all(values[j] <= v) for j in kept):
+            continue
+        kept.append(int(i))
+    return np.array(sorted(kept, key=lambda i: tuple(values[i])), dtype=int)
+
+
+def knee(values: np.ndarray) -> int:
+    """Index of the row nearest the ideal point, each objective scaled to [0, 1] over
+    ``values`` (the compromise a designer would look at first).
+    """
+    values = np.asarray(values, dtype=float)
+    low, high = values.min(axis=0), values.max(axis=0)
+    scaled = (values - low) / np.where(high > low, high - low, 1.0)
+    return int(np.argmin(np.sqrt((scaled ** 2).sum(axis=1))))
+
+
+def optimize_pareto(space: DesignSpace, objectives: Sequence[tuple[str, float]],
+                    constraints: Sequence[Constraint], executor: Any, generations: int = 15,
+                    popsize: int = 8, seed: int = 0, out: str | None = None,
+                    progress: bool = True) -> dict[str, Any]:
+    """Several objectives at once with pymoo's NSGA-II (Deb et al. 2002): a population of
+    ``popsize`` per varied parameter (at least 8) for ``generations`` generations, each
+    population evaluated as one batch on the executor (ask and tell); constraints as
+    inequality constraints (relative violation, as ``Constraint.violation``), a point that is
+    not ok infeasible. The Pareto set is that of every feasible evaluation (``pareto_indices``),
+    sorted by the first objective; ``chosen`` its knee (``knee``).
+    """
+    from pymoo.algorithms.moo.nsga2 import NSGA2
+    from pymoo.core.evaluator import Evaluator
+    from pymoo.core.problem import Problem
+    from pymoo.problems.static import StaticProblem
+
+    dims = space.dimensions
+    clip = clip_mode(space.names)
+    store = ResultStore(out) if out else None
+    done_before = {r['point_id']: r for r in store.finished_rows()} if store else {}
+    rows: dict[str, dict[str, Any]] = {}
+    size = max(8, popsize * len(dims))
+    problem = Problem(n_var=len(dims), n_obj=len(objectives), n_ieq_constr=len(constraints),
+                      xl=np.array([d.low for d in dims]), xu=np.array([d.high for d in dims]))
+    algorithm = NSGA2(pop_size=size)
+    algorithm.setup(problem, termination=('n_gen', generations), seed=seed, verbose=False)
+    bar = Progress(generations * size, enabled=progress, label='evaluations')
+    start = time.monotonic()
+    kinds = [spec(d.name).kind for d in dims]
+    count = 0
+
+    def objective_values(row: Mapping[str, Any]) -> list[float]:
+        if row['status'] != 'ok':
+            return [PENALTY] * len(objectives)
+        values = [sign * _metric_value(row, name) for name, sign in objectives]
+        return [v if math.isfinite(v) else PENALTY for v in values]
+
+    def constraint_values(row: Mapping[str, Any]) -> list[float]:
+        if row['status'] != 'ok':
+            return [PENALTY] * len(constraints)
+        return [min(c.violation(row), PENALTY) if c.violation(row) > 0 else
+                -_slack(c, row) for c in constraints]
+
+    from igp_sim.study.executors import batches
+
+    try:
+        while algorithm.has_next():
+            population = algorithm.ask()
+            points = [space.point([int(round(v)) if k is int else float(v)
+                                   for v, k in zip(x, kinds)]) for x in population.get('X')]
+            ids = [point_id(p) for p in points]
+            todo = {i: p for i, p in zip(ids, points) if i not in rows and i not in done_before}
+            for batch_rows, _ in executor.run(batches(list(todo.values()), executor.workers),
+                                              clip):
+                for row in batch_rows:
+                    rows[row['point_id']] = row
+                if store:
+                    store.add(batch_rows)
+                bar.update(len(batch_rows))
+            for i in ids:
+                rows.setdefault(i, done_before.get(i))
+            count += 1
+            f = np.array([objective_values(rows[i]) for i in ids])
+            g = np.array([constraint_values(rows[i]) for i in ids]) if constraints else None
+            static = StaticProblem(problem, F=f, G=g) if constraints else \
+                StaticProblem(problem, F=f)
+            Evaluator().eval(static, population)
+            algorithm.tell(infills=population)
+    finally:
+        bar.close()
+        if store:
+            store.close()
+    feasible = [r for r in rows.values() if r['status'] == 'ok'
+                and all(c.violation(r) == 0 for c in constraints)
+                and all(v < PENALTY for v in objective_values(r))]
+    front: list[dict[str, Any]] = []
+    chosen = None
+    if feasible:
+        values = np.array([objective_values(r) for r in feasible])
+        index = pareto_indices(values)
+        front = [feasible[i] for i in index]
+        chosen = front[knee(values[index])]
+    names = [('-' if sign < 0 else '') + name for name, sign in objectives]
+    return {
+        'objectives': names,
+        'constraints': [str(c) for c in constraints],
+        'pareto': front,
+        'chosen': chosen,
+        'method': f'pymoo NSGA-II (population {size}, {generations} generations, seed '
+                  f'{seed}; constraints as inequality constraints)',
+        'evaluations': len(rows),
+        'generations': count,
+        'seconds': time.monotonic() - start,
+    }
+
+
+def _slack(constraint: Constraint, row: Mapping[str, Any]) -> float:
+    """How far inside a met constraint the row is, relative as ``Constraint.violation``."""
+    value = _metric_value(row, constraint.metric)
+    scale = max(abs(constraint.bound), abs(value), 1e-12)
+    return abs(value - constraint.bound) / scale

@@ -31,7 +31,7 @@ from igp_sim.parameters import MODEL_PARAMETERS
 from igp_sim.study import provenance as prov
 from igp_sim.study.metrics import METRICS, row_columns
 
-__all__ = ['ResultStore', 'read_rows', 'read_provenance', 'SCHEMA']
+__all__ = ['ResultStore', 'read_rows', 'read_provenance', 'write_rows', 'SCHEMA']
 
 
 @contextlib.contextmanager
@@ -154,6 +154,19 @@ def read_rows(path: str | Path) -> list[dict[str, Any]]:
     them; missing metrics (null in the file) as NaN.
     """
     return ResultStore(path, resume=False).finished_rows()
+
+
+def write_rows(path: str | Path, rows: Iterable[Mapping[str, Any]]) -> int:
+    """Write ``rows`` as a whole study file at ``path`` (replacing a study file there,
+    refusing anything else, as ``--out``), with this installation's provenance; returns the
+    number of rows.
+    """
+    path = Path(path)
+    _check_target(path)
+    table = _table(list(rows), prov.provenance())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _write(table, path.with_name(path.name + '.tmp'), path)
+    return table.num_rows
 
 
 def read_provenance(path: str | Path) -> dict[str, Any] | None:
