@@ -50,6 +50,17 @@ def _add_common(p: argparse.ArgumentParser) -> None:
                    help='no progress bar on stderr')
 
 
+def _add_files(p: argparse.ArgumentParser, what: str, plots: str) -> None:
+    """--seed, --max-points, --out and --plot of a study that samples ``what``."""
+    p.add_argument('--seed', type=int, default=0, help='random seed [0]')
+    p.add_argument('--max-points', type=int, default=MAX_POINTS, metavar='N',
+                   help=f'refuse a study of more {what} (also refused: more than half the '
+                        'available memory holds) [%(default)s]')
+    p.add_argument('--out', required=True, metavar='FILE.parquet',
+                   help=f'study file of the {what} (resumed if it exists)')
+    p.add_argument('--plot', metavar='DIR', help=f'{plots} and report.md in DIR')
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``sweep``, ``optimize``, ``sensitivity`` and ``tolerance`` sub-commands."""
     p = sub.add_parser(
@@ -68,13 +79,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         '[%(default)s]')
     p.add_argument('--points', type=int, default=None, metavar='N',
                    help='number of points of --sample lhs')
-    p.add_argument('--seed', type=int, default=0, help='seed of --sample lhs [0]')
-    p.add_argument('--max-points', type=int, default=MAX_POINTS, metavar='N',
-                   help='refuse a study of more points (also refused: more than half the '
-                        'available memory holds) [%(default)s]')
-    p.add_argument('--out', required=True, metavar='FILE.parquet',
-                   help='result file (resumed if it exists)')
-    p.add_argument('--plot', metavar='DIR', help='write figures and report.md to DIR')
+    _add_files(p, 'points', 'figures')
     p.add_argument('--color-scale', choices=('linear', 'log'), default='linear',
                    help='colour scale of the heat maps: log when a few extreme points '
                         '(a 600 MPa peak) would darken the rest (p_min: symmetric log) '
@@ -126,12 +131,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument('--samples', type=int, default=None, metavar='N',
                    help='Morris trajectories [10] or Sobol base points, a power of 2 [64]')
     s.add_argument('--metrics', default=None, metavar='LIST', help=metrics_help)
-    s.add_argument('--seed', type=int, default=0, help='random seed [0]')
-    s.add_argument('--max-points', type=int, default=MAX_POINTS, metavar='N',
-                   help='refuse a study of more runs [%(default)s]')
-    s.add_argument('--out', required=True, metavar='FILE.parquet',
-                   help='study file of the runs (resumed if it exists)')
-    s.add_argument('--plot', metavar='DIR', help='bar charts and report.md in DIR')
+    _add_files(s, 'runs', 'bar charts')
     _add_common(s)
     s.set_defaults(func=run_sensitivity_command)
 
@@ -153,12 +153,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='a limit (>, >=, <, <=) whose probability is estimated, e.g. '
                         '"p1_peak>40e6"')
     t.add_argument('--metrics', default=None, metavar='LIST', help=metrics_help)
-    t.add_argument('--seed', type=int, default=0, help='random seed [0]')
-    t.add_argument('--max-points', type=int, default=MAX_POINTS, metavar='N',
-                   help='refuse a study of more points [%(default)s]')
-    t.add_argument('--out', required=True, metavar='FILE.parquet',
-                   help='study file of the points (resumed if it exists)')
-    t.add_argument('--plot', metavar='DIR', help='histograms and report.md in DIR')
+    _add_files(t, 'points', 'histograms')
     _add_common(t)
     t.set_defaults(func=run_tolerance_command)
 
@@ -320,9 +315,9 @@ def _run_pareto(args: argparse.Namespace, space: DesignSpace, objectives: list,
 
 
 def _objective(row: dict[str, Any], name: str) -> float:
-    from igp_sim.study.optimize import _metric_value
+    from igp_sim.study.optimize import metric_value
 
-    return _metric_value(row, name.lstrip('-'))
+    return metric_value(row, name.lstrip('-'))
 
 
 def _metrics(args: argparse.Namespace) -> list[str]:

@@ -30,13 +30,49 @@ from igp_sim.study.store import ResultStore
 from igp_sim.study.sweep import clip_mode
 
 __all__ = ['parse_bounds', 'parse_constraint', 'parse_objective', 'optimize', 'Constraint',
-           'PENALTY', 'optimize_pareto', 'pareto_indices', 'knee']
+           'PENALTY', 'optimize_pareto', 'pareto_indices', 'knee', 'metric_value']
 
 PENALTY = 1e30
 _OPS: dict[str, Callable[[float, float], bool]] = {
     '<=': operator.le, '>=': operator.ge, '<': operator.lt, '>': operator.gt}
 #: Objectives beyond the stored metrics: ``peak`` = max(p1_peak, p2_peak).
 DERIVED = {'peak': lambda r: max(r['p1_peak'], r['p2_peak'])}
+
+
+class _Evaluations:
+    """Every row an optimiser asked for, by point id: each new point evaluated once on the
+    executor (in batches), stored in ``out`` if given; points already in ``out`` read back.
+    """
+
+    def __init__(self, executor: Any, clip: bool, out: str | None, bar: Progress) -> None:
+        self.executor, self.clip, self.bar = executor, clip, bar
+        self.store = ResultStore(out) if out else None
+        self.before = {r['point_id']: r for r in self.store.finished_rows()} \
+            if self.store else {}
+        self.rows: dict[str, dict[str, Any]] = {}
+
+    def __call__(self, points: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+        """The rows of ``points``, in their order."""
+        from igp_sim.study.executors import batches
+
+        ids = [point_id(p) for p in points]
+        todo = {i: p for i, p in zip(ids, points) if i not in self.rows and
+                i not in self.before}
+        for rows, _ in self.executor.run(batches(list(todo.values()), self.executor.workers),
+                                         self.clip):
+            for row in rows:
+                self.rows[row['point_id']] = row
+            if self.store:
+                self.store.add(rows)
+            self.bar.update(len(rows))
+        for i in ids:
+            self.rows.setdefault(i, self.before.get(i))
+        return [self.rows[i] for i in ids]
+
+    def close(self) -> None:
+        self.bar.close()
+        if self.store:
+            self.store.close()
 
 
 def parse_bounds(text: str) -> Dimension:
@@ -59,7 +95,7 @@ def parse_bounds(text: str) -> Dimension:
     return Dimension(name, (low, high), low, high, basis=bases.pop())
 
 
-def _metric_value(row: Mapping[str, Any], name: str) -> float:
+def metric_value(row: Mapping[str, Any], name: str) -> float:
     value = DERIVED[name](row) if name in DERIVED else row[name]
     return float(value) if value is not None else math.nan
 
@@ -82,7 +118,7 @@ class Constraint:
 
     def violation(self, row: Mapping[str, Any]) -> float:
         """0 if met, else how far off, relative to max(|bound|, scale of the value)."""
-        value = _metric_value(row, self.metric)
+        value = metric_value(row, self.metric)
         if not math.isfinite(value):
             return math.inf
         if _OPS[self.op](value, self.bound):
@@ -124,17 +160,12 @@ def optimize(space: DesignSpace, objective: tuple[str, float], constraints: Sequ
     bounds = [(d.low, d.high) for d in dims]
     integrality = [spec(d.name).kind is int for d in dims]
     metric, sign = objective
-    clip = clip_mode(space.names)
-    store = ResultStore(out) if out else None
-    rows: dict[str, dict[str, Any]] = {}
-    done_before = {r['point_id']: r for r in store.finished_rows()} if store else {}
     generations = 0
-    bar = Progress((maxiter + 1) * popsize * len(dims), enabled=progress, label='evaluations')
+    evaluations = _Evaluations(executor, clip_mode(space.names), out,
+                               Progress((maxiter + 1) * popsize * len(dims), enabled=progress,
+                                        label='evaluations'))
+    rows = evaluations.rows
     start = time.monotonic()
-
-    def point_of(x: np.ndarray) -> dict[str, Any]:
-        return space.point([int(round(value)) if spec(d.name).kind is int else float(value)
-                            for d, value in zip(dims, x)])
 
     def score(row: Mapping[str, Any]) -> float:
         if row['status'] != 'ok':
@@ -142,28 +173,13 @@ def optimize(space: DesignSpace, objective: tuple[str, float], constraints: Sequ
         violation = sum(c.violation(row) for c in constraints)
         if violation > 0:
             return PENALTY * (1.0 + min(violation, 1e3))
-        value = sign * _metric_value(row, metric)
+        value = sign * metric_value(row, metric)
         return value if math.isfinite(value) else PENALTY * 1e3
 
     def evaluate_population(_func: Any, xs: Any) -> list[float]:
         nonlocal generations
         generations += 1
-        points = [point_of(np.asarray(x)) for x in xs]
-        ids = [point_id(p) for p in points]
-        todo = {i: p for i, p in zip(ids, points) if i not in rows and i not in done_before}
-        from igp_sim.study.executors import batches
-
-        for batch_rows, _ in executor.run(batches(list(todo.values()), executor.workers),
-                                          clip):
-            for row in batch_rows:
-                rows[row['point_id']] = row
-            if store:
-                store.add(batch_rows)
-            bar.update(len(batch_rows))
-        for i in ids:
-            if i not in rows:
-                rows[i] = done_before[i]
-        return [score(rows[i]) for i in ids]
+        return [score(row) for row in evaluations(space.points_at(np.asarray(xs)))]
 
     try:
         result = differential_evolution(
@@ -171,14 +187,12 @@ def optimize(space: DesignSpace, objective: tuple[str, float], constraints: Sequ
             updating='deferred', workers=evaluate_population, integrality=integrality,
             init='latinhypercube', tol=1e-3)
     finally:
-        bar.close()
-        if store:
-            store.close()
+        evaluations.close()
     feasible = [r for r in rows.values() if score(r) < PENALTY]
     best = min(feasible, key=score) if feasible else None
     return {
         'objective': ('-' if sign < 0 else '') + metric,
-        'value': _metric_value(best, metric) if best else None,
+        'value': metric_value(best, metric) if best else None,
         'constraints': [str(c) for c in constraints],
         'best': best,
         'method': f'scipy.optimize.differential_evolution (popsize {popsize} per parameter, '
@@ -234,24 +248,21 @@ def optimize_pareto(space: DesignSpace, objectives: Sequence[tuple[str, float]],
     from pymoo.problems.static import StaticProblem
 
     dims = space.dimensions
-    clip = clip_mode(space.names)
-    store = ResultStore(out) if out else None
-    done_before = {r['point_id']: r for r in store.finished_rows()} if store else {}
-    rows: dict[str, dict[str, Any]] = {}
     size = max(8, popsize * len(dims))
+    evaluations = _Evaluations(executor, clip_mode(space.names), out,
+                               Progress(generations * size, enabled=progress,
+                                        label='evaluations'))
     problem = Problem(n_var=len(dims), n_obj=len(objectives), n_ieq_constr=len(constraints),
                       xl=np.array([d.low for d in dims]), xu=np.array([d.high for d in dims]))
     algorithm = NSGA2(pop_size=size)
     algorithm.setup(problem, termination=('n_gen', generations), seed=seed, verbose=False)
-    bar = Progress(generations * size, enabled=progress, label='evaluations')
     start = time.monotonic()
-    kinds = [spec(d.name).kind for d in dims]
     count = 0
 
     def objective_values(row: Mapping[str, Any]) -> list[float]:
         if row['status'] != 'ok':
             return [PENALTY] * len(objectives)
-        values = [sign * _metric_value(row, name) for name, sign in objectives]
+        values = [sign * metric_value(row, name) for name, sign in objectives]
         return [v if math.isfinite(v) else PENALTY for v in values]
 
     def constraint_values(row: Mapping[str, Any]) -> list[float]:
@@ -260,36 +271,20 @@ def optimize_pareto(space: DesignSpace, objectives: Sequence[tuple[str, float]],
         return [min(c.violation(row), PENALTY) if c.violation(row) > 0 else
                 -_slack(c, row) for c in constraints]
 
-    from igp_sim.study.executors import batches
-
     try:
         while algorithm.has_next():
             population = algorithm.ask()
-            points = [space.point([int(round(v)) if k is int else float(v)
-                                   for v, k in zip(x, kinds)]) for x in population.get('X')]
-            ids = [point_id(p) for p in points]
-            todo = {i: p for i, p in zip(ids, points) if i not in rows and i not in done_before}
-            for batch_rows, _ in executor.run(batches(list(todo.values()), executor.workers),
-                                              clip):
-                for row in batch_rows:
-                    rows[row['point_id']] = row
-                if store:
-                    store.add(batch_rows)
-                bar.update(len(batch_rows))
-            for i in ids:
-                rows.setdefault(i, done_before.get(i))
+            found = evaluations(space.points_at(population.get('X')))
             count += 1
-            f = np.array([objective_values(rows[i]) for i in ids])
-            g = np.array([constraint_values(rows[i]) for i in ids]) if constraints else None
+            f = np.array([objective_values(row) for row in found])
+            g = np.array([constraint_values(row) for row in found]) if constraints else None
             static = StaticProblem(problem, F=f, G=g) if constraints else \
                 StaticProblem(problem, F=f)
             Evaluator().eval(static, population)
             algorithm.tell(infills=population)
     finally:
-        bar.close()
-        if store:
-            store.close()
-    feasible = [r for r in rows.values() if r['status'] == 'ok'
+        evaluations.close()
+    feasible = [r for r in evaluations.rows.values() if r['status'] == 'ok'
                 and all(c.violation(r) == 0 for c in constraints)
                 and all(v < PENALTY for v in objective_values(r))]
     front: list[dict[str, Any]] = []
@@ -307,7 +302,7 @@ def optimize_pareto(space: DesignSpace, objectives: Sequence[tuple[str, float]],
         'chosen': chosen,
         'method': f'pymoo NSGA-II (population {size}, {generations} generations, seed '
                   f'{seed}; constraints as inequality constraints)',
-        'evaluations': len(rows),
+        'evaluations': len(evaluations.rows),
         'generations': count,
         'seconds': time.monotonic() - start,
     }
@@ -315,6 +310,6 @@ def optimize_pareto(space: DesignSpace, objectives: Sequence[tuple[str, float]],
 
 def _slack(constraint: Constraint, row: Mapping[str, Any]) -> float:
     """How far inside a met constraint the row is, relative as ``Constraint.violation``."""
-    value = _metric_value(row, constraint.metric)
+    value = metric_value(row, constraint.metric)
     scale = max(abs(constraint.bound), abs(value), 1e-12)
     return abs(value - constraint.bound) / scale

@@ -24,7 +24,8 @@ from igp_sim.study.metrics import METRICS
 from igp_sim.study.relative import BASES, Relative, axis_value
 from igp_sim.study.space import DesignSpace
 
-__all__ = ['write_report', 'pareto_front', 'PLOTTED']
+__all__ = ['write_report', 'pareto_front', 'PLOTTED', 'display', 'save',
+           'write_markdown']
 
 #: Metrics drawn, with their titles.
 PLOTTED = {
@@ -36,7 +37,7 @@ _LOWER_IS_BETTER = {'p1_peak': True, 'p2_peak': True, 'p_min': False,
                     'cavitation_span': True, 'loss_power': True}
 
 
-def _display(name: str, basis: str | None = None) -> tuple[float, str]:
+def display(name: str, basis: str | None = None) -> tuple[float, str]:
     """(scale, unit) to show a parameter or metric in (``basis``: a groove edge relative to
     the gears, shown as the factor of that length).
     """
@@ -50,7 +51,7 @@ def _display(name: str, basis: str | None = None) -> tuple[float, str]:
 
 
 def _label(name: str, basis: str | None = None) -> str:
-    scale, unit = _display(name, basis)
+    scale, unit = display(name, basis)
     return f'{name} [{unit}]' if unit not in ('-', '') else name
 
 
@@ -121,8 +122,8 @@ def _heatmaps(rows: Sequence[Mapping[str, Any]], names: Sequence[str], out: Path
     xs_name, ys_name = names
     xs = np.unique(_values(rows, xs_name))
     ys = np.unique(_values(rows, ys_name))
-    sx, _ = _display(xs_name, bases.get(xs_name))
-    sy, _ = _display(ys_name, bases.get(ys_name))
+    sx, _ = display(xs_name, bases.get(xs_name))
+    sy, _ = display(ys_name, bases.get(ys_name))
     files = []
     for metric, title in PLOTTED.items():
         grid = np.full((len(ys), len(xs)), np.nan)
@@ -134,7 +135,7 @@ def _heatmaps(rows: Sequence[Mapping[str, Any]], names: Sequence[str], out: Path
                 grid[i, j] = r[metric]
             else:
                 bad.append((xs[j], ys[i]))
-        scale, unit = _display(metric)
+        scale, unit = display(metric)
         fig, ax = plt.subplots(figsize=(6.4, 5.0))
         cmap = plt.get_cmap('viridis' if _LOWER_IS_BETTER[metric] else 'viridis_r')
         cmap = cmap.with_extremes(bad='#dddddd')
@@ -165,11 +166,7 @@ def _heatmaps(rows: Sequence[Mapping[str, Any]], names: Sequence[str], out: Path
         ax.set_ylabel(_label(ys_name, bases.get(ys_name)))
         ax.set_title(title)
         ax.legend(loc='upper right', fontsize=8, framealpha=0.85)
-        fig.tight_layout()
-        path = out / f'{metric}.png'
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        files.append(path)
+        files.append(save(fig, out / f'{metric}.png'))
     return files
 
 
@@ -177,14 +174,14 @@ def _lines(rows: Sequence[Mapping[str, Any]], name: str, out: Path, basis: str |
            ) -> list[Path]:
     import matplotlib.pyplot as plt
 
-    sx, _ = _display(name, basis)
+    sx, _ = display(name, basis)
     order = np.argsort(_values(rows, name))
     rows = [rows[i] for i in order]
     x = _values(rows, name) * sx
     ok = np.array([r['status'] == 'ok' for r in rows])
     fig, axes = plt.subplots(len(PLOTTED), 1, sharex=True, figsize=(6.4, 2.0 * len(PLOTTED)))
     for ax, (metric, title) in zip(axes, PLOTTED.items()):
-        scale, unit = _display(metric)
+        scale, unit = display(metric)
         y = np.where(ok, _values(rows, metric), np.nan) * scale
         ax.plot(x, y, 'o-', color='#2471a3', ms=4)
         best = _best_index(rows, metric)
@@ -199,11 +196,7 @@ def _lines(rows: Sequence[Mapping[str, Any]], name: str, out: Path, basis: str |
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel(_label(name, basis))
-    fig.tight_layout()
-    path = out / 'metrics.png'
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return [path]
+    return [save(fig, out / 'metrics.png')]
 
 
 def _pareto(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
@@ -228,11 +221,17 @@ def _pareto(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
     ax.set_title(f'{len(ok)} design points: peak against cavitation')
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    return [save(fig, out / 'pareto.png')]
+
+
+def save(fig: Any, path: Path) -> Path:
+    """Write a figure (tight layout, 120 dpi) to ``path`` and close it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
-    path = out / 'pareto.png'
     fig.savefig(path, dpi=120)
     plt.close(fig)
-    return [path]
+    return path
 
 
 def _is_grid(rows: Sequence[Mapping[str, Any]], names: Sequence[str]) -> bool:
@@ -277,7 +276,7 @@ def write_report(rows: Sequence[Mapping[str, Any]], space: DesignSpace, out: str
     bases = space.bases
     lines = ['# Design study', '']
     for d in space.dimensions:
-        scale, unit = _display(d.name, bases.get(d.name))
+        scale, unit = display(d.name, bases.get(d.name))
         values = ', '.join(_shown_value(v, scale) for v in d.values[:8]) + \
             (' ...' if d.size > 8 else '')
         span = (f'{d.low * scale:.4g} .. {d.high * scale:.4g} {unit}' if d.is_range
@@ -289,7 +288,7 @@ def write_report(rows: Sequence[Mapping[str, Any]], space: DesignSpace, out: str
         lines.append(f'- parameters from `{space.params_file}` (where they differ from the '
                      'defaults: fixed below, unless varied or set)')
     for name, value in space.fixed.items():
-        scale, unit = _display(name)
+        scale, unit = display(name)
         shown = f'{value * scale:.6g} {unit}' if isinstance(value, (int, float)) else str(value)
         if isinstance(value, Relative):
             shown += f' ({BASES[value.basis]} of each point)'
@@ -306,8 +305,8 @@ def write_report(rows: Sequence[Mapping[str, Any]], space: DesignSpace, out: str
         if best is None:
             continue
         r = rows[best]
-        scale, unit = _display(metric)
-        where = ', '.join(f'{n} = {r[n] * _display(n)[0]:.4g} {_display(n)[1]}'
+        scale, unit = display(metric)
+        where = ', '.join(f'{n} = {r[n] * display(n)[0]:.4g} {display(n)[1]}'
                           for n in space.names if not isinstance(r[n], str))
         lines.append(f'| {metric} | {r[metric] * scale:.4g} {unit} | {where} |')
     bad = [r for r in rows if r['status'] != 'ok']
@@ -316,7 +315,12 @@ def write_report(rows: Sequence[Mapping[str, Any]], space: DesignSpace, out: str
         for r in bad[:20]:
             where = ', '.join(f'{n}={r[n]}' for n in space.names)
             lines.append(f'- {where}: {r["status"]}')
-    lines += ['', '## Figures', '']
+    return write_markdown(out, lines, files)
+
+
+def write_markdown(out: Path, lines: list[str], files: Sequence[Path]) -> Path:
+    """``out/report.md``: ``lines``, then a Figures section showing ``files``."""
+    lines = [*lines, '', '## Figures', '']
     for path in files:
         lines += [f'![{path.stem}]({path.name})', '']
     report = out / 'report.md'

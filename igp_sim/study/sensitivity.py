@@ -27,10 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from igp_sim.parameters import ParameterError, spec
+from igp_sim.parameters import ParameterError
 from igp_sim.study.space import DesignSpace, point_id
 
-__all__ = ['METHODS', 'problem', 'sample', 'analyze', 'run_sensitivity', 'design_points']
+__all__ = ['METHODS', 'problem', 'sample', 'analyze', 'run_sensitivity']
 
 METHODS = ('morris', 'sobol')
 #: Levels of the Morris grid (p = 4, the usual choice with a step of p / (2 (p - 1))).
@@ -85,15 +85,6 @@ def analyze(method: str, space: Mapping[str, Any], x: np.ndarray, y: np.ndarray,
             for i, name in enumerate(space['names'])}
 
 
-def design_points(space: DesignSpace, x: np.ndarray) -> list[dict[str, Any]]:
-    """The design points of the sample matrix ``x`` (integers rounded, relative edges
-    resolved per point).
-    """
-    kinds = [spec(d.name).kind for d in space.dimensions]
-    return [space.point([int(round(v)) if kind is int else float(v)
-                         for v, kind in zip(row, kinds)]) for row in x]
-
-
 def run_sensitivity(space: DesignSpace, method: str, samples: int, metrics: Sequence[str],
                     evaluate: Callable[[list[dict[str, Any]]], list[dict[str, Any]]],
                     seed: int = 0) -> dict[str, Any]:
@@ -103,7 +94,7 @@ def run_sensitivity(space: DesignSpace, method: str, samples: int, metrics: Sequ
     dims = space.dimensions
     salib = problem([d.name for d in dims], [(d.low, d.high) for d in dims])
     x = sample(method, salib, samples, seed)
-    points = design_points(space, x)
+    points = space.points_at(x)
     rows = evaluate(points)
     by_id = {r['point_id']: r for r in rows}
     ordered = [by_id[point_id(p)] for p in points]

@@ -328,6 +328,15 @@ class DesignSpace:
         point.update((d.name, d.value(v)) for d, v in zip(self.dimensions, combo))
         return resolve(point)
 
+    def points_at(self, xs: Sequence[Sequence[float]]) -> list[dict[str, Any]]:
+        """The design points at the rows of ``xs`` (one coordinate per dimension, as an
+        optimiser or a sampler proposes them): integer parameters rounded, relative edges
+        resolved (``point``).
+        """
+        kinds = [spec(d.name).kind for d in self.dimensions]
+        return [self.point([int(round(v)) if kind is int else float(v)
+                            for v, kind in zip(x, kinds)]) for x in xs]
+
     @property
     def bases(self) -> dict[str, str | None]:
         """Varied name -> the basis its axis is in (``relative``), None for its own unit."""

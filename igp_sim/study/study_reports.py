@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from igp_sim.study.plots import _display
+from igp_sim.study.plots import display, save, write_markdown
 
 __all__ = ['sensitivity_report', 'tolerance_report', 'pareto_report']
 
@@ -32,27 +32,9 @@ def _start(out: str | Path) -> Path:
     return out
 
 
-def _save(fig: Any, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
-
-
-def _write(out: Path, lines: list[str], files: Sequence[Path]) -> Path:
-    lines += ['', '## Figures', '']
-    for path in files:
-        lines += [f'![{path.stem}]({path.name})', '']
-    report = out / 'report.md'
-    report.write_text('\n'.join(lines) + '\n')
-    return report
-
-
 def _range_line(name: str, bounds: Sequence[Any]) -> str:
     """``- `name`: LOW .. HIGH unit`` (a relative edge: in factors of its basis)."""
-    scale, unit = _display(name, bounds[2] if len(bounds) > 2 else None)
+    scale, unit = display(name, bounds[2] if len(bounds) > 2 else None)
     return f'- `{name}`: {bounds[0] * scale:.4g} .. {bounds[1] * scale:.4g} {unit}'
 
 
@@ -74,8 +56,8 @@ def sensitivity_report(result: Mapping[str, Any], out: str | Path) -> Path:
             continue
         indices = entry['indices']
         names = sorted(indices, key=lambda n: indices[n][second if sobol else first])
-        scale = 1.0 if sobol else _display(metric)[0]
-        unit = '' if sobol else f' [{_display(metric)[1]}]'
+        scale = 1.0 if sobol else display(metric)[0]
+        unit = '' if sobol else f' [{display(metric)[1]}]'
         head = '| parameter | S1 | 95 % | ST | 95 % |' if sobol else \
             f'| parameter | mu*{unit} | 95 % | sigma{unit} |'
         lines += [head, '|' + '---|' * (head.count('|') - 1)]
@@ -98,12 +80,12 @@ def sensitivity_report(result: Mapping[str, Any], out: str | Path) -> Path:
                        'interaction)'))
         ax.set_yticks(y, names)
         ax.set_xlabel('Sobol index (share of the variance)' if sobol else
-                       f'{metric} per whole range [{_display(metric)[1]}]')
+                       f'{metric} per whole range [{display(metric)[1]}]')
         ax.set_title(f'{metric}: {"Sobol indices" if sobol else "Morris screening"}')
         ax.grid(alpha=0.3, axis='x')
         ax.legend(fontsize=8, loc='lower right')
-        files.append(_save(fig, out / f'sensitivity_{metric}.png'))
-    return _write(out, lines, files)
+        files.append(save(fig, out / f'sensitivity_{metric}.png'))
+    return write_markdown(out, lines, files)
 
 
 def tolerance_report(result: Mapping[str, Any], out: str | Path) -> Path:
@@ -117,7 +99,7 @@ def tolerance_report(result: Mapping[str, Any], out: str | Path) -> Path:
         [f'- {d}' for d in result['distributions']]
     files = []
     for metric, entry in result['metrics'].items():
-        scale, unit = _display(metric)
+        scale, unit = display(metric)
         lines += ['', f'## {metric}', '',
                   f"mean {entry['mean'] * scale:.4g} {unit} (95 %: "
                   f"{entry['mean_ci'][0] * scale:.4g} .. {entry['mean_ci'][1] * scale:.4g}), "
@@ -143,8 +125,8 @@ def tolerance_report(result: Mapping[str, Any], out: str | Path) -> Path:
         if entry['limits']:
             ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-        files.append(_save(fig, out / f'tolerance_{metric}.png'))
-    return _write(out, lines, files)
+        files.append(save(fig, out / f'tolerance_{metric}.png'))
+    return write_markdown(out, lines, files)
 
 
 def pareto_report(report: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
@@ -154,19 +136,19 @@ def pareto_report(report: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
     """
     import matplotlib.pyplot as plt
 
-    from igp_sim.study.optimize import _metric_value
+    from igp_sim.study.optimize import metric_value
 
     out = _start(out)
     objectives = [(o.lstrip('-'), -1.0 if o.startswith('-') else 1.0)
                   for o in report['objectives']]
     front, chosen = report['pareto'], report['chosen']
     (m1, _), (m2, _) = objectives[:2]
-    s1, u1 = _display(m1 if m1 != 'peak' else 'p1_peak')
-    s2, u2 = _display(m2 if m2 != 'peak' else 'p1_peak')
+    s1, u1 = display(m1 if m1 != 'peak' else 'p1_peak')
+    s2, u2 = display(m2 if m2 != 'peak' else 'p1_peak')
 
     def xy(rs: Sequence[Mapping[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
-        return (np.array([_metric_value(r, m1) for r in rs]) * s1,
-                np.array([_metric_value(r, m2) for r in rs]) * s2)
+        return (np.array([metric_value(r, m1) for r in rs]) * s1,
+                np.array([metric_value(r, m2) for r in rs]) * s2)
 
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
     ok = [r for r in rows if r['status'] == 'ok']
@@ -182,7 +164,7 @@ def pareto_report(report: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
     ax.set_title('several objectives: NSGA-II')
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    files = [_save(fig, out / 'pareto_front.png')]
+    files = [save(fig, out / 'pareto_front.png')]
     lines = ['# Multi-objective optimisation', '', f"- {report['method']}",
              f"- objectives: {', '.join(report['objectives'])}; constraints: "
              f"{', '.join(report['constraints']) or 'none'}",
@@ -191,9 +173,9 @@ def pareto_report(report: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
              '| ' + ' | '.join([*names, *report['objectives']]) + ' |',
              '|' + '---|' * (len(names) + len(objectives))]
     for r in front:
-        cells = [f'{r[n] * _display(n)[0]:.4g}' for n in names] + \
-            [f'{_metric_value(r, m) * _display(m if m != "peak" else "p1_peak")[0]:.4g}'
+        cells = [f'{r[n] * display(n)[0]:.4g}' for n in names] + \
+            [f'{metric_value(r, m) * display(m if m != "peak" else "p1_peak")[0]:.4g}'
              for m, _ in objectives]
         mark = ' (chosen)' if r is chosen else ''
         lines.append('| ' + ' | '.join(cells) + f' |{mark}')
-    return _write(out, lines, files)
+    return write_markdown(out, lines, files)
