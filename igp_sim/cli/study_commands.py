@@ -5,9 +5,11 @@ parameter table.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
 from igp_sim.study.limits import MAX_POINTS, WORKER_WAIT
@@ -158,6 +160,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.set_defaults(func=run_tolerance_command)
 
 
+def _stops_without_workers(command: Any) -> Any:
+    """``command`` (``args -> exit status``), which exits with status 3 and says how many
+    finished rows ``--out`` keeps when its Dask cluster has no live worker
+    (``executors.NoWorkersError``): the run resumes once workers are back.
+    """
+    @functools.wraps(command)
+    def run(args: argparse.Namespace) -> int:
+        from igp_sim.study.executors import NoWorkersError
+
+        try:
+            return command(args)
+        except NoWorkersError as exc:
+            out = getattr(args, 'out', None)
+            kept = ''
+            if out:
+                from igp_sim.study.store import read_rows
+
+                count = len(read_rows(out)) if Path(out).exists() else 0
+                kept = f'; the {count} finished rows are kept in {out}'
+            print(f'igp-sim {args.command}: error: {exc}{kept}', file=sys.stderr)
+            return 3
+    return run
+
+
 def _fixed(args: argparse.Namespace) -> tuple[dict[str, Any] | None, dict[str, Any]]:
     """(values of the --params file, --set values)."""
     file_values = params_file(args.params) if args.params else None
@@ -178,9 +204,10 @@ def _space(args: argparse.Namespace, ranges: bool = False) -> DesignSpace:
     return space
 
 
+@_stops_without_workers
 def run_sweep_command(args: argparse.Namespace) -> int:
     """Run the sweep, print its summary, write the plots."""
-    from igp_sim.study.executors import NoWorkersError, make_executor
+    from igp_sim.study.executors import make_executor
     from igp_sim.study.limits import check_size
     from igp_sim.study.store import ResultStore
     from igp_sim.study.sweep import clip_mode, process_start, run_sweep
@@ -190,19 +217,12 @@ def run_sweep_command(args: argparse.Namespace) -> int:
     total = check_size(space, args.sample, args.points, args.max_points)
     points = space.sample(args.sample, args.points, args.seed)
     store = ResultStore(args.out)
-    executor = None
+    executor = make_executor(args.workers, args.dask, args.worker_wait)
     try:
-        executor = make_executor(args.workers, args.dask, args.worker_wait)
         result = run_sweep(points, executor, store, clip_mode(space.names), args.progress,
                            started, total)
-    except NoWorkersError as exc:
-        kept = len(store.finished_ids())
-        print(f'igp-sim sweep: error: {exc}; the {kept} finished rows are kept in '
-              f'{args.out}', file=sys.stderr)
-        return 3
     finally:
-        if executor is not None:
-            executor.close()
+        executor.close()
     summary = result.summary()
     if args.plot:
         from igp_sim.study.plots import write_report
@@ -228,6 +248,7 @@ def _print_summary(summary: dict[str, Any], space: DesignSpace, result: Any,
         print(f'  figures and report.md in {args.plot}')
 
 
+@_stops_without_workers
 def run_optimize_command(args: argparse.Namespace) -> int:
     """Run the optimisation and print the optimum."""
     from igp_sim.study.executors import make_executor
@@ -358,6 +379,7 @@ def _emit(args: argparse.Namespace, result: dict[str, Any], text: list[str]) -> 
         print('\n'.join(text))
 
 
+@_stops_without_workers
 def run_sensitivity_command(args: argparse.Namespace) -> int:
     """Sample, evaluate and analyse; print the indices per metric."""
     from igp_sim.study.executors import make_executor
@@ -396,6 +418,7 @@ def run_sensitivity_command(args: argparse.Namespace) -> int:
     return 0
 
 
+@_stops_without_workers
 def run_tolerance_command(args: argparse.Namespace) -> int:
     """Draw, evaluate and summarise; print each metric's distribution and probabilities."""
     from igp_sim.study.executors import make_executor
