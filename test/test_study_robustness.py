@@ -70,44 +70,57 @@ def test_a_scheduler_without_workers_stops_with_a_message(tmp_path, capsys, empt
     assert took < 15
 
 
-def test_losing_the_only_worker_mid_sweep_keeps_the_rows(tmp_path, empty_scheduler):
-    """A real ``dask worker`` process on the scheduler, SIGKILLed once rows have come back:
-    the sweep stops within the wait, the file holds the rows finished before."""
+def _dask_worker(address):
+    """A ``dask worker`` process (no nanny, one thread) on 127.0.0.1 for ``address``."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(Path(__file__).resolve().parent.parent), os.environ.get('PYTHONPATH', '')]))
-    worker = subprocess.Popen([str(Path(sys.executable).with_name('dask')), 'worker',
-                               empty_scheduler, '--nthreads', '1', '--no-nanny', '--host',
-                               '127.0.0.1', '--no-dashboard'], env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        executor = DaskExecutor(empty_scheduler, worker_wait=30)  # waits for it to join
-        executor.worker_wait = 1.0
-        assert executor.workers == 1
+    return subprocess.Popen([str(Path(sys.executable).with_name('dask')), 'worker', address,
+                             '--nthreads', '1', '--no-nanny', '--host', '127.0.0.1',
+                             '--no-dashboard'], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
 
-        class KillingAfterTheFirst:
-            workers = 1
+
+def test_losing_one_worker_then_the_last_keeps_the_rows(tmp_path, empty_scheduler):
+    """Two real ``dask worker`` processes on the scheduler: the first SIGKILLed once rows
+    have come back (the other takes over its batches), the last a little later: the sweep
+    stops within the wait, the file holds every row finished before."""
+    workers = [_dask_worker(empty_scheduler), _dask_worker(empty_scheduler)]
+    try:
+        executor = DaskExecutor(empty_scheduler, worker_wait=60)  # waits for one to join
+        deadline = time.monotonic() + 60
+        while len(executor._live_workers()) < 2:
+            assert time.monotonic() < deadline, 'the second worker did not join'
+            time.sleep(0.2)
+        executor.worker_wait = 1.0
+        got = []
+
+        class Killing:
+            workers = 2
 
             def run(self, work, clip):
                 for i, result in enumerate(executor.run(work, clip)):
-                    if i == 0:
-                        worker.kill()
-                        worker.wait()
+                    got.append(len(result[0]))
+                    if i in (0, 2):  # the first worker, then the last
+                        workers[i // 2].kill()
+                        workers[i // 2].wait()
                     yield result
 
-        space = DesignSpace((parse_vary('groove_outlet_edge=0.002:0.006:4'),
-                             parse_vary('groove_inlet_edge=0.003:0.005:4')))
+        space = DesignSpace((parse_vary('groove_outlet_edge=0.002:0.006:10'),
+                             parse_vary('groove_inlet_edge=0.003:0.005:10')))
         out = tmp_path / 'lost.parquet'
         began = time.monotonic()
         with pytest.raises(NoWorkersError, match='no live worker for 1 s'):
-            run_sweep(list(space.grid()), KillingAfterTheFirst(), ResultStore(out, flush_rows=1),
+            run_sweep(list(space.grid()), Killing(), ResultStore(out, flush_rows=1),
                       clip=True, progress=False)
         assert time.monotonic() - began < 60
         executor.close()
     finally:
-        worker.kill()
-        worker.wait()
+        for worker in workers:
+            worker.kill()
+            worker.wait()
     rows = pq.read_table(out).to_pylist()
-    assert 0 < len(rows) < 16 and all(r['status'] == 'ok' for r in rows)
+    assert len(got) >= 3 and len(rows) == sum(got) < 100
+    assert all(r['status'] == 'ok' for r in rows)
 
 
 # --- local workers of a killed command ------------------------------------------------------
