@@ -129,6 +129,13 @@ def tolerance_report(result: Mapping[str, Any], out: str | Path) -> Path:
     return write_markdown(out, lines, files)
 
 
+def _around(values: np.ndarray) -> tuple[float, float]:
+    """An axis range holding ``values`` with half their span (or 5 %) either side."""
+    low, high = float(np.min(values)), float(np.max(values))
+    pad = 0.5 * (high - low) or 0.05 * max(abs(low), 1e-12)
+    return low - pad, high + pad
+
+
 def pareto_report(report: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
                   names: Sequence[str], out: str | Path) -> Path:
     """The front of ``optimize.optimize_pareto``'s report over every evaluated row, and
@@ -152,9 +159,19 @@ def pareto_report(report: Mapping[str, Any], rows: Sequence[Mapping[str, Any]],
 
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
     ok = [r for r in rows if r['status'] == 'ok']
-    ax.scatter(*xy(ok), s=12, color='#aab7b8', label=f'{len(ok)} evaluations')
+    ex, ey = xy(ok)
+    label = f'{len(ok)} evaluations'
     if front:
         fx, fy = xy(front)
+        # the view: the front and as much again around it (far dominated points left out)
+        box = [_around(fx), _around(fy)]
+        shown = (ex >= box[0][0]) & (ex <= box[0][1]) & (ey >= box[1][0]) & (ey <= box[1][1])
+        if not shown.all():
+            label += f' ({int((~shown).sum())} outside the view)'
+        ax.set_xlim(*box[0])
+        ax.set_ylim(*box[1])
+    ax.scatter(ex, ey, s=12, color='#aab7b8', label=label)
+    if front:
         ax.plot(fx, fy, 'o-', color='#2471a3', ms=5, label=f'Pareto set ({len(front)})')
         cx, cy = xy([chosen])
         ax.plot(cx, cy, marker='*', ms=18, color='#ff4136', mec='black', ls='none',
