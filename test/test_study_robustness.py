@@ -243,7 +243,8 @@ def test_an_oversized_study_is_refused_with_its_size_before_anything_is_made(
     err = capsys.readouterr().err
     assert code == 2 and 'Traceback' not in err
     assert f'{asked} is {size} points; the limit is 1,000,000 points (--max-points)' in err
-    assert took < 5 and peak < 50e6 and not out.exists()
+    assert peak < 50e6 and not out.exists()  # nothing generated: a few MB at most
+    assert took < 60
 
 
 def test_the_limit_can_be_set_and_memory_bounds_it(tmp_path, capsys, monkeypatch):

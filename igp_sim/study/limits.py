@@ -18,7 +18,7 @@ __all__ = ['MAX_POINTS', 'BYTES_PER_POINT', 'WORKER_WAIT', 'available_memory', '
 
 #: Memory a point of a sweep needs until the end (its row in the result and the merged
 #: file, its id), bytes: what ``check_size`` divides the available memory by.
-BYTES_PER_POINT = 4096
+BYTES_PER_POINT = 8192
 #: Points a sweep takes at most unless ``--max-points`` says otherwise.
 MAX_POINTS = 1_000_000
 
