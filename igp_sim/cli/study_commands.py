@@ -436,6 +436,9 @@ def run_tolerance_command(args: argparse.Namespace) -> int:
     names = {d.name for d in distributions}
     base = {k: v for k, v in (file_values or {}).items() if k not in names}
     base.update(fixed)
+    warning = gear_scale_warning({d.name: d.basis for d in distributions}, base)
+    if warning:
+        print(f'igp-sim tolerance: {warning}', file=sys.stderr)
     check_count(args.samples, f'--samples {args.samples}', args.max_points)
     executor = make_executor(args.workers, args.dask, args.worker_wait)
     try:
