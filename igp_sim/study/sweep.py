@@ -106,7 +106,8 @@ def run_sweep(points: Iterable[Mapping[str, Any]], executor: Any, store: ResultS
     order: dict[str, int] = {}
     if total is None and isinstance(points, Sequence):
         total = len(points)
-    bar = Progress(max(0, (total or 0) - len(finished)), enabled=progress)
+    # the bar counts the points to evaluate: each chunk's finished or repeated ones come off
+    bar = Progress(total or 0, enabled=progress)
     cpu = 0.0
     evaluated = 0
     stream = iter(points)
@@ -119,6 +120,7 @@ def run_sweep(points: Iterable[Mapping[str, Any]], executor: Any, store: ResultS
                     order[key] = len(order)
                     if key not in finished:
                         todo.append(point)
+            bar.total = max(bar.done, bar.total - (len(chunk) - len(todo)))
             for rows, seconds in executor.run(batches(todo, executor.workers), clip):
                 store.add(rows)
                 evaluated += len(rows)
