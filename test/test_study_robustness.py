@@ -283,3 +283,13 @@ def test_points_are_generated_as_the_sweep_takes_them(tmp_path, monkeypatch):
     result = sweep.run_sweep(points(), Watching(1), ResultStore(tmp_path / 'g.parquet'),
                              clip=True, progress=False, total=space.size())
     assert seen == [2, 4, 5] and len(result.rows) == 5
+
+
+def test_the_progress_of_a_resumed_study_counts_only_what_is_left(tmp_path, capsys):
+    out = tmp_path / 'p.parquet'
+    args = ['sweep', '--out', str(out), '--workers', '1', '--json']
+    assert main([*args, '--vary', 'speed=100,200', '--no-progress']) == 0
+    capsys.readouterr()
+    assert main([*args, '--vary', 'speed=100,200,300']) == 0  # a pipe: one line at the end
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines and lines[-1].split()[1] == '1/1'
