@@ -150,6 +150,31 @@ def test_local_workers_end_when_the_command_is_killed(tmp_path):
     assert not left, f'worker processes {left} outlived the killed command'
 
 
+def test_a_local_worker_killed_mid_sweep_stops_it_with_the_rows_kept(tmp_path):
+    from igp_sim.study.executors import LocalExecutor
+
+    executor = LocalExecutor(2)
+
+    class KillingOneWorker:
+        workers = 2
+
+        def run(self, work, clip):
+            for i, result in enumerate(executor.run(work, clip)):
+                if i == 0:
+                    os.kill(next(iter(executor._pool._processes)), signal.SIGKILL)
+                yield result
+
+    space = DesignSpace((parse_vary('groove_outlet_edge=0.002:0.006:8'),
+                         parse_vary('groove_inlet_edge=0.003:0.005:8')))
+    out = tmp_path / 'k.parquet'
+    with pytest.raises(NoWorkersError, match='a local worker process died'):
+        run_sweep(list(space.grid()), KillingOneWorker(), ResultStore(out, flush_rows=1),
+                  clip=True, progress=False)
+    executor.close()
+    rows = pq.read_table(out).to_pylist()
+    assert 0 < len(rows) < 64 and all(r['status'] == 'ok' for r in rows)
+
+
 # --- --out that cannot be a study file, a full disk ------------------------------------------
 def test_out_onto_a_directory_or_another_parquet_file_is_refused(tmp_path, capsys):
     directory = tmp_path / 'adir'

@@ -18,7 +18,9 @@ outstanding the executor asks the scheduler every ``POLL_SECONDS`` how many work
 and when it has had none for ``worker_wait`` seconds it raises ``NoWorkersError`` (the sweep
 then closes its file with every finished row). A batch that killed the workers that ran it
 (``KilledWorker``) raises it too. Local worker processes end themselves when the process that
-started them dies (``_watch_parent``), so a killed command leaves none behind.
+started them dies (``_watch_parent``), so a killed command leaves none behind; a local
+worker that dies (SIGKILL, the out-of-memory killer) stops the study with ``NoWorkersError``
+too, the pool being broken.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from igp_sim.study.grooves import geometry_key
@@ -51,8 +54,9 @@ PARENT_POLL_SECONDS = 0.5
 
 
 class NoWorkersError(TimeoutError):
-    """The Dask cluster has had no live worker for the allowed wait (or a batch killed the
-    workers that ran it); the message says which and what to do.
+    """The study lost its workers: the Dask cluster has had no live worker for the allowed
+    wait, a batch killed the workers that ran it, or a local worker process died; the
+    message says which and what to do (the finished rows are kept: a re-run resumes).
     """
 
 
@@ -138,7 +142,14 @@ class LocalExecutor:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for future in done:
-                    yield future.result()
+                    try:
+                        yield future.result()
+                    except BrokenProcessPool:
+                        self.close()
+                        raise NoWorkersError(
+                            'a local worker process died (killed by a signal, or by the '
+                            'out-of-memory killer): run the same command again; it '
+                            'resumes') from None
         finally:
             for future in pending:
                 future.cancel()
