@@ -83,13 +83,13 @@ def default_workers() -> int:
 
 
 def _watch_parent(parent: int, interval: float) -> None:
-    """End this process (exit status 1, no clean-up) as soon as its parent is no longer
-    ``parent``: the command that started it was killed (SIGKILL, OOM killer), and no one
-    will ever send it work or stop it.
+    """End this process (SIGKILL to itself: no clean-up, no waiting for a batch) as soon as
+    its parent is no longer ``parent``: the command that started it was killed (SIGKILL, OOM
+    killer), and no one will ever send it work or stop it.
     """
     while os.getppid() == parent:
         time.sleep(interval)
-    os._exit(1)
+    os.kill(os.getpid(), signal.SIGKILL)
 
 
 def _worker_start(parent: int) -> None:
