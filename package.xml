@@ -31,8 +31,9 @@
        them with `pip install -r requirements-science.txt` (into the Python that runs colcon build).
        `shapely` must be version 2 or later (GEOS polygon booleans for the trapped cells); older
        distributions ship 1.x, so prefer requirements-science.txt there too. -->
-  <!-- Design studies (igp-sim sweep/optimize): `pyarrow` (Parquet) and `dask[distributed]`
-       (clusters) from pip, also in requirements-science.txt. -->
+  <!-- Design studies (igp-sim sweep/optimize/sensitivity/tolerance): `pyarrow` (Parquet),
+       `dask[distributed]` (clusters), `SALib` (Morris, Sobol) and `pymoo` (NSGA-II) from pip,
+       also in requirements-science.txt. -->
 
   <test_depend>python3-pytest</test_depend>
   <!-- style is checked by ruff (ruff.toml, run first by scripts/test), not ament_flake8 -->

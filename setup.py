@@ -17,7 +17,8 @@ setup(
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib', 'mcap', 'zstandard',
-                      'lz4', 'numba>=0.60', 'shapely>=2', 'pyarrow', 'dask[distributed]'],
+                      'lz4', 'numba>=0.60', 'shapely>=2', 'pyarrow', 'dask[distributed]',
+                      'SALib>=1.4', 'pymoo>=0.6'],
     # colcon test runs pytest only for a package that declares it a test dependency (else
     # it falls back to unittest, which finds none of these tests): `extras_require['test']`
     extras_require={'test': ['pytest']},

@@ -28,6 +28,8 @@ SCIENCE = {
     'mcap': 'mcap>=1.2',
     'pyarrow': 'pyarrow>=15',
     'dask': 'dask[distributed]>=2024.1',
+    'SALib': 'SALib>=1.4',
+    'pymoo': 'pymoo>=0.6',
 }
 _ALIASES = {'distributed': 'dask'}
 #: ROS 2 packages igp_sim imports (from a sourced ROS 2, or the ros-jazzy-* wheels)
