@@ -18,6 +18,7 @@ from rcl_interfaces.msg import SetParametersResult
 
 from igp_sim import ros_params
 from igp_sim.nodes.gate import ParameterGate
+from igp_sim.nodes.node_config import warn_unknown_arguments
 from igp_sim.parameters import ParameterError, ParameterSpec, validate_value
 
 __all__ = ['NodeParameters', 'ParameterListener']
@@ -42,6 +43,7 @@ class NodeParameters:
         values, self._problems = ros_params.declare_all(node, self.rows, read_only)
         self.gate = ParameterGate(values)
         self._listeners: list[ParameterListener] = []
+        warn_unknown_arguments(node, self.rows)  # a mistyped -p name is ignored by rclpy
         # (after declaring: rclpy calls these callbacks for the declarations too)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._on_post_set)

@@ -22,7 +22,6 @@ import signal
 import sys
 import threading
 import time
-from importlib import import_module
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
@@ -39,6 +38,7 @@ from igp_sim.nodes.pump_follower import PumpParameterFollower
 from igp_sim.recording.bag import MIN_SPLIT_SIZE, BagWriter, OutputLayout
 from igp_sim.recording.discovery import Action, Decision, TopicEntry, TopicPlan, parse_topic_entry
 from igp_sim.recording.gaps import SequenceGaps
+from igp_sim.recording.interfaces import InterfaceError, message_class
 from igp_sim.recording.metadata import TopicMetadata
 from igp_sim.recording.qos import from_rclpy, to_rclpy
 from igp_sim.recording.schemas import normalize_type_name, type_hash
@@ -205,15 +205,16 @@ class RecorderNode(Node):
         log = self.get_logger()
         try:
             type_name = normalize_type_name(decision.type_name)
-            package, namespace, name = type_name.split('/')
-            msg_type = getattr(import_module(f'{package}.{namespace}'), name)
+            # only a message of an installed interface package: a type name on the DDS graph
+            # is whatever a participant announced, and importing its module would run it
+            msg_type = message_class(type_name)
+        except InterfaceError as exc:
+            self._plan.drop(topic)
+            log.error(f'cannot record {topic}: type {decision.type_name} is not installed ({exc})')
+            return
         except ValueError as exc:
             self._plan.drop(topic)
             log.error(f'cannot record {topic}: {exc}')
-            return
-        except (ImportError, AttributeError) as exc:
-            self._plan.drop(topic)
-            log.error(f'cannot record {topic}: type {decision.type_name} is not installed ({exc})')
             return
         recorded = _Recorded(topic, type_name, msg_type)
         if not decision.provisional:  # the publishers are known: the channel exists at once
