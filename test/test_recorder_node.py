@@ -271,3 +271,16 @@ def test_bad_parameters_exit_2_with_a_clear_error(args, message, launch_node):
     node = launch_node(RECORDER, '--ros-args', *args, ready=None)
     assert node.proc.wait(30) == 2
     assert 'recorder_node: error:' in node.output() and message in node.output(), node.output()
+
+
+def test_a_type_name_is_resolved_only_among_installed_interfaces(tmp_path, launch_node):
+    """A type name (here from ``topics``; on the graph, whatever a participant announced)
+    whose package is no installed interface package is refused without importing it:
+    ``this/msg/Zen`` used to import Python's ``this`` module, which prints the Zen of Python."""
+    output = tmp_path / 'zen.mcap'
+    recorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={output}', '-p',
+                           "topics:=['zen:this/msg/Zen', 'speed']")
+    recorder.wait_for('cannot record /zen: type this/msg/Zen is not installed')
+    assert 'Beautiful is better than ugly' not in recorder.output()
+    assert recorder.proc.poll() is None  # the other topic is still recorded
+    assert recorder.stop(signal.SIGINT) == 0, recorder.output()
