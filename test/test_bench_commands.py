@@ -137,6 +137,10 @@ def test_commands_sent_once_reach_pump_and_recorder(tmp_path, rclpy_context, lau
     sent = [float(n) for n in range(101, 109)]
     seen: list[float] = []
     try:
+        # the pump's stream reaches this subscriber before the first command (discovery of a
+        # new participant takes a while on a loaded machine)
+        _spin(executor, 20.0, lambda: bool(rows))
+        assert rows, pump.output()
         for value in sent:
             publish_once(value, wait_for=2)
             rows.clear()
