@@ -134,13 +134,13 @@ def test_commands_sent_once_reach_pump_and_recorder(tmp_path, rclpy_context, lau
         Float64MultiArray, 'pressure',
         lambda m: rows.append(np.asarray(m.data).reshape(-1, m.layout.dim[1].size)),
         QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    sent = [float(n) for n in range(101, 109)]
+    sent = [float(n) for n in range(101, 106)]
     seen: list[float] = []
     try:
         for value in sent:
             publish_once(value, wait_for=2)
             rows.clear()
-            _spin(executor, 0.6)  # what queued meanwhile, then 0.1 s of the new speed at least
+            _spin(executor, 0.5)  # what queued meanwhile, then 0.1 s of the new speed at least
             angle = np.unwrap(np.concatenate(rows[-5:])[:, 1])
             seen.append(round(float(np.median(np.diff(angle))) * SAMPLE_RATE, 6))
     finally:

@@ -46,6 +46,12 @@ _MAX_RECORD = 1 << 36  # 64 GiB: anything longer is a corrupt length field
 _DATA_OPCODES = frozenset(range(0x03, 0x10)) - {0x08, 0x0A, 0x0B, 0x0D, 0x0E}
 _COMPRESSIONS = (b'', b'zstd', b'lz4')
 _SCAN_BLOCK = 1 << 20  # bytes read at a time when looking for the next sound chunk
+#: Where a Chunk record may start: opcode 0x06, a length below 2^40, and (after the start
+#: and end times, the uncompressed size and the CRC) a compression name of at most 8 bytes;
+#: a lookahead, so that candidates may overlap. Only these are checked further, so a file
+#: full of 0x06 bytes is scanned at the speed of the regular expression.
+_CHUNK_CANDIDATE = re.compile(rb'\x06(?=.{5}\x00\x00\x00.{28}[\x00-\x08]\x00\x00\x00)',
+                              re.DOTALL)
 
 
 class McapFormatError(ValueError):
@@ -309,11 +315,11 @@ class McapScanner:
         pos = start
         while pos < self._size:
             block = os.pread(fd, _SCAN_BLOCK + 64, pos)
-            at = block.find(b'\x06')
-            while at != -1 and at < _SCAN_BLOCK:
-                if self._sound_chunk(fd, pos + at):
-                    return pos + at
-                at = block.find(b'\x06', at + 1)
+            for match in _CHUNK_CANDIDATE.finditer(block, 0, _SCAN_BLOCK + 1):
+                if match.start() >= _SCAN_BLOCK:
+                    break
+                if self._sound_chunk(fd, pos + match.start()):
+                    return pos + match.start()
             pos += _SCAN_BLOCK
         return None
 
