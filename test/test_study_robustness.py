@@ -318,3 +318,22 @@ def test_the_progress_of_a_resumed_study_counts_only_what_is_left(tmp_path, caps
     assert main([*args, '--vary', 'speed=100,200,300']) == 0  # a pipe: one line at the end
     lines = capsys.readouterr().err.strip().splitlines()
     assert lines and lines[-1].split()[1] == '1/1'
+
+
+@pytest.mark.slow
+def test_a_local_cluster_beside_another_dask_on_8787_says_nothing(recwarn):
+    """Another Dask's dashboard on 8787: the local cluster takes a free port, no warning."""
+    import socket
+
+    from igp_sim.study.executors import DaskExecutor
+
+    with socket.socket() as other:
+        other.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            other.bind(('127.0.0.1', 8787))
+        except OSError:
+            pass  # already taken by something else: the same situation
+        other.listen()
+        executor = DaskExecutor('local:1')
+        executor.close()
+    assert not [w for w in recwarn if 'already in use' in str(w.message)]

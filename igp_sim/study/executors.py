@@ -9,7 +9,8 @@ on its point (and the study's ``clip`` mode), so every executor gives the same r
 - ``LocalExecutor(workers)``: ``workers`` processes (``concurrent.futures``; 1 = in this
   process);
 - ``DaskExecutor('local:N')``: a ``LocalCluster`` of N single-threaded worker processes bound
-  to 127.0.0.1, dashboard off, shut down by ``close``;
+  to 127.0.0.1, its HTTP server (dashboard) on a free port of 127.0.0.1 (so no clash and no
+  warning beside another Dask on 8787), shut down by ``close``;
 - ``DaskExecutor(ADDRESS)``: an existing scheduler (e.g. ``tcp://10.0.0.5:8786``); its workers
   need ``igp_sim`` installed.
 
@@ -184,7 +185,7 @@ class DaskExecutor:
                 raise ValueError(f'--dask {address!r}: expected local:N with N >= 1 workers')
             self._cluster = LocalCluster(n_workers=int(text), threads_per_worker=1,
                                          processes=True, host='127.0.0.1',
-                                         dashboard_address=None, silence_logs=40)
+                                         dashboard_address=':0', silence_logs=40)
             self._client = Client(self._cluster)
             self.description = f'Dask LocalCluster, {text} worker processes on 127.0.0.1'
         else:
