@@ -16,7 +16,7 @@ before/after figure.
 ``--one-message MB`` writes instead a recording whose pressure topic is a single message of MB
 megabytes: the memory of a file whose size is in one record.
 
-Goal (issue 13): memory bounded by the size of the result, not of the recording (the trial
+Goal: memory bounded by the size of the result, not of the recording (the trial
 measured 2.43 GB for a 716 MB recording).
 """
 

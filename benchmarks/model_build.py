@@ -13,8 +13,8 @@ CPU time (this process, best of ``--repeats``; the machine may be shared) of:
 - ``edges_per_s``: groove-area tables per second from ``CellSections.groove_areas`` for 1000
   outlet edges at once (V1 and V2, one side each), the design-study sweep's path.
 
-Goal (issue 8): ``build_s`` under 1 s; issue 12 (5 design points per core-second when the
-geometry changes at every point) needs about 0.2 s.
+Goals: ``build_s`` under 1 s; 5 design points per core-second when the geometry changes at
+every point needs about 0.2 s.
 """
 
 from __future__ import annotations

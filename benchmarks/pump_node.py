@@ -1,4 +1,4 @@
-"""Benchmark pump_node against a plain rclpy timer publisher of the same traffic (issue 11).
+"""Benchmark pump_node against a plain rclpy timer publisher of the same traffic.
 
 For each configuration, pump_node is started as ``ros2 run`` would (the installed executable
 ``.venv/lib/igp_sim/pump_node``, else ``python -m``), and beside it, in the same run and at the
@@ -25,7 +25,7 @@ node's CPU and missing samples, and the total.
 
     python benchmarks/pump_node.py [--duration 10] [--json] [--nodes 8] [--skip-many]
 
-Goals (issue 11): at or below the plain publisher in every configuration, at most 5 % of a
+Goals: at or below the plain publisher in every configuration, at most 5 % of a
 core at the defaults, 10 % at 20 kHz / 1 kHz, 30 % at 100 kHz / 1 kHz / 6000 rpm, 0 samples
 missing; eight pump_nodes in real time. DDS stays on loopback; ROS_DOMAIN_ID defaults to 90.
 """

@@ -21,7 +21,7 @@
 
     python benchmarks/recorder_throughput.py [--rates 10000 20000 30000] [--json]
 
-Goal (issue 4): >= 20 000 messages/s of 400 doubles without a drop on 2 cores.
+Goal: >= 20 000 messages/s of 400 doubles without a drop on 2 cores.
 DDS stays on loopback; ROS_DOMAIN_ID defaults to 58.
 """
 
