@@ -92,7 +92,7 @@ def inside(phi: float, lo: float, hi: float) -> float:
     return phi
 
 
-@jit(inline=True)
+@jit
 def solve_stage(c: np.ndarray, geo: tuple[float, float, float, float, float, float, float,
                                           float, float],
                 a: float, r1: float, r2: float, y1: float, y2: float, alive1: bool,
@@ -100,6 +100,10 @@ def solve_stage(c: np.ndarray, geo: tuple[float, float, float, float, float, flo
                 iterations: int, halvings: int
                 ) -> tuple[float, float, float, float, float, float, bool]:
     """Solve y = r + a f(y) by damped Newton from the guess y.
+
+    Compiled on its own, not inlined into its two callers: that halves what numba types and
+    inlines for the stepper (a cold start compiles about a quarter less), at the cost of a
+    call per stage.
 
     A correction that increases the residual is halved (up to ``halvings`` times per solve):
     the orifice law q ~ sqrt(dp) makes plain Newton overshoot the port pressure when a cell
