@@ -28,8 +28,6 @@ __all__ = ['run_sweep', 'SweepResult', 'best_rows', 'clip_mode', 'CHUNK']
 #: Points taken from the design space at a time: their batches are sent, their rows stored,
 #: before the next are generated (memory stays bounded whatever the study's size).
 CHUNK = 8192
-#: Metrics for which less is better (``best`` reports the row minimising each).
-MINIMISED = ('p1_peak', 'p2_peak', 'cavitation_span', 'loss_power')
 
 
 def clip_mode(names: Sequence[str]) -> bool:
