@@ -124,19 +124,24 @@ def test_pump_recorder_replay_round_trip(tmp_path, rclpy_context, launch_node, f
 
     sink = Sink(rclpy_context, {'/pressure': array, '/volume': array,
                                 '/diagnostics': DiagnosticArray})
-    # the replay recorded again keeps the recorded pump's parameters, not the player's
-    again = tmp_path / 'again.mcap'
-    rerecorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={again}', '-p',
-                             "topics:=['pressure:std_msgs/msg/Float64MultiArray']")
     try:
-        replay = launch_node(REPLAY, '--ros-args', '-p', f'file:={output}', '-p', 'delay:=2.0')
+        replay = launch_node(REPLAY, '--ros-args', '-p', f'file:={output}')
         total = sum(len(v) for v in file.values())
         assert sink.spin_until(lambda: sum(len(v) for v in sink.got.values()) >= total, 30)
         assert replay.proc.wait(15) == 0, replay.output()
         sink.spin_for(0.2)
     finally:
         sink.close()
-    rerecorder.wait_for('stored ', timeout=15)
+    # the replay recorded again keeps the recorded pump's parameters, not the player's (the
+    # replay loops until the recorder has asked replay_node for them, then stops)
+    again = tmp_path / 'again.mcap'
+    rerecorder = launch_node(RECORDER, '--ros-args', '-p', f'output:={again}', '-p',
+                             "topics:=['pressure:std_msgs/msg/Float64MultiArray']")
+    replay = launch_node(REPLAY, '--ros-args', '-p', f'file:={output}', '-p', 'loop:=true')
+    try:
+        rerecorder.wait_for('stored ', timeout=30)
+    finally:
+        assert replay.stop(signal.SIGINT) == 0, replay.output()
     assert rerecorder.stop(signal.SIGINT) == 0, rerecorder.output()
     replayed = load_recording([again])
     assert replayed.parameter('teeth_pinion') == '13', rerecorder.output()
