@@ -92,7 +92,7 @@ def inside(phi: float, lo: float, hi: float) -> float:
     return phi
 
 
-@jit
+@jit(inline=True)
 def solve_stage(c: np.ndarray, geo: tuple[float, float, float, float, float, float, float,
                                           float, float],
                 a: float, r1: float, r2: float, y1: float, y2: float, alive1: bool,
