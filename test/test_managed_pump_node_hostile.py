@@ -48,6 +48,8 @@ def set_params(listener, **values):
     def value(v):
         if isinstance(v, str):
             return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=v)
+        if isinstance(v, bool):
+            return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=v)
         return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(v))
 
     req = SetParameters.Request(parameters=[Parameter(name=k, value=value(v))
@@ -75,8 +77,9 @@ def test_a_failed_configure_is_fixed_by_setting_the_value(listener, node):
     assert change(listener, Transition.TRANSITION_CONFIGURE), node.output()
     assert state(listener) == State.PRIMARY_STATE_INACTIVE
     # fixed while configured: refused with the reason, not silently taken
-    fixed = set_params(listener, sample_rate=5000.0)[0]
-    assert not fixed.successful and 'fixed while the pump is configured' in fixed.reason
+    for name, value in (('sample_rate', 5000.0), ('publish_true_pressure', True)):
+        fixed = set_params(listener, **{name: value})[0]  # the runtime's and the instrument's
+        assert not fixed.successful and 'fixed while the pump is configured' in fixed.reason
 
 
 def test_transitions_the_state_does_not_have_are_refused_and_the_node_lives(listener, node):

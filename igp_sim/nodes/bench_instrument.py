@@ -31,7 +31,7 @@ from igp_sim.nodes.array_publisher import ArrayPublisher
 from igp_sim.nodes.gate import samples_per_message
 from igp_sim.nodes.processor import LoopSensor, MessageProcessor
 from igp_sim.nodes.stream_status import OK, WARN
-from igp_sim.parameters import INSTRUMENT_PARAMETERS, ParameterError
+from igp_sim.parameters import INSTRUMENT_PARAMETERS
 
 #: Instrument parameters fixed at start.
 READ_ONLY = frozenset(row.name for row in INSTRUMENT_PARAMETERS if not row.live)
@@ -74,12 +74,6 @@ class BenchInstrument(MessageProcessor):
             self.node.destroy_publisher(self._true.publisher)
 
     # --- parameters and reset (executor thread) ----------------------------------------
-
-    def check(self, changes: Mapping[str, Any]) -> None:
-        fixed = sorted(READ_ONLY & changes.keys())
-        if fixed:
-            raise ParameterError(f'parameter {fixed[0]!r} is fixed while the pump is '
-                                 f'configured; a managed node takes it after cleanup')
 
     def apply(self, changes: Mapping[str, Any]) -> None:
         """Schedule new transducer settings and fault list from the first sample after now

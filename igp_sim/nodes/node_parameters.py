@@ -40,6 +40,10 @@ class NodeParameters:
         self.node = node
         self.rows = tuple(rows)
         self.names = frozenset(row.name for row in self.rows)
+        #: the rows fixed at start (``live=False``): refused while a pump runs on them, read-only
+        #: in their descriptors where ``read_only`` says so (pump_node), settable between runs
+        #: otherwise (a managed node after cleanup)
+        self.fixed = frozenset(row.name for row in self.rows if not row.live)
         values, self._problems = ros_params.declare_all(node, self.rows, read_only)
         self.gate = ParameterGate(values)
         self._listeners: list[ParameterListener] = []

@@ -346,11 +346,11 @@ class PumpRuntime:
         false while the latest speed (parameter or message) is negative, and a set of live
         model parameters that the core cannot build a model with.
         """
-        fixed = sorted(READ_ONLY & changes.keys())
+        fixed = sorted(self.parameters.fixed & changes.keys())
         if fixed:
             raise ParameterError(
-                f'parameter {fixed[0]!r} is fixed while the pump is configured (it defines '
-                f'the geometry or the sample grid); a managed node takes it after cleanup')
+                f'parameter {fixed[0]!r} is fixed while the pump is configured (the geometry, '
+                f'the sample grid or the topics); a managed node takes it after cleanup')
         if (changes.get('allow_reverse') is False and 'speed' not in changes and
                 self._schedule.latest('speed') < 0):
             raise ParameterError(
