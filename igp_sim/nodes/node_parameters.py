@@ -19,7 +19,7 @@ from rcl_interfaces.msg import SetParametersResult
 from igp_sim import ros_params
 from igp_sim.nodes.gate import ParameterGate
 from igp_sim.nodes.node_config import warn_unknown_arguments
-from igp_sim.parameters import ParameterError, ParameterSpec, validate_value
+from igp_sim.parameters import ParameterError, ParameterSpec
 
 __all__ = ['NodeParameters', 'ParameterListener']
 
@@ -87,8 +87,7 @@ class NodeParameters:
         return SetParametersResult(successful=True)
 
     def _on_post_set(self, parameters: list[Any]) -> None:
-        changes = {name: validate_value(name, value)
-                   for name, value in self._changes(parameters).items()}
+        changes = ros_params.validate_changes(parameters, self.names)
         if not changes:
             return
         self.gate.commit(changes)
