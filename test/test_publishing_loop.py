@@ -186,12 +186,15 @@ def test_a_call_from_another_thread_returns_before_the_next_message(model) -> No
 
     thread = threading.Thread(target=call)
     thread.start()
-    began = time.monotonic()
     assert setup.run() == L.CALLED
+    returned = time.clock_gettime_ns(time.CLOCK_REALTIME)
     thread.join()
-    assert time.monotonic() - began < 0.06 + 0.01  # at most a message period (1 ms) later
+    # back within 20 ms of the call (a message period is 1 ms), measured from the call itself:
+    # the calling thread's 50 ms sleep may end late on a loaded machine, and then so does the
+    # run, with more messages, all of them due before the call
+    assert returned - called[0] < 20_000_000
     io = setup.state.io
-    assert 30 <= io[L.MESSAGES] <= 60
+    assert 30 <= io[L.MESSAGES]
     # every message published was due before the call
     last_due = SampleGrid(RATE, setup.start_ns).time_ns(int(io[L.NEXT]) - 1)
     assert last_due <= called[0] + 1_000_000
