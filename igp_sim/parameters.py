@@ -130,6 +130,17 @@ MODEL_PARAMETERS: tuple[ParameterSpec, ...] = (
     _p('outlet_pressure', 'Pa', 1e7, 'outlet port pressure (gauge)', low=-9e4, high=1e8),
     _p('speed', 'rad/s', 157.08, 'drive shaft speed (REP 103, positive = pumping)',
        low=-1100.0, high=1100.0),
+    _p('circuit', '-', 'fixed', 'outlet circuit: fixed (the outlet pressure is an input) or '
+       'orifice (an outlet volume drained by a load orifice and a relief valve; the outlet '
+       'pressure is a state)', kind=str, choices=('fixed', 'orifice'), live=False),
+    _p('outlet_volume', 'm^3', 1e-4, 'oil volume of the outlet circuit (orifice circuit)',
+       low=1e-8, high=1.0),
+    _p('load_area', 'm^2', 3.9e-6, 'flow area of the load orifice from the outlet to tank '
+       '(orifice circuit; 0 = closed)', low=0.0, high=1e-2),
+    _p('relief_pressure', 'Pa', 1.5e7, 'cracking pressure of the relief valve (gauge, orifice '
+       'circuit)', low=0.0, high=1e8),
+    _p('relief_gradient', 'm^3/(s Pa)', 4e-10, 'relief valve flow per Pa above its cracking '
+       'pressure (orifice circuit)', low=0.0, high=1e-6, low_open=True),
 )
 
 #: Parameters of the real-time stream and its node, beside the model.
@@ -272,6 +283,11 @@ class ModelParameters:
     inlet_pressure: float = 0.0
     outlet_pressure: float = 1e7
     speed: float = 157.08
+    circuit: str = 'fixed'
+    outlet_volume: float = 1e-4
+    load_area: float = 3.9e-6
+    relief_pressure: float = 1.5e7
+    relief_gradient: float = 4e-10
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):

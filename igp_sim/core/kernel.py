@@ -45,7 +45,13 @@ C_A1 = 16  # 16, 17, 18: V1 area = a0 + a1 phi + a2 phi^2, m^2
 C_A2 = 19  # 19, 20, 21: V2 area
 C_GROOVE1 = 22  # 22, 23: first angle and step of V1's groove tables, rad
 C_GROOVE2 = 24  # 24, 25: the same for V2
-C_SIZE = 26
+# the outlet chamber (docs/model.md section 10; ``delivery``)
+C_CONTACT_FIRST = 26  # s_start: drive line offset (m) at which a drive contact forms
+C_BASE_RADIUS = 27  # rb1, m: a contact moves rb1 per rad of phi
+C_BASE_PITCH = 28  # pb, m
+C_FLOW0 = 29  # [ra1^2 - rw1^2 + (z1/z2)(rw2^2 - ra2^2)] / 2, m^2
+C_FLOW2 = 30  # (1 - z1/z2) / 2
+C_SIZE = 31
 
 VARIANT_CONSISTENT = 0.0
 VARIANT_PAPER = 1.0

@@ -133,6 +133,13 @@ class PressureModel:
         c[K.C_LEAK_INLET] = params.leak_area_inlet
         c[K.C_P_ATM] = ATMOSPHERIC_PRESSURE
         c[K.C_P_FLOOR] = CAVITATION_FLOOR
+        k = g.speed_ratio
+        c[K.C_CONTACT_FIRST] = g.contact_limits_drive()[0]
+        c[K.C_BASE_RADIUS] = g.base_radius_pinion
+        c[K.C_BASE_PITCH] = g.base_pitch
+        c[K.C_FLOW0] = 0.5 * (g.tip_radius_pinion**2 - g.working_radius_pinion**2
+                              + k * (g.working_radius_ring**2 - g.tip_radius_ring**2))
+        c[K.C_FLOW2] = 0.5 * (1.0 - k)
         if variant == 'consistent':
             c[K.C_VARIANT] = K.VARIANT_CONSISTENT
             lives = [(cells[n].birth, cells[n].death) for n in ('V1', 'V2')]

@@ -63,11 +63,21 @@ from igp_sim.core.jit import specialise
 from igp_sim.core.pressure import PressureModel
 from igp_sim.core.stream_kernels import rows_kernel
 from igp_sim.core.stream_layout import (
+    CIR_FLOW,
+    CIR_HELD,
+    CIR_LOAD_AREA,
+    CIR_ORIFICE,
+    CIR_PRESSURE,
+    CIR_RELIEF_GRADIENT,
+    CIR_RELIEF_PRESSURE,
+    CIR_SIZE,
+    CIR_VOLUME,
     F_SIZE,
     I_ACTIVE,
     I_MODEL,
     I_SIZE,
     MAX_STEP_ANGLE,
+    N_DELIVERY,
     N_FAILURES,
     N_FULL,
     N_MODEL,
@@ -88,13 +98,17 @@ from igp_sim.core.stream_layout import (
     StreamState,
     Timing,
 )
-from igp_sim.parameters import ModelParameters
+from igp_sim.parameters import ModelParameters, validate_value
 
-__all__ = ['MAX_STEP_ANGLE', 'P_SCALE', 'PRESSURE_CHANNELS', 'RTOL', 'VOLUME_CHANNELS',
-           'PressureStream', 'StreamChunk', 'StreamState', 'rows_kernel']
+__all__ = ['DELIVERY_CHANNELS', 'MAX_STEP_ANGLE', 'P_SCALE', 'PRESSURE_CHANNELS', 'RTOL',
+           'VOLUME_CHANNELS', 'PressureStream', 'StreamChunk', 'StreamState', 'rows_kernel']
 
 PRESSURE_CHANNELS = ('t', 'angle', 'p1', 'p2')
 VOLUME_CHANNELS = ('t', 'angle', 'V1', 'V2', 'V')
+#: The pump as a plant (docs/model.md section 10): flow delivered into the outlet port (m^3/s),
+#: torque on the pinion shaft (N m, positive when the pump absorbs power), outlet pressure in
+#: force (Pa gauge).
+DELIVERY_CHANNELS = ('t', 'angle', 'flow', 'torque', 'outlet_pressure')
 #: Row pairs whose compiled entry ``advance_rows`` keeps (a caller writes into a few).
 _ROWS_ENTRIES = 8
 
@@ -102,7 +116,9 @@ _ROWS_ENTRIES = 8
 @dataclasses.dataclass
 class StreamChunk:
     """N consecutive samples. Units: t s, angle rad (drive angle wrapped to [0, 2 pi)),
-    p1/p2 Pa gauge, V1/V2/V m^3. NaN where the cell does not exist at that sample.
+    p1/p2 Pa gauge, V1/V2/V m^3, flow m^3/s, torque N m, outlet_pressure Pa gauge. NaN where
+    the cell does not exist at that sample (flow and torque: NaN in a stream made with
+    ``delivery=False``).
     """
 
     t: np.ndarray
@@ -112,6 +128,9 @@ class StreamChunk:
     V1: np.ndarray
     V2: np.ndarray
     V: np.ndarray
+    flow: np.ndarray
+    torque: np.ndarray
+    outlet_pressure: np.ndarray
 
     def __len__(self) -> int:
         return len(self.t)
@@ -124,17 +143,30 @@ class StreamChunk:
         """N x 5 array in ``VOLUME_CHANNELS`` order."""
         return np.column_stack([self.t, self.angle, self.V1, self.V2, self.V])
 
+    def delivery_rows(self) -> np.ndarray:
+        """N x 5 array in ``DELIVERY_CHANNELS`` order."""
+        return np.column_stack([self.t, self.angle, self.flow, self.torque,
+                                self.outlet_pressure])
+
 
 class PressureStream:
     """Advance the pump from sample to sample at piecewise-constant speed and port pressures.
 
     ``replay=False`` integrates every tooth pair (no record, see the module docstring): the
     same samples to rounding, at several times the cost at constant inputs.
+
+    ``delivery`` (the default) computes the delivered flow and the shaft torque at every
+    sample (docs/model.md section 10); these need every live cell, so no pair is frozen.
+    ``delivery=False`` freezes the pairs nobody reports, as the stream did before it had
+    delivery (their flow and torque are NaN); the reported pressures are the same at constant
+    speed. With the model's ``circuit: orifice`` the outlet pressure is a state (the
+    ``outlet_pressure`` given to the first ``advance`` is its start), which needs delivery.
     """
 
     def __init__(self, params: ModelParameters | PressureModel, sample_rate: float,
                  start_time: float = 0.0, start_angle: float = 0.0,
-                 variant: str = 'consistent', replay: bool = True) -> None:
+                 variant: str = 'consistent', replay: bool = True,
+                 delivery: bool = True) -> None:
         if not (math.isfinite(sample_rate) and sample_rate > 0):
             raise ValueError(f'sample_rate must be a positive finite number, got {sample_rate!r}')
         model = params if isinstance(params, PressureModel) else \
@@ -150,10 +182,17 @@ class PressureStream:
         self._table = ModelTable(model.geometry.mesh_period, np.zeros((0, K.C_SIZE)),
                                  np.zeros((0, 4, 0)), np.zeros((0, 3), dtype=np.int64),
                                  np.zeros((0, 0)))
+        self._orifice = model.params.circuit == 'orifice'
+        if self._orifice and not delivery:
+            raise ValueError('circuit: orifice fills the outlet with the delivered flow: it '
+                             'needs delivery=True')
         self._slots = Slots(np.array([float(start_angle)]),
                             np.zeros((0, I_SIZE), dtype=np.int64), np.zeros((0, F_SIZE)),
                             np.zeros(N_SIZE, dtype=np.int64),
-                            np.zeros((RECORD_ROWS, R_SIZE)))
+                            np.zeros((RECORD_ROWS, R_SIZE)), np.zeros(CIR_SIZE))
+        self._slots.counters[N_DELIVERY] = 1 if delivery else 0
+        self._slots.circuit[CIR_ORIFICE] = 1.0 if self._orifice else 0.0
+        self._circuit_constants(model.params)
         self._slots.counters[N_MODEL] = self._store(model)
         self._fit_slots()
         self._warm = False
@@ -161,9 +200,10 @@ class PressureStream:
         self._given: tuple | None = None  # arguments of the inputs in force (_inputs_for)
         self._in_force = Inputs(0.0, 0.0, 0.0)
         self._scratch = np.empty((OUT_ROWS, 0))  # advance_rows' samples before the rows
+        self._delivery_scratch = np.empty((0, len(DELIVERY_CHANNELS)))  # (delivery_rows None)
         self._chunk_entry = None  # advance_chunk compiled for these bundles (``specialise``)
-        self._rows_entries: dict[tuple[int, int], tuple] = {}  # advance_rows', by rows
-        self._last_rows: tuple = (None, None, None)  # the last of them
+        self._rows_entries: dict[tuple[int, int, int], tuple] = {}  # advance_rows', by rows
+        self._last_rows: tuple = (None, None, None, None)  # the last of them
         if not replay:
             self._slots.counters[N_RECORD] = REC_OFF
 
@@ -223,6 +263,27 @@ class PressureStream:
         """Drive angle of the last sample, rad (unwrapped)."""
         return float(self._slots.angle[0])
 
+    @property
+    def delivery(self) -> bool:
+        """Whether flow and torque are computed (every live pair integrated)."""
+        return bool(self._slots.counters[N_DELIVERY])
+
+    @property
+    def outlet_pressure(self) -> float:
+        """The outlet pressure at the last sample, Pa gauge: the orifice circuit's state, or
+        the input in force with ``circuit: fixed`` (NaN before the first ``advance``).
+        """
+        if self._orifice:
+            return float(self._slots.circuit[CIR_PRESSURE]) if self._warm else math.nan
+        return self._in_force.p_out if self._warm else math.nan
+
+    def _circuit_constants(self, params: ModelParameters) -> None:
+        """The orifice circuit's constants from ``params`` (its state is left as it is)."""
+        circuit = self._slots.circuit
+        circuit[CIR_VOLUME] = params.outlet_volume
+        circuit[CIR_RELIEF_PRESSURE] = params.relief_pressure
+        circuit[CIR_RELIEF_GRADIENT] = params.relief_gradient
+
     def set_parameters(self, params: ModelParameters) -> None:
         """Build a model for ``params``; new tooth pairs (next cell birth on) use it."""
         self.set_model(self._model.with_parameters(params))
@@ -231,6 +292,9 @@ class PressureStream:
         """Use a pre-built model from the next cell birth on (teeth_pinion must not change)."""
         if not math.isclose(model.geometry.mesh_period, self._table.period, rel_tol=1e-12):
             raise ValueError('teeth_pinion cannot change while the stream runs')
+        if (model.params.circuit == 'orifice') != self._orifice:
+            raise ValueError('circuit cannot change while the stream runs')
+        self._circuit_constants(model.params)
         counters = self._slots.counters
         counters[N_MODEL] = self._store(model)
         if counters[N_RECORD] != REC_OFF:
@@ -297,10 +361,15 @@ class PressureStream:
                 state=np.vstack([slots.state, np.zeros((need - have, F_SIZE))]))
 
     # --- integration ---------------------------------------------------------------------------
-    def advance(self, n: int, speed: float, inlet_pressure: float, outlet_pressure: float
-                ) -> StreamChunk:
-        """Produce the next ``n`` samples with ``speed`` (rad/s) and port pressures (Pa gauge)."""
-        inputs = self._inputs_for(n, speed, inlet_pressure, outlet_pressure)
+    def advance(self, n: int, speed: float, inlet_pressure: float, outlet_pressure: float,
+                load_area: float | None = None) -> StreamChunk:
+        """Produce the next ``n`` samples with ``speed`` (rad/s) and port pressures (Pa gauge).
+
+        With ``circuit: orifice`` ``outlet_pressure`` is ignored (but the first call's is the
+        circuit's start) and ``load_area`` (m^2; None: the model's ``load_area``) acts from
+        the interval after the last sample already produced.
+        """
+        inputs = self._inputs_for(n, speed, inlet_pressure, outlet_pressure, load_area)
         out = np.empty((OUT_ROWS, n))
         done = 0
         while True:
@@ -319,25 +388,35 @@ class PressureStream:
 
     def advance_rows(self, n: int, speed: float, inlet_pressure: float,
                      outlet_pressure: float, pressure_rows: np.ndarray,
-                     volume_rows: np.ndarray, row: int = 0, index: int | None = None) -> None:
+                     volume_rows: np.ndarray, row: int = 0, index: int | None = None, *,
+                     delivery_rows: np.ndarray | None = None,
+                     load_area: float | None = None) -> None:
         """``advance`` written into caller-owned rows, with no arrays made per call: the next
         ``n`` samples into rows ``row .. row + n - 1`` of ``pressure_rows`` (N x 4,
-        ``PRESSURE_CHANNELS``) and ``volume_rows`` (N x 5, ``VOLUME_CHANNELS``), both float64
-        and C-contiguous. Their ``t`` is ``(index + j) / sample_rate`` (``index`` defaults to
-        the stream's own sample count, the same t as ``advance`` with ``start_time`` 0); every
-        other channel is bit-identical to ``advance``.
+        ``PRESSURE_CHANNELS``), ``volume_rows`` (N x 5, ``VOLUME_CHANNELS``) and, when given,
+        ``delivery_rows`` (N x 5, ``DELIVERY_CHANNELS``), all float64 and C-contiguous. Their
+        ``t`` is ``(index + j) / sample_rate`` (``index`` defaults to the stream's own sample
+        count, the same t as ``advance`` with ``start_time`` 0); every other channel is
+        bit-identical to ``advance``.
         """
-        if not (pressure_rows.shape[0] >= row + n and volume_rows.shape[0] >= row + n):
+        d_rows = delivery_rows
+        if d_rows is None:
+            if self._delivery_scratch.shape[0] < row + n:
+                self._delivery_scratch = np.empty((row + n, len(DELIVERY_CHANNELS)))
+            d_rows = self._delivery_scratch
+        if not (pressure_rows.shape[0] >= row + n and volume_rows.shape[0] >= row + n and
+                d_rows.shape[0] >= row + n):
             raise ValueError(f'rows {row} .. {row + n - 1} do not fit arrays of '
-                             f'{pressure_rows.shape[0]} and {volume_rows.shape[0]} rows')
-        inputs = self._inputs_for(n, speed, inlet_pressure, outlet_pressure)
+                             f'{pressure_rows.shape[0]}, {volume_rows.shape[0]} and '
+                             f'{d_rows.shape[0]} rows')
+        inputs = self._inputs_for(n, speed, inlet_pressure, outlet_pressure, load_area)
         index = self.samples_produced if index is None else index
         if self._scratch.shape[1] < n:
             self._scratch = np.empty((OUT_ROWS, n))
         # (the common case inline: the same rows and bundles as the last call)
         last = self._last_rows
-        entry = last[2] if last[0] is pressure_rows and last[1] is volume_rows else \
-            self._rows_entry(pressure_rows, volume_rows)
+        entry = last[3] if last[0] is pressure_rows and last[1] is volume_rows and \
+            last[2] is d_rows else self._rows_entry(pressure_rows, volume_rows, d_rows)
         state = self._kernel_state
         if state is None or state.inputs is not inputs or state.slots is not self._slots or \
                 state.model is not self._table or state.scratch is not self._scratch:
@@ -345,7 +424,7 @@ class PressureStream:
         done = 0
         while True:
             count = entry(n - done, self.samples_produced, state, index + done, pressure_rows,
-                          volume_rows, row + done)
+                          volume_rows, d_rows, row + done)
             if count == n - done and not state.slots.counters[N_RECORD_GROW]:
                 self.samples_produced += count  # (``_produced``'s common case)
                 break
@@ -354,33 +433,36 @@ class PressureStream:
             done += count
             state = self._kernel(inputs)  # (the slots or the record grew)
 
-    def _rows_entry(self, p_rows: np.ndarray, v_rows: np.ndarray):  # noqa: ANN202
+    def _rows_entry(self, p_rows: np.ndarray, v_rows: np.ndarray,  # noqa: ANN202
+                    d_rows: np.ndarray):
         """``advance_rows`` compiled for these rows' types (``jit.specialise``), kept for the
-        last few pairs of rows (holding them, so that their ids stay theirs).
+        last few sets of rows (holding them, so that their ids stay theirs).
         """
-        key = (id(p_rows), id(v_rows))
+        key = (id(p_rows), id(v_rows), id(d_rows))
         held = self._rows_entries.get(key)
         if held is None:
             if len(self._rows_entries) >= _ROWS_ENTRIES:
                 self._rows_entries.clear()
             entry = specialise(_kernels.advance_rows, 1, 0, self._kernel(self._in_force), 0,
-                               p_rows, v_rows, 0)
-            held = self._rows_entries[key] = (p_rows, v_rows, entry)
+                               p_rows, v_rows, d_rows, 0)
+            held = self._rows_entries[key] = (p_rows, v_rows, d_rows, entry)
         self._last_rows = held
-        return held[2]
+        return held[3]
 
     def hand_over(self, n: int, speed: float, inlet_pressure: float,
-                  outlet_pressure: float) -> StreamState | None:
+                  outlet_pressure: float, load_area: float | None = None
+                  ) -> StreamState | None:
         """The stream as ``rows_kernel`` takes it, for a loop compiled elsewhere that produces
         messages of ``n`` samples at these inputs itself (pump_node's publishing loop), or
         None unless these very inputs are in force (the last ``advance_rows`` had them): the
         caller then goes on with ``advance_rows``. The loop calls ``rows_kernel(n, first,
-        state, index, p_rows, v_rows, row)`` with ``first`` the stream's sample count
+        state, index, p_rows, v_rows, d_rows, row)`` with ``first`` the stream's sample count
         (``samples_produced``, then moved on by what each call produced); afterwards
         ``take_back`` accounts for what it produced. The state is stale (get a new one) once
         ``take_back`` returns, as the slots or the record may have grown.
         """
-        if not (self._warm and n > 0 and (speed, inlet_pressure, outlet_pressure) == self._given):
+        if not (self._warm and n > 0 and
+                self._key(speed, inlet_pressure, outlet_pressure, load_area) == self._given):
             return None
         if self._scratch.shape[1] < n:
             self._scratch = np.empty((OUT_ROWS, n))
@@ -395,14 +477,24 @@ class PressureStream:
         self.samples_produced += produced - last_count
         return self._produced(last_count, last_wanted)
 
+    def _key(self, speed: float, inlet_pressure: float, outlet_pressure: float,
+             load_area: float | None) -> tuple:
+        """The arguments that decide the inputs in force (the orifice circuit ignores the
+        outlet pressure given once it runs).
+        """
+        if self._orifice and self._warm:
+            return (speed, inlet_pressure, None, load_area)
+        return (speed, inlet_pressure, outlet_pressure, load_area)
+
     def _inputs_for(self, n: int, speed: float, inlet_pressure: float,
-                    outlet_pressure: float) -> Inputs:
+                    outlet_pressure: float, load_area: float | None = None) -> Inputs:
         """Check the inputs of the next ``n`` samples and make them the inputs in force (a
         change cuts the pairs' last steps back to the last sample). The same arguments as the
         last call that put inputs in force skip the checks (the common case: one call per
-        message at constant inputs).
+        message at constant inputs). With the orifice circuit the cells' outlet pressure is
+        the circuit's (``stream_kernels.advance_chunk`` moves it and cuts the steps back).
         """
-        given = (speed, inlet_pressure, outlet_pressure)
+        given = self._key(speed, inlet_pressure, outlet_pressure, load_area)
         if n > 0 and self._warm and given == self._given:  # (NaN is never equal)
             return self._in_force
         if not (math.isfinite(speed) and math.isfinite(inlet_pressure) and
@@ -413,11 +505,21 @@ class PressureStream:
                     raise ValueError(f'{name} must be finite, got {value!r}')
         if n < 0:
             raise ValueError(f'sample count must be >= 0, got {n}')
+        area = self._model.params.load_area if load_area is None else \
+            validate_value('load_area', load_area)
         omega, p_in, p_out = float(speed), float(inlet_pressure), float(outlet_pressure)
         if abs(omega) < REST_SPEED:
             omega = 0.0  # (1 / omega would overflow; the angle it would turn is nil)
+        circuit = self._slots.circuit
         if not self._warm:
+            circuit[CIR_PRESSURE] = circuit[CIR_HELD] = p_out
+            circuit[CIR_FLOW] = 0.0
             self._warm_start(omega, p_in, p_out)
+            given = self._key(speed, inlet_pressure, outlet_pressure, load_area)
+        circuit[CIR_LOAD_AREA] = area
+        if self._orifice:  # the pairs' last steps were taken with the held pressure
+            p_out = float(circuit[CIR_HELD])
+            self._inputs = self._inputs._replace(p_out=p_out)
         inputs = Inputs(omega, p_in, p_out)
         if inputs != self._inputs and n > 0:
             # the pairs' last steps may reach past the last sample: cut them back there

@@ -18,12 +18,14 @@ from igp_sim.core import kernel as K
 from igp_sim.core import stepping as S
 from igp_sim.core import stream_layout as L
 from igp_sim.core.bundles import Inputs, Tolerance
+from igp_sim.core.delivery import outlet_chamber_rate, pair_exchange
 from igp_sim.core.jit import jit
 from igp_sim.core.pair_replay import begin, record_slot, replay_slot
 from igp_sim.core.pair_slots import admit, advance_slot, pair_model_of, span
 from igp_sim.core.stream_layout import ModelTable, Slots, StreamState
 
-__all__ = ['advance_chunk', 'advance_rows', 'rows_kernel', 'truncate', 'warm_start']
+__all__ = ['advance_chunk', 'advance_rows', 'circuit_pressure', 'rows_kernel', 'truncate',
+           'warm_start']
 
 _jit.register(__name__)
 
@@ -59,14 +61,19 @@ def _layer_sample(s: int, local: float, inputs: Inputs, model: ModelTable,
 
 @jit(inline=True)
 def _sample(phi: float, inputs: Inputs, model: ModelTable, tolerance: Tolerance,
-            slots: Slots, out: np.ndarray, j: int) -> None:
-    """Write p1, p2, V1, V2, V of sample j (rows 2..6 of out) from the active pairs.
+            slots: Slots, out: np.ndarray, j: int) -> float:
+    """Write p1, p2, V1, V2, V of sample j (rows 2..6 of out) from the active pairs, and,
+    with ``counters[N_DELIVERY]``, the flow (row ``OUT_FLOW``) and the cells' share of the
+    torque (row ``OUT_FLOW + 1``, the outlet chamber's share is added by the caller, who
+    knows the outlet pressure at the sample); returns B (-dA_out/dphi) (m^3/rad), the outlet
+    chamber's rate (``delivery``), or NaN without delivery.
 
     Each channel comes from the most recently born existing cell of its kind, V from the most
     recently admitted pair where both cells exist. A pair's pressures come from its last step
     (``stepping.sample_pair``), or, inside a layer step (a birth or a switch of flow paths,
     taken free of the sample grid), from a backward Euler step to the sample
-    (``_layer_sample``).
+    (``_layer_sample``). The flow and torque take every live cell of every pair (none is
+    frozen with ``N_DELIVERY``).
 
     Parameters
     ----------
@@ -87,10 +94,13 @@ def _sample(phi: float, inputs: Inputs, model: ModelTable, tolerance: Tolerance,
     """
     ints = slots.ints
     omega = inputs.omega
+    delivery = slots.counters[L.N_DELIVERY] != 0
     best1 = -1
     best2 = -1
     best = -1
     p1 = p2 = v1 = v2 = v = math.nan
+    flow = 0.0
+    torque = 0.0
     for s in range(ints.shape[0]):
         if ints[s, L.I_ACTIVE] == 0:
             continue
@@ -122,11 +132,91 @@ def _sample(phi: float, inputs: Inputs, model: ModelTable, tolerance: Tolerance,
         if not (math.isnan(a1) or math.isnan(a2)) and ints[s, L.I_ORDER] > best:
             best = ints[s, L.I_ORDER]
             v = a1 + a2
+        if delivery and not (math.isnan(a1) and math.isnan(a2)):
+            to_outlet, _, share, _, _ = pair_exchange(pair_model_of(s, model, slots), local,
+                                                      q1, q2, inputs.p_in, inputs.p_out)
+            flow += to_outlet
+            torque += share
     out[2, j] = p1
     out[3, j] = p2
     out[4, j] = v1
     out[5, j] = v2
     out[6, j] = v
+    if not delivery:
+        out[L.OUT_FLOW, j] = math.nan
+        out[L.OUT_FLOW + 1, j] = math.nan
+        return math.nan
+    c = model.consts[slots.counters[L.N_MODEL]]
+    chamber = c[K.C_FACE_WIDTH] * outlet_chamber_rate(c, phi)
+    out[L.OUT_FLOW, j] = flow + omega * chamber
+    out[L.OUT_FLOW + 1, j] = torque
+    return chamber
+
+
+@jit(inline=True)
+def circuit_pressure(circuit: np.ndarray, c: np.ndarray, flow: float, dt: float) -> float:
+    """The outlet pressure at the end of a sample interval of the orifice circuit, Pa gauge.
+
+    Backward Euler in the load and relief flows,
+
+        (V_o / beta_eff(p_0)) (p - p_0) = V_delivered - dt [q_load(p) + q_relief(p)],
+
+    with V_delivered = dt (flow_0 + flow) / 2 (the trapezoid of the delivered flow at the
+    interval's two samples), q_load the orifice law of ``kernel.orifice_flow`` through
+    ``CIR_LOAD_AREA`` to tank (0 Pa gauge) and q_relief = ``CIR_RELIEF_GRADIENT`` (p -
+    ``CIR_RELIEF_PRESSURE``) above the cracking pressure; solved by Newton's method inside a
+    bracket (the left side grows with p: the root is unique), held at the cavitation floor
+    with free air.
+
+    Parameters
+    ----------
+    circuit : numpy.ndarray
+        The outlet circuit (``CIR_*``): p_0 = ``CIR_PRESSURE``, flow_0 = ``CIR_FLOW``; read.
+    c : numpy.ndarray
+        The constant vector of the model in force (``kernel.C_*``: the oil).
+    flow : float
+        Delivered flow at the interval's end, m^3/s.
+    dt : float
+        The interval, s.
+    """
+    p0 = circuit[L.CIR_PRESSURE]
+    beta, _ = K.bulk_modulus(p0, c)
+    cap = circuit[L.CIR_VOLUME] / beta
+    volume = 0.5 * (circuit[L.CIR_FLOW] + flow) * dt
+    area = circuit[L.CIR_LOAD_AREA]
+    k = c[K.C_FLOW_COEFF]
+    dpt = c[K.C_TRANSITION]
+    crack = circuit[L.CIR_RELIEF_PRESSURE]
+    gradient = circuit[L.CIR_RELIEF_GRADIENT]
+    q0, _ = K.orifice_flow(area, p0, k, dpt)
+    if p0 > crack:
+        q0 += gradient * (p0 - crack)
+    f0 = dt * q0 - volume
+    # the drains grow with p, so f(p) >= cap (p - p0) + f0 above p0 and <= it below
+    lo = p0 - f0 / cap if f0 > 0.0 else p0
+    hi = p0 if f0 > 0.0 else p0 - f0 / cap
+    p = 0.5 * (lo + hi)
+    for _ in range(60):
+        q, dq = K.orifice_flow(area, p, k, dpt)
+        if p > crack:
+            q += gradient * (p - crack)
+            dq += gradient
+        f = cap * (p - p0) - volume + dt * q
+        if f > 0.0:
+            hi = p
+        else:
+            lo = p
+        step = f / (cap + dt * dq)
+        nxt = p - step
+        if not lo <= nxt <= hi:
+            nxt = 0.5 * (lo + hi)
+        if abs(nxt - p) <= 1e-12 * (abs(p) + 1e5) or hi - lo <= 1e-12 * (abs(p) + 1e5):
+            p = nxt
+            break
+        p = nxt
+    if c[K.C_AIR_FRACTION] > 0.0 and p < c[K.C_P_FLOOR] - c[K.C_P_ATM]:
+        p = c[K.C_P_FLOOR] - c[K.C_P_ATM]
+    return p
 
 
 @jit(inline=True)
@@ -256,8 +346,8 @@ def advance_chunk(n: int, first: int, stream: StreamState, out: np.ndarray) -> i
     stream : StreamState
         The stream (its slots updated).
     out : numpy.ndarray
-        The samples (``OUT_ROWS`` x at least n: t, angle in [0, 2 pi), p1, p2, V1, V2, V),
-        written.
+        The samples (``OUT_ROWS`` x at least n: t, angle in [0, 2 pi), p1, p2, V1, V2, V,
+        flow, torque, outlet_pressure), written.
     """
     timing = stream.timing
     inputs = stream.inputs
@@ -268,6 +358,8 @@ def advance_chunk(n: int, first: int, stream: StreamState, out: np.ndarray) -> i
     state = slots.state
     counters = slots.counters
     omega = inputs.omega
+    if slots.circuit[L.CIR_ORIFICE] != 0.0:  # the cells see the circuit's held pressure
+        inputs = Inputs(omega, inputs.p_in, slots.circuit[L.CIR_HELD])
     period = model.period
     dt = timing.dt
     phi = slots.angle[0]
@@ -307,7 +399,8 @@ def advance_chunk(n: int, first: int, stream: StreamState, out: np.ndarray) -> i
                     if omega != 0.0 and not _superseded(s, local_end, omega, slots, c_s):
                         _thaw(s, phi_end, inputs, model, tolerance, slots)
                 elif state[s, S.S_END] < 0.0:  # its last step ends before this sample
-                    if omega != 0.0 and _superseded(s, local_end, omega, slots, c_s):
+                    if counters[L.N_DELIVERY] == 0 and omega != 0.0 and \
+                            _superseded(s, local_end, omega, slots, c_s):
                         ints[s, L.I_FROZEN] = 1
                         state[s, L.F_FROZEN_AT] = local_end + omega * state[s, S.S_END]
                         if ints[s, L.I_REPLAY] == L.REPLAY_RECORDING:
@@ -336,7 +429,26 @@ def advance_chunk(n: int, first: int, stream: StreamState, out: np.ndarray) -> i
             slots.angle[0] = phi
         out[0, j] = timing.start_time + k * dt
         out[1, j] = phi % L.TWO_PI  # as np.mod: in [0, 2 pi)
-        _sample(phi, inputs, model, tolerance, slots, out, j)
+        chamber = _sample(phi, inputs, model, tolerance, slots, out, j)
+        circuit = slots.circuit
+        if circuit[L.CIR_ORIFICE] == 0.0:
+            p_out = inputs.p_out
+        else:
+            flow = out[L.OUT_FLOW, j]
+            p_out = circuit[L.CIR_PRESSURE]
+            if k > 0:
+                p_out = circuit_pressure(circuit, model.consts[counters[L.N_MODEL]], flow,
+                                         dt)
+            circuit[L.CIR_PRESSURE] = p_out
+            circuit[L.CIR_FLOW] = flow
+            held = circuit[L.CIR_HELD]
+            if abs(p_out - held) > tolerance.rtol * (abs(held) + tolerance.p_ref):
+                # the cells' outlet boundary moves: from this sample on, as a new input
+                truncate(phi, inputs, model, tolerance, slots)
+                circuit[L.CIR_HELD] = p_out
+                inputs = Inputs(omega, inputs.p_in, p_out)
+        out[L.OUT_FLOW + 1, j] += (p_out - inputs.p_in) * chamber
+        out[L.OUT_FLOW + 2, j] = p_out
     return n
 
 
@@ -397,11 +509,11 @@ def warm_start(inputs: Inputs, model: ModelTable, tolerance: Tolerance, slots: S
 
 @jit
 def advance_rows(n: int, first: int, stream: StreamState, index: int, p_rows: np.ndarray,
-                 v_rows: np.ndarray, row: int) -> int:
+                 v_rows: np.ndarray, d_rows: np.ndarray, row: int) -> int:
     """``advance_chunk`` written straight into message rows: samples first .. first + n - 1
-    into rows ``row ..`` of ``p_rows`` and ``v_rows``, with t = (index + j) / rate for the
-    j-th (one correctly rounded division, as ``np.arange(index, index + n) / rate``). The
-    number of samples produced.
+    into rows ``row ..`` of ``p_rows``, ``v_rows`` and ``d_rows``, with t = (index + j) /
+    rate for the j-th (one correctly rounded division, as ``np.arange(index, index + n) /
+    rate``). The number of samples produced.
 
     Parameters
     ----------
@@ -417,6 +529,9 @@ def advance_rows(n: int, first: int, stream: StreamState, index: int, p_rows: np
         Pressure rows (N x 4, ``PRESSURE_CHANNELS``), rows ``row .. row + n - 1`` written.
     v_rows : numpy.ndarray
         Volume rows (N x 5, ``VOLUME_CHANNELS``), the same rows written.
+    d_rows : numpy.ndarray
+        Delivery rows (N x 5, ``DELIVERY_CHANNELS``: t, angle, flow, torque,
+        outlet_pressure), the same rows written.
     row : int
         The first row written.
     """
@@ -428,13 +543,18 @@ def advance_rows(n: int, first: int, stream: StreamState, index: int, p_rows: np
         t = (index + j) / rate
         p_rows[i, 0] = t
         v_rows[i, 0] = t
+        d_rows[i, 0] = t
         p_rows[i, 1] = out[1, j]
         v_rows[i, 1] = out[1, j]
+        d_rows[i, 1] = out[1, j]
         p_rows[i, 2] = out[2, j]
         p_rows[i, 3] = out[3, j]
         v_rows[i, 2] = out[4, j]
         v_rows[i, 3] = out[5, j]
         v_rows[i, 4] = out[6, j]
+        d_rows[i, 2] = out[L.OUT_FLOW, j]
+        d_rows[i, 3] = out[L.OUT_FLOW + 1, j]
+        d_rows[i, 4] = out[L.OUT_FLOW + 2, j]
     return count
 
 

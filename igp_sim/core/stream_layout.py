@@ -80,7 +80,8 @@ N_RECORD = 6  # the record: REC_NONE, REC_RECORDING, REC_DONE or REC_OFF
 N_RECORD_ROWS = 7  # rows of the record written
 N_RECORD_MODEL = 8  # model row of the recorded pair
 N_RECORD_GROW = 9  # set if the record ran out of rows (it is made longer, and redone)
-N_SIZE = 10
+N_DELIVERY = 10  # 1: flow and torque are computed, so every live pair is integrated (none frozen)
+N_SIZE = 11
 
 #: N_RECORD: no record (the next pair admitted at a nonzero speed is recorded)
 REC_NONE = 0
@@ -91,9 +92,22 @@ REC_DONE = 2
 #: N_RECORD: every pair is integrated (``PressureStream(replay=False)``)
 REC_OFF = 3
 
+# --- layout of the outlet circuit (``Slots.circuit``, float64) -----------------------------
+CIR_ORIFICE = 0  # 1.0: the orifice circuit (the outlet pressure is a state); 0.0: fixed
+CIR_PRESSURE = 1  # outlet pressure at the last sample, Pa gauge
+CIR_HELD = 2  # the outlet pressure the cells see (their ``Inputs.p_out``), Pa gauge
+CIR_FLOW = 3  # delivered flow at the last sample, m^3/s
+CIR_VOLUME = 4  # outlet volume V_o, m^3
+CIR_LOAD_AREA = 5  # load orifice area, m^2
+CIR_RELIEF_PRESSURE = 6  # relief valve cracking pressure, Pa gauge
+CIR_RELIEF_GRADIENT = 7  # relief valve flow per Pa above cracking, m^3/(s Pa)
+CIR_SIZE = 8
+
 #: Rows of ``StreamState.scratch`` (and of ``advance``'s output): t, angle in [0, 2 pi), p1,
-#: p2, V1, V2, V.
-OUT_ROWS = 7
+#: p2, V1, V2, V, flow, torque, outlet_pressure.
+OUT_ROWS = 10
+#: The first of the delivery rows (flow, torque, outlet_pressure) in ``OUT_ROWS``.
+OUT_FLOW = 7
 
 _jit.register(__name__)
 
@@ -131,6 +145,8 @@ class Slots(NamedTuple):
     counters: np.ndarray
     #: The record of one pair's life (rows x ``R_SIZE``; ``pair_replay``).
     record: np.ndarray
+    #: The outlet circuit (``CIR_SIZE``): its state and constants.
+    circuit: np.ndarray
 
 
 class Timing(NamedTuple):

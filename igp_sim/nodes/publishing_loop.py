@@ -131,13 +131,17 @@ class Messages(NamedTuple):
     p_rows: np.ndarray
     #: The volume message's data section (n x 5, ``VOLUME_CHANNELS``).
     v_rows: np.ndarray
+    #: The delivery rows (n x 5, ``DELIVERY_CHANNELS``).
+    d_rows: np.ndarray
 
     @classmethod
     def of(cls, publishers: Sequence[int], serialized: Sequence[int], p_rows: np.ndarray,
-           v_rows: np.ndarray) -> Messages:
-        """The bundle from the two publishers' and messages' addresses and the two rows."""
+           v_rows: np.ndarray, d_rows: np.ndarray | None = None) -> Messages:
+        """The bundle from the two publishers' and messages' addresses and the rows (the
+        delivery rows, when not given, are scratch of the volume rows' shape).
+        """
         return cls(np.array(publishers, dtype=np.int64), np.array(serialized, dtype=np.int64),
-                   p_rows, v_rows)
+                   p_rows, v_rows, np.empty_like(v_rows) if d_rows is None else d_rows)
 
 
 class Hold(NamedTuple):
@@ -241,7 +245,7 @@ def publish_loop(loop: LoopArrays, stream: StreamState, messages: Messages, hold
         if now - due > grid[TOLERANCE_NS]:
             return LATE
         began = _read(functions, _CLOCK_MONOTONIC, ts)
-        count = rows_kernel(n, io[FIRST], stream, k, p_rows, v_rows, 0)
+        count = rows_kernel(n, io[FIRST], stream, k, p_rows, v_rows, messages.d_rows, 0)
         io[FIRST] += count
         io[LAST_COUNT] = count
         if count < n:
