@@ -135,7 +135,7 @@ MODEL_PARAMETERS: tuple[ParameterSpec, ...] = (
        'pressure is a state)', kind=str, choices=('fixed', 'orifice'), live=False),
     _p('outlet_volume', 'm^3', 1e-4, 'oil volume of the outlet circuit (orifice circuit)',
        low=1e-8, high=1.0),
-    _p('load_area', 'm^2', 3.9e-6, 'flow area of the load orifice from the outlet to tank '
+    _p('load_area', 'm^2', 4.14e-6, 'flow area of the load orifice from the outlet to tank '
        '(orifice circuit; 0 = closed)', low=0.0, high=1e-2),
     _p('relief_pressure', 'Pa', 1.5e7, 'cracking pressure of the relief valve (gauge, orifice '
        'circuit)', low=0.0, high=1e8),
@@ -285,7 +285,7 @@ class ModelParameters:
     speed: float = 157.08
     circuit: str = 'fixed'
     outlet_volume: float = 1e-4
-    load_area: float = 3.9e-6
+    load_area: float = 4.14e-6
     relief_pressure: float = 1.5e7
     relief_gradient: float = 4e-10
 

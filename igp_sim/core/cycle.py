@@ -43,12 +43,13 @@ class CycleResult:
 
 def simulate_cycle(model: PressureModel, speed: float | None = None,
                    inlet_pressure: float | None = None, outlet_pressure: float | None = None,
-                   rtol: float = 1e-8, atol: float = 1e-2, points: int = 4001) -> CycleResult:
+                   rtol: float = 1e-8, atol: float = 1e-2, points: int = 4001,
+                   angles: np.ndarray | None = None) -> CycleResult:
     """Integrate the cells of one tooth pair from the first birth to the last death.
 
     Inputs default to the model's parameters. Cells are born at the pressure of the chamber
-    they are cut from (the outlet). Samples: ``points`` angles spread over the span plus the
-    birth and death angles themselves.
+    they are cut from (the outlet). Samples: ``points`` angles spread over the span (or the
+    local drive angles ``angles``, rad, inside it) plus the birth and death angles themselves.
     """
     prm = model.params
     omega = prm.speed if speed is None else float(speed)
@@ -58,7 +59,8 @@ def simulate_cycle(model: PressureModel, speed: float | None = None,
         raise ValueError(f'speed must be positive and finite for a cycle run, got {omega!r} rad/s')
     start, end = model.span
     events = model.events
-    grid = np.union1d(np.linspace(start, end, points), np.asarray(events))
+    spread = np.linspace(start, end, points) if angles is None else np.asarray(angles, float)
+    grid = np.union1d(spread, np.asarray(events))
     p = np.full((2, len(grid)), np.nan)
     state = np.array([np.nan, np.nan])
     (b1, d1), (b2, d2) = model.life1, model.life2

@@ -130,3 +130,49 @@ def pair_exchange(model: PairModel, local: float, p1: float, p2: float, p_in: fl
         q12, _ = K.orifice_flow(a12, p1 - p2, k, dpt)
         loss += q12 * (p1 - p2)
     return to_outlet, to_inlet, torque, min(entering, leaving), loss
+
+
+@jit
+def exchange_series(model: PairModel, local: np.ndarray, p1: np.ndarray, p2: np.ndarray,
+                    p_in: float, p_out: float, out: np.ndarray) -> None:
+    """``pair_exchange`` of one pair at many local angles, into ``out`` (5 x len(local), in
+    ``PairExchange`` order).
+
+    Parameters
+    ----------
+    model : PairModel
+        The pair's model.
+    local : numpy.ndarray
+        Local drive angles, rad.
+    p1 : numpy.ndarray
+        V1's gauge pressure at each, Pa (NaN: no cell).
+    p2 : numpy.ndarray
+        V2's gauge pressure at each, Pa (NaN: no cell).
+    p_in : float
+        Inlet port pressure, Pa gauge.
+    p_out : float
+        Outlet port pressure, Pa gauge.
+    out : numpy.ndarray
+        The exchanges (5 x len(local)), written.
+    """
+    for i in range(local.shape[0]):
+        share = pair_exchange(model, local[i], p1[i], p2[i], p_in, p_out)
+        for r in range(5):
+            out[r, i] = share[r]
+
+
+@jit
+def chamber_series(c: np.ndarray, phi: np.ndarray, out: np.ndarray) -> None:
+    """``outlet_chamber_rate`` at many drive angles into ``out`` (m^2/rad).
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        The model's constant vector (``kernel.C_*``).
+    phi : numpy.ndarray
+        Drive angles, rad.
+    out : numpy.ndarray
+        -dA_out/dphi at each (len(phi)), written.
+    """
+    for i in range(phi.shape[0]):
+        out[i] = outlet_chamber_rate(c, phi[i])

@@ -48,3 +48,20 @@ def displacement_per_period(profiles: MeshProfiles, cells: CellSet) -> float:
     carried = ((math.pi * g.tip_radius_pinion**2 - a_pinion)
                + g.speed_ratio * (a_ring - math.pi * g.tip_radius_ring**2)) / g.params.teeth_pinion
     return (carried - cells['V'].min_in_life()[1]) * g.params.face_width
+
+
+def displacement_per_revolution(g: GearPair) -> float:
+    """Volume (m^3) delivered per pinion revolution in closed form from the design numbers.
+
+    It is z1 times the integral of ``theoretical_flow`` / w over a mesh period, the separating drive
+    contact running over [-pb/2, pb/2) (the trapped cell handed from the outlet to the inlet at
+    its minimum, docs/model.md section 10):
+
+        D = 2 pi B [(ra1^2 - rw1^2 + (z1/z2)(rw2^2 - ra2^2)) / 2 - (1 - z1/z2) pb^2 / 24]
+    """
+    k = g.speed_ratio
+    pb = g.base_pitch
+    return 2.0 * math.pi * g.params.face_width * (
+        0.5 * (g.tip_radius_pinion**2 - g.working_radius_pinion**2
+               + k * (g.working_radius_ring**2 - g.tip_radius_ring**2))
+        - (1.0 - k) * pb**2 / 24.0)

@@ -399,15 +399,16 @@ class PressureStream:
         count, the same t as ``advance`` with ``start_time`` 0); every other channel is
         bit-identical to ``advance``.
         """
+        if not (pressure_rows.shape[0] >= row + n and volume_rows.shape[0] >= row + n):
+            raise ValueError(f'rows {row} .. {row + n - 1} do not fit arrays of '
+                             f'{pressure_rows.shape[0]} and {volume_rows.shape[0]} rows')
         d_rows = delivery_rows
         if d_rows is None:
             if self._delivery_scratch.shape[0] < row + n:
                 self._delivery_scratch = np.empty((row + n, len(DELIVERY_CHANNELS)))
             d_rows = self._delivery_scratch
-        if not (pressure_rows.shape[0] >= row + n and volume_rows.shape[0] >= row + n and
-                d_rows.shape[0] >= row + n):
-            raise ValueError(f'rows {row} .. {row + n - 1} do not fit arrays of '
-                             f'{pressure_rows.shape[0]}, {volume_rows.shape[0]} and '
+        elif d_rows.shape[0] < row + n:
+            raise ValueError(f'rows {row} .. {row + n - 1} do not fit delivery rows of '
                              f'{d_rows.shape[0]} rows')
         inputs = self._inputs_for(n, speed, inlet_pressure, outlet_pressure, load_area)
         index = self.samples_produced if index is None else index
@@ -523,7 +524,8 @@ class PressureStream:
         inputs = Inputs(omega, p_in, p_out)
         if inputs != self._inputs and n > 0:
             # the pairs' last steps may reach past the last sample: cut them back there
-            _kernels.truncate(self.angle, self._inputs, self._table, TOLERANCE, self._slots)
+            _kernels.truncate(self.angle, self._inputs, self._table, TOLERANCE, self._slots,
+                              True)
             self._inputs = inputs
         if n > 0:
             self._given = given

@@ -298,9 +298,50 @@ def _thaw(s: int, phi: float, inputs: Inputs, model: ModelTable, tolerance: Tole
     ints[s, L.I_REPLAY] = L.REPLAY_NONE
 
 
+@jit(inline=True)
+def _held_pressure(circuit: np.ndarray, p_out: float, block: float, dt: float,
+                   tolerance: Tolerance) -> float:
+    """The outlet pressure the cells see from this sample on (``stream_layout.HOLD_FAST``):
+    the circuit's ``p_out`` if it is more than HOLD_FAST tolerances from the held one; at the
+    end of a block of samples its mean if that is more than one tolerance from it; else the
+    held one. So in steady state the cells see the mesh-period mean (the ripple of the
+    outlet pressure does not cut their steps back at every sample, and the record of a
+    pair's life is replayed), and in a transient they follow within HOLD_FAST tolerances.
+
+    Parameters
+    ----------
+    circuit : numpy.ndarray
+        The outlet circuit (``CIR_*``): the held pressure read, the block updated.
+    p_out : float
+        The circuit's outlet pressure at this sample, Pa gauge.
+    block : float
+        The mesh period this sample lies in, floor(drive angle / period).
+    dt : float
+        The sample interval, s.
+    tolerance : Tolerance
+        The stream's tolerance (``rtol``, ``p_ref``).
+    """
+    held = circuit[L.CIR_HELD]
+    tol = tolerance.rtol * (abs(held) + tolerance.p_ref)
+    out = held
+    if block != circuit[L.CIR_BLOCK] or circuit[L.CIR_COUNT] * dt >= L.HOLD_BLOCK_TIME:
+        if circuit[L.CIR_COUNT] > 0.0:
+            mean = circuit[L.CIR_SUM] / circuit[L.CIR_COUNT]
+            if abs(mean - held) > tol:
+                out = mean
+        circuit[L.CIR_SUM] = 0.0
+        circuit[L.CIR_COUNT] = 0.0
+        circuit[L.CIR_BLOCK] = block
+    circuit[L.CIR_SUM] += p_out
+    circuit[L.CIR_COUNT] += 1.0
+    if abs(p_out - held) > L.HOLD_FAST * tol:
+        out = p_out
+    return out
+
+
 @jit
 def truncate(phi: float, inputs: Inputs, model: ModelTable, tolerance: Tolerance,
-             slots: Slots) -> None:
+             slots: Slots, layer: bool) -> None:
     """Cut every pair's last step back to the current sample, with the inputs it was taken
     with: the inputs change here. The record (of the old inputs) is discarded; the pairs
     replaying it are integrated from their states.
@@ -317,6 +358,9 @@ def truncate(phi: float, inputs: Inputs, model: ModelTable, tolerance: Tolerance
         Error tolerance and longest step.
     slots : Slots
         The stream's slots and counters, updated.
+    layer : bool
+        Whether the next step of each pair is a layer step (``stepping.truncate_pair``):
+        False for the orifice circuit's small moves of the outlet pressure.
     """
     ints = slots.ints
     counters = slots.counters
@@ -328,7 +372,7 @@ def truncate(phi: float, inputs: Inputs, model: ModelTable, tolerance: Tolerance
             continue
         counters[L.N_FAILURES] += S.truncate_pair(
             pair_model_of(s, model, slots), slots.state[s],
-            phi - ints[s, L.I_PAIR] * model.period, inputs, tolerance)
+            phi - ints[s, L.I_PAIR] * model.period, inputs, tolerance, layer)
 
 
 @jit
@@ -441,12 +485,12 @@ def advance_chunk(n: int, first: int, stream: StreamState, out: np.ndarray) -> i
                                          dt)
             circuit[L.CIR_PRESSURE] = p_out
             circuit[L.CIR_FLOW] = flow
-            held = circuit[L.CIR_HELD]
-            if abs(p_out - held) > tolerance.rtol * (abs(held) + tolerance.p_ref):
+            held = _held_pressure(circuit, p_out, math.floor(phi / period), dt, tolerance)
+            if held != circuit[L.CIR_HELD]:
                 # the cells' outlet boundary moves: from this sample on, as a new input
-                truncate(phi, inputs, model, tolerance, slots)
-                circuit[L.CIR_HELD] = p_out
-                inputs = Inputs(omega, inputs.p_in, p_out)
+                truncate(phi, inputs, model, tolerance, slots, False)
+                circuit[L.CIR_HELD] = held
+                inputs = Inputs(omega, inputs.p_in, held)
         out[L.OUT_FLOW + 1, j] += (p_out - inputs.p_in) * chamber
         out[L.OUT_FLOW + 2, j] = p_out
     return n

@@ -101,7 +101,16 @@ CIR_VOLUME = 4  # outlet volume V_o, m^3
 CIR_LOAD_AREA = 5  # load orifice area, m^2
 CIR_RELIEF_PRESSURE = 6  # relief valve cracking pressure, Pa gauge
 CIR_RELIEF_GRADIENT = 7  # relief valve flow per Pa above cracking, m^3/(s Pa)
-CIR_SIZE = 8
+CIR_SUM = 8  # sum of the outlet pressures of the current block of samples, Pa
+CIR_COUNT = 9  # samples in it
+CIR_BLOCK = 10  # its mesh period: floor(drive angle / mesh period)
+CIR_SIZE = 11
+#: The cells' outlet pressure follows the circuit's (``stream_kernels.advance_chunk``): at once
+#: when they differ by more than HOLD_FAST x the tolerance RTOL (|p| + P_SCALE), else at the
+#: end of a block (a mesh period, or HOLD_BLOCK_TIME s if that comes first) when the block's
+#: mean differs from it by more than the tolerance.
+HOLD_FAST = 4.0
+HOLD_BLOCK_TIME = 1e-3
 
 #: Rows of ``StreamState.scratch`` (and of ``advance``'s output): t, angle in [0, 2 pi), p1,
 #: p2, V1, V2, V, flow, torque, outlet_pressure.

@@ -75,17 +75,22 @@ def _life(model: PairModel, phi: np.ndarray, inputs: Inputs, tolerance: Toleranc
     return failures
 
 
-def pair_life(model: PressureModel, points: int = LIFE_POINTS
+def pair_life(model: PressureModel, points: int = LIFE_POINTS,
+              angles: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """(phi rad, p1 Pa, p2 Pa, failed steps) of one pair over its life at the model's speed
-    and port pressures (speed must be > 0). A cell outside its life is NaN.
+    and port pressures (speed must be > 0), at ``points`` angles spread over the life or at
+    the increasing local drive angles ``angles`` (rad, the first one the first birth). A cell
+    outside its life is NaN.
     """
     prm = model.params
     omega = float(prm.speed)
     if not omega > 0.0:
         raise ValueError(f'speed must be positive for a steady-state cycle, got {omega!r} rad/s')
     lo, hi = model.span
-    phi = np.linspace(lo, hi, points)
+    phi = np.linspace(lo, hi, points) if angles is None else \
+        np.ascontiguousarray(angles, dtype=np.float64)
+    points = len(phi)
     kinks = S.area_kinks(model.constants, *model.tables)
     out = np.empty((2, points))
     failures = _life(PairModel(model.constants, *model.tables, kinks), phi,
