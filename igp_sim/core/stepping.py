@@ -526,7 +526,7 @@ def sample_pair(st: np.ndarray) -> tuple[float, float]:
 
 @jit
 def truncate_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs,
-                  tolerance: Tolerance, layer: bool = True) -> int:
+                  tolerance: Tolerance) -> int:
     """Cut the last step back to the current sample (relative time 0), because the inputs
     change there: redo it from its start with the inputs it was taken with (the old ones),
     error-controlled and landing on the sample (``advance_pair`` with ``land``), so a redo
@@ -534,10 +534,7 @@ def truncate_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs
     a layer step (``TOPOLOGY_NEW_INPUTS``): new inputs put the state off its slow solution (a
     new speed or port pressure moves the quasi-static pressure within microseconds), which
     the cubic interpolant of a long TR-BDF2 step from there would overshoot. Returns the
-    number of steps accepted without Newton convergence. Without ``layer`` (a change of the
-    outlet pressure within the tolerance: the orifice circuit's, ``stream_kernels``) the
-    pair goes on with TR-BDF2 steps from its step suggestion instead: the shift is within
-    the local error a step is allowed, and the error control rejects a step that shows it.
+    number of steps accepted without Newton convergence.
 
     Parameters
     ----------
@@ -551,8 +548,6 @@ def truncate_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs
         The inputs the last step was taken with (the old ones).
     tolerance : Tolerance
         Error tolerance and longest step.
-    layer : bool
-        Start the next step with a layer step (``TOPOLOGY_NEW_INPUTS``).
     """
     failures = 0
     if st[S_END] > 0.0:
@@ -573,7 +568,6 @@ def truncate_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs
             # land, not single: as run-time bools (see advance_pair)
             _, failures = advance_pair(model, st, local, inputs, tolerance, failures == 0,
                                        failures != 0)
-    if layer:
-        st[S_TOPOLOGY] = TOPOLOGY_NEW_INPUTS
+    st[S_TOPOLOGY] = TOPOLOGY_NEW_INPUTS
     st[S_FVALID] = 0.0
     return failures

@@ -524,8 +524,7 @@ class PressureStream:
         inputs = Inputs(omega, p_in, p_out)
         if inputs != self._inputs and n > 0:
             # the pairs' last steps may reach past the last sample: cut them back there
-            _kernels.truncate(self.angle, self._inputs, self._table, TOLERANCE, self._slots,
-                              True)
+            _kernels.truncate(self.angle, self._inputs, self._table, TOLERANCE, self._slots)
             self._inputs = inputs
         if n > 0:
             self._given = given

@@ -341,7 +341,7 @@ def _held_pressure(circuit: np.ndarray, p_out: float, block: float, dt: float,
 
 @jit
 def truncate(phi: float, inputs: Inputs, model: ModelTable, tolerance: Tolerance,
-             slots: Slots, layer: bool) -> None:
+             slots: Slots) -> None:
     """Cut every pair's last step back to the current sample, with the inputs it was taken
     with: the inputs change here. The record (of the old inputs) is discarded; the pairs
     replaying it are integrated from their states.
@@ -358,9 +358,6 @@ def truncate(phi: float, inputs: Inputs, model: ModelTable, tolerance: Tolerance
         Error tolerance and longest step.
     slots : Slots
         The stream's slots and counters, updated.
-    layer : bool
-        Whether the next step of each pair is a layer step (``stepping.truncate_pair``):
-        False for the orifice circuit's small moves of the outlet pressure.
     """
     ints = slots.ints
     counters = slots.counters
@@ -372,7 +369,7 @@ def truncate(phi: float, inputs: Inputs, model: ModelTable, tolerance: Tolerance
             continue
         counters[L.N_FAILURES] += S.truncate_pair(
             pair_model_of(s, model, slots), slots.state[s],
-            phi - ints[s, L.I_PAIR] * model.period, inputs, tolerance, layer)
+            phi - ints[s, L.I_PAIR] * model.period, inputs, tolerance)
 
 
 @jit
@@ -488,7 +485,7 @@ def advance_chunk(n: int, first: int, stream: StreamState, out: np.ndarray) -> i
             held = _held_pressure(circuit, p_out, math.floor(phi / period), dt, tolerance)
             if held != circuit[L.CIR_HELD]:
                 # the cells' outlet boundary moves: from this sample on, as a new input
-                truncate(phi, inputs, model, tolerance, slots, False)
+                truncate(phi, inputs, model, tolerance, slots)
                 circuit[L.CIR_HELD] = held
                 inputs = Inputs(omega, inputs.p_in, held)
         out[L.OUT_FLOW + 1, j] += (p_out - inputs.p_in) * chamber
