@@ -138,3 +138,25 @@ def test_json_reports_the_cells_under_interference(report):
     v2 = interference['cells']['V2']  # the paper set seals a pocket off V2, about 0.5 %
     assert 1e-3 < v2['share_of_minimum'] < 1e-2 and v2['sealed_area'] > 0
     assert interference['cells']['V1']['sealed_area'] == 0.0
+
+
+def test_json_reports_the_delivery(report):
+    """The delivery block: the sweep metrics' names, SI units, the displacement from the design
+    numbers (recomputed here from the geometry it reports) and from the outlines."""
+    data, _ = report
+    d = data['delivery']
+    assert {'flow_mean', 'flow_ripple', 'torque_mean', 'torque_ripple', 'volumetric_efficiency',
+            'cross_port_flow', 'displacement', 'displacement_outlines', 'loss_power'} == set(d)
+    g, prm = data['geometry'], data['parameters']
+    k = prm['teeth_pinion'] / prm['teeth_ring']
+    closed = 2 * math.pi * prm['face_width'] * (
+        0.5 * (g['tip_radius_pinion'] ** 2 - g['working_radius_pinion'] ** 2
+               + k * (g['working_radius_ring'] ** 2 - g['tip_radius_ring'] ** 2))
+        - (1 - k) * g['base_pitch'] ** 2 / 24)
+    assert d['displacement'] == pytest.approx(closed, rel=1e-12)
+    assert d['displacement_outlines'] == pytest.approx(closed, rel=1e-6)
+    ideal = closed * prm['speed'] / (2 * math.pi)
+    assert d['volumetric_efficiency'] == pytest.approx(d['flow_mean'] / ideal, rel=1e-12)
+    assert 0.99 < d['volumetric_efficiency'] < 1.0
+    assert d['torque_mean'] * prm['speed'] > d['flow_mean'] * prm['outlet_pressure']
+    assert d['cross_port_flow'] == 0.0 and 0 < d['flow_ripple'] < 0.2

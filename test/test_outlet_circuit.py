@@ -66,7 +66,6 @@ def test_a_load_step_moves_the_pressure_with_the_circuit_time_constant(model, st
     chunk = s.advance(per * 60, prm.speed, 0.0, 0.0, load_area=area)
     mean_p = chunk.outlet_pressure.reshape(60, per).mean(axis=1)
     t = np.arange(1, 60 * per + 1) / RATE  # sample j of the chunk ends interval j
-    t_mid = (np.arange(60) + 0.5) * per / RATE
     k = _flow_coefficient(prm)
 
     def beta(p: float) -> float:

@@ -12,6 +12,7 @@ import numpy as np
 
 from igp_sim.cli.options import add_model_options, check_writable, float_in, model_parameters
 from igp_sim.core.cycle import CycleResult, simulate_cycle
+from igp_sim.core.cycle_delivery import cycle_delivery, period_angles
 from igp_sim.core.pressure import VARIANTS, PressureModel
 from igp_sim.core.summary import cell_summary, model_geometry_summary, pressure_summary
 from igp_sim.paper_reference import CONSTANT_BETA
@@ -53,11 +54,17 @@ def run(args: argparse.Namespace) -> int:
         _check_plot_format(args.plot)
     model = PressureModel.build(params, args.variant)
     result = simulate_cycle(model, rtol=args.rtol)
+    # the delivery needs the life on whole steps per mesh period (every live pair from it)
+    on_periods = simulate_cycle(model, rtol=args.rtol, angles=period_angles(model))
+    delivery = cycle_delivery(model, on_periods.phi, on_periods.p1, on_periods.p2,
+                              on_periods.speed, on_periods.inlet_pressure,
+                              on_periods.outlet_pressure)
     report = {
         'variant': args.variant,
         'geometry': model_geometry_summary(model),
         'cells': cell_summary(model),
         'pressure': pressure_summary(result),
+        'delivery': delivery.summary(),
         'parameters': params.as_dict(),
     }
     if args.csv:
@@ -135,6 +142,11 @@ def _print_text(report: dict) -> None:
     for name, p in report['pressure'].items():
         print(f"{name}: peak {p['peak'] * 1e-6:9.3f} MPa at {p['peak_angle']:.4f} rad, "
               f"min {p['min'] * 1e-6:9.3f} MPa")
+    d = report['delivery']
+    print(f"delivery: {d['flow_mean'] * 6e4:.3f} L/min ({d['volumetric_efficiency']:.2%} of "
+          f"{d['displacement'] * 1e6:.4f} cm^3/rev), ripple {d['flow_ripple']:.2%}; torque "
+          f"{d['torque_mean']:.3f} N m, ripple {d['torque_ripple']:.2%}; outlet to inlet "
+          f"through the cells {d['cross_port_flow'] * 6e4:.4f} L/min")
 
 
 def _json_default(value: object) -> object:

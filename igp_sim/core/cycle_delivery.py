@@ -21,19 +21,13 @@ from igp_sim.core.delivery import chamber_series, exchange_series
 from igp_sim.core.displacement import displacement_per_period, displacement_per_revolution
 from igp_sim.core.pressure import PressureModel
 
-__all__ = ['DELIVERY_METRICS', 'PERIOD_POINTS', 'CycleDelivery', 'cycle_delivery',
-           'period_angles']
+__all__ = ['PERIOD_POINTS', 'CycleDelivery', 'cycle_delivery', 'period_angles']
 
 
 # --- whole cycles at constant inputs -------------------------------------------------------------
 #: Samples per mesh period of the whole-cycle delivery (``period_angles``).
 PERIOD_POINTS = 960
 
-#: The summary of ``CycleDelivery.summary``, with units: the same names are sweep metrics.
-DELIVERY_METRICS = {
-    'flow_mean': 'm^3/s', 'flow_ripple': '-', 'torque_mean': 'N m', 'torque_ripple': '-',
-    'volumetric_efficiency': '-', 'cross_port_flow': 'm^3/s',
-}
 
 
 def period_angles(model: PressureModel, per_period: int = PERIOD_POINTS) -> np.ndarray:
@@ -68,9 +62,12 @@ class CycleDelivery:
     chamber: np.ndarray
 
     def summary(self) -> dict[str, float]:
-        """``DELIVERY_METRICS`` and the displacement per revolution (m^3) in closed form
-        (``displacement``) and from the outlines (``displacement_outlines``), and the
-        orifices' dissipation (``loss_power``, W).
+        """The delivery in SI units: ``flow_mean`` (m^3/s), ``flow_ripple`` (peak to peak
+        over the mean), ``torque_mean`` (N m), ``torque_ripple``, ``volumetric_efficiency``
+        (the mean flow over ``displacement`` times the speed), ``cross_port_flow`` (m^3/s),
+        the displacement per revolution (m^3) in closed form (``displacement``) and from the
+        outlines (``displacement_outlines``), and the orifices' dissipation (``loss_power``,
+        W). The ripples and the efficiency are also sweep metrics (``study.metrics``).
         """
         flow_mean = float(np.mean(self.flow))
         torque_mean = float(np.mean(self.torque))

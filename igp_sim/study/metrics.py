@@ -15,6 +15,14 @@ Metrics (SI; pressures gauge), from one tooth pair's life at constant inputs (``
   leakage orifices: sum of q dp over the five flow paths of ``kernel.flow_areas``), averaged
   over time; at constant speed the pairs in a cycle add up to one pair's life, so it is
   (1/T) * integral over the life of sum(q dp) d(phi), T the mesh period in rad.
+- ``flow_ripple``, ``torque_ripple`` (-): peak to peak over the mean of the delivered flow and
+  of the shaft torque over a mesh period, every live pair summed (``core.cycle_delivery``,
+  docs/model.md section 10);
+- ``volumetric_efficiency`` (-): the mean delivered flow over the displacement in closed form
+  times the speed;
+- ``cross_port_flow`` (m^3/s): the mean flow from the outlet port to the inlet port through
+  the trapped cells (a cell fed from the outlet while it drains to the inlet: grooves that
+  join the ports through the cell);
 - ``status``: ``ok``; ``invalid: <reason>`` for a parameter set the table or the geometry
   rejects; ``failed: <reason>`` if the integration did not converge.
 """
@@ -29,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from igp_sim.core import kernel as K
+from igp_sim.core.cycle_delivery import cycle_delivery, period_angles
 from igp_sim.core.pressure import PressureModel
 from igp_sim.parameters import ATMOSPHERIC_PRESSURE, MODEL_PARAMETERS, ModelParameters
 from igp_sim.study.grooves import ModelCache
@@ -42,6 +51,8 @@ __all__ = ['METRICS', 'evaluate', 'evaluate_many', 'passage_flows', 'steady_metr
 METRICS = {
     'p1_peak': 'Pa', 'p1_peak_angle': 'rad', 'p2_peak': 'Pa', 'p2_peak_angle': 'rad',
     'p_min': 'Pa', 'cavitation_span': 'rad', 'loss_power': 'W',
+    'flow_ripple': '-', 'torque_ripple': '-', 'volumetric_efficiency': '-',
+    'cross_port_flow': 'm^3/s',
 }
 #: Bins of the mesh cycle on which the cavitating angles are folded.
 #: Absolute pressure at or below which a cell counts as cavitating, Pa (module docstring).
@@ -93,8 +104,13 @@ def passage_flows(model: PressureModel, phi: np.ndarray, p1: np.ndarray, p2: np.
 
 
 def steady_metrics(model: PressureModel, points: int = LIFE_POINTS) -> dict[str, Any]:
-    """The metrics of one design point (module docstring), status included."""
-    phi, p1, p2, failures = pair_life(model, points)
+    """The metrics of one design point (module docstring), status included: one pair's life
+    on about ``points`` angles, a whole number of them per mesh period (``period_angles``, so
+    that the live pairs of the delivery metrics are samples of the same life).
+    """
+    lo, hi = model.span
+    per_period = max(64, round((points - 1) * model.geometry.mesh_period / (hi - lo)))
+    phi, p1, p2, failures = pair_life(model, angles=period_angles(model, per_period))
     out: dict[str, Any] = {}
     for name, p in (('p1', p1), ('p2', p2)):
         i = int(np.nanargmax(p))
@@ -109,6 +125,11 @@ def steady_metrics(model: PressureModel, points: int = LIFE_POINTS) -> dict[str,
     flow, dp = passage_flows(model, phi, p1, p2)
     power = (flow * dp).sum(axis=0)
     out['loss_power'] = float(np.trapezoid(power, phi) / period)
+    prm = model.params
+    delivery = cycle_delivery(model, phi, p1, p2, prm.speed, prm.inlet_pressure,
+                              prm.outlet_pressure).summary()
+    out.update((name, delivery[name]) for name in
+               ('flow_ripple', 'torque_ripple', 'volumetric_efficiency', 'cross_port_flow'))
     out['status'] = 'ok' if failures == 0 else \
         f'failed: Newton did not converge in {failures} steps'
     return out
