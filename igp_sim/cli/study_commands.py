@@ -99,8 +99,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help='a parameter and its bounds (speed may be given in rpm)')
     o.add_argument('--minimize', required=True, action='append', metavar='METRIC',
                    help='metric to minimise (p1_peak, p2_peak, peak, cavitation_span, '
-                        'loss_power; -p_min maximises p_min); given twice or more: several '
-                        'objectives at once (NSGA-II), the Pareto set the result')
+                        'loss_power, flow_ripple, torque_ripple, cross_port_flow; -p_min '
+                        'maximises p_min, -volumetric_efficiency the efficiency); given twice '
+                        'or more: several objectives at once (NSGA-II), the Pareto set the '
+                        'result')
     o.add_argument('--subject-to', dest='constraints', action='append', default=[],
                    metavar='"METRIC<=VALUE"', help='constraint (<=, >=, <, >) on a metric')
     o.add_argument('--maxiter', type=int, default=15, help='generations at most [15]')
@@ -284,8 +286,9 @@ def run_optimize_command(args: argparse.Namespace) -> int:
     print(f"  found by {report['method']}: {report['evaluations']} evaluations, "
           f"{report['generations']} generations, {report['seconds']:.1f} s on "
           f"{executor.description}; {report['message']}")
-    metrics = ', '.join(f'{k}={best[k]:.6g}' for k in
-                        ('p1_peak', 'p2_peak', 'p_min', 'cavitation_span', 'loss_power'))
+    from igp_sim.study.metrics import METRICS
+
+    metrics = ', '.join(f'{k}={best[k]:.6g}' for k in METRICS if not k.endswith('_angle'))
     print(f'  metrics: {metrics}')
     return 0
 

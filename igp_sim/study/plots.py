@@ -32,9 +32,12 @@ PLOTTED = {
     'p1_peak': 'peak pressure p1 (V1)', 'p2_peak': 'peak pressure p2 (V2)',
     'p_min': 'lowest cell pressure', 'cavitation_span': 'cavitation span per cycle',
     'loss_power': 'power lost in the passages',
+    'volumetric_efficiency': 'volumetric efficiency',
+    'cross_port_flow': 'flow from outlet to inlet through the cells',
 }
 _LOWER_IS_BETTER = {'p1_peak': True, 'p2_peak': True, 'p_min': False,
-                    'cavitation_span': True, 'loss_power': True}
+                    'cavitation_span': True, 'loss_power': True,
+                    'volumetric_efficiency': False, 'cross_port_flow': True}
 
 
 def display(name: str, basis: str | None = None) -> tuple[float, str]:
@@ -47,7 +50,8 @@ def display(name: str, basis: str | None = None) -> tuple[float, str]:
     if name == 'speed':
         return 60.0 / (2.0 * math.pi), 'rpm'
     return {'Pa': (1e-6, 'MPa'), 'm': (1e3, 'mm'), 'm^2': (1e6, 'mm^2'),
-            'rad': (1.0, 'rad'), 'W': (1.0, 'W')}.get(unit, (1.0, unit))
+            'rad': (1.0, 'rad'), 'W': (1.0, 'W'),
+            'm^3/s': (6e4, 'L/min')}.get(unit, (1.0, unit))
 
 
 def _label(name: str, basis: str | None = None) -> str:
