@@ -61,19 +61,20 @@ class CycleDelivery:
     loss: np.ndarray
     chamber: np.ndarray
 
-    def summary(self) -> dict[str, float]:
+    def summary(self, outlines: bool = True) -> dict[str, float]:
         """The delivery in SI units: ``flow_mean`` (m^3/s), ``flow_ripple`` (peak to peak
         over the mean), ``torque_mean`` (N m), ``torque_ripple``, ``volumetric_efficiency``
         (the mean flow over ``displacement`` times the speed), ``cross_port_flow`` (m^3/s),
         the displacement per revolution (m^3) in closed form (``displacement``) and from the
         outlines (``displacement_outlines``), and the orifices' dissipation (``loss_power``,
         W). The ripples and the efficiency are also sweep metrics (``study.metrics``).
+        ``outlines=False`` leaves ``displacement_outlines`` out (its polygons take tens of ms).
         """
         flow_mean = float(np.mean(self.flow))
         torque_mean = float(np.mean(self.torque))
         closed = displacement_per_revolution(self.model.geometry)
         ideal = closed * self.speed / (2.0 * math.pi)
-        return {
+        out = {
             'flow_mean': flow_mean,
             'flow_ripple': float(np.ptp(self.flow) / flow_mean),
             'torque_mean': torque_mean,
@@ -81,10 +82,12 @@ class CycleDelivery:
             'volumetric_efficiency': flow_mean / ideal,
             'cross_port_flow': float(np.mean(self.cross_port)),
             'displacement': closed,
-            'displacement_outlines': self.model.params.teeth_pinion * displacement_per_period(
-                self.model.profiles, self.model.cells),
             'loss_power': float(np.mean(self.loss)),
         }
+        if outlines:
+            out['displacement_outlines'] = self.model.params.teeth_pinion * \
+                displacement_per_period(self.model.profiles, self.model.cells)
+        return out
 
 
 def cycle_delivery(model: PressureModel, phi: np.ndarray, p1: np.ndarray, p2: np.ndarray,

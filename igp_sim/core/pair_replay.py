@@ -58,7 +58,9 @@ def record_slot(s: int, phi: float, inputs: Inputs, model: ModelTable, tolerance
                 slots: Slots) -> None:
     """``advance_slot`` for the recorded pair: one state change at a time (``advance_pair``
     with ``single``), each written to the record with its end as a local drive angle, until
-    its end (``stepping.FINAL``) or its freezing (``advance_chunk``) completes the record.
+    its end (``stepping.FINAL``) or its freezing (``advance_chunk``) completes the record
+    (with delivery nothing is frozen: the record is complete for the reported part of the
+    life when the pair is superseded, and grows to the pair's end).
 
     Parameters
     ----------
@@ -91,7 +93,10 @@ def record_slot(s: int, phi: float, inputs: Inputs, model: ModelTable, tolerance
         counters[L.N_FAILURES] += failures
         if ints[s, L.I_REPLAY] != L.REPLAY_RECORDING:
             continue
-        if counters[L.N_RECORD] != L.REC_RECORDING:  # discarded (a new model): integrate on
+        if counters[L.N_RECORD] != L.REC_RECORDING and counters[L.N_RECORD] != L.REC_DONE:
+            # discarded (a new model): integrate on. (REC_DONE while it records: the reported
+            # part of its life is whole, the pairs after it replay it, and it records the
+            # unseen rest of its life, which they replay too: with delivery, ``advance_chunk``)
             ints[s, L.I_REPLAY] = L.REPLAY_NONE
             continue
         if b & S.FINAL:

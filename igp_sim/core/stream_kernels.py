@@ -440,16 +440,25 @@ def advance_chunk(n: int, first: int, stream: StreamState, out: np.ndarray) -> i
                     if omega != 0.0 and not _superseded(s, local_end, omega, slots, c_s):
                         _thaw(s, phi_end, inputs, model, tolerance, slots)
                 elif state[s, S.S_END] < 0.0:  # its last step ends before this sample
-                    if counters[L.N_DELIVERY] == 0 and omega != 0.0 and \
+                    delivery = counters[L.N_DELIVERY] != 0
+                    recording = ints[s, L.I_REPLAY] == L.REPLAY_RECORDING
+                    if omega != 0.0 and (not delivery or (
+                            recording and counters[L.N_RECORD] == L.REC_RECORDING)) and \
                             _superseded(s, local_end, omega, slots, c_s):
-                        ints[s, L.I_FROZEN] = 1
-                        state[s, L.F_FROZEN_AT] = local_end + omega * state[s, S.S_END]
-                        if ints[s, L.I_REPLAY] == L.REPLAY_RECORDING:
-                            # nobody sees it from here on (at these inputs): the record is
-                            # whole (a pair that replays it to here is frozen here too)
-                            ints[s, L.I_REPLAY] = L.REPLAY_NONE
-                            if counters[L.N_RECORD] == L.REC_RECORDING:
-                                counters[L.N_RECORD] = L.REC_DONE
+                        # nobody sees it from here on (at these inputs): the record is whole
+                        # for what is reported, and the pairs after it replay it; without
+                        # delivery the pair is frozen (so is a pair that replays it to here),
+                        # with delivery (its cells count in the flow and torque) it goes on
+                        # and its record with it, for the pairs replaying it
+                        if counters[L.N_RECORD] == L.REC_RECORDING and recording:
+                            counters[L.N_RECORD] = L.REC_DONE
+                        if delivery:
+                            record_slot(s, phi_end, inputs, model, tolerance, slots)
+                        else:
+                            ints[s, L.I_FROZEN] = 1
+                            state[s, L.F_FROZEN_AT] = local_end + omega * state[s, S.S_END]
+                            if recording:
+                                ints[s, L.I_REPLAY] = L.REPLAY_NONE
                     elif ints[s, L.I_REPLAY] >= 0:
                         replay_slot(s, phi_end, inputs, model, tolerance, slots)
                     elif ints[s, L.I_REPLAY] == L.REPLAY_RECORDING:

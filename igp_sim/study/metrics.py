@@ -127,7 +127,7 @@ def steady_metrics(model: PressureModel, points: int = LIFE_POINTS) -> dict[str,
     out['loss_power'] = float(np.trapezoid(power, phi) / period)
     prm = model.params
     delivery = cycle_delivery(model, phi, p1, p2, prm.speed, prm.inlet_pressure,
-                              prm.outlet_pressure).summary()
+                              prm.outlet_pressure).summary(outlines=False)
     out.update((name, delivery[name]) for name in
                ('flow_ripple', 'torque_ripple', 'volumetric_efficiency', 'cross_port_flow'))
     out['status'] = 'ok' if failures == 0 else \
