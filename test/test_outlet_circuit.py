@@ -158,3 +158,17 @@ def test_refusals(model):
         s.set_parameters(model.params.replace(circuit='fixed'))
     with pytest.raises(ParameterError, match='circuit'):
         ModelParameters(circuit='tank')
+
+
+def test_a_load_step_by_parameter_equals_one_by_argument(model):
+    """``set_parameters`` with a new load area (the pairs' equations unchanged: the same model
+    row, the record kept) gives the samples of ``advance(load_area=)``, bit for bit."""
+    a, b = PressureStream(model, RATE), PressureStream(model, RATE)
+    a.advance(500, 157.0, 0.0, 1e7)
+    b.advance(500, 157.0, 0.0, 1e7)
+    a.set_parameters(model.params.replace(load_area=3e-6))
+    ca = a.advance(800, 157.0, 0.0, 1e7)
+    cb = b.advance(800, 157.0, 0.0, 1e7, load_area=3e-6)
+    for name in ('p1', 'p2', 'flow', 'torque', 'outlet_pressure'):
+        np.testing.assert_array_equal(getattr(ca, name), getattr(cb, name))
+    assert ca.outlet_pressure[-1] > 1.2e7

@@ -85,3 +85,20 @@ def test_the_numpy_fallback_gives_the_same_bytes(pure_python):
     assert runs[0][0] is jit.ENABLED and runs[1][0] is False
     for a, b in zip(runs[0][1:], runs[1][1:]):
         assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+
+
+def test_delivery_rows_are_advances_flow_torque_and_outlet_pressure(model):
+    """``advance_rows(..., delivery_rows=)`` writes t, angle, flow, torque, outlet_pressure
+    (``DELIVERY_CHANNELS``) bit-identical to ``advance``, the fixed and the orifice circuit."""
+    from igp_sim.core.stream import DELIVERY_CHANNELS
+
+    for m in (model, model.with_parameters(model.params.replace(circuit='orifice'))):
+        a, b = PressureStream(m, RATE), PressureStream(m, RATE)
+        chunk = a.advance(60, 157.0, 0.0, 1e7)
+        p, v, d = np.zeros((60, 4)), np.zeros((60, 5)), np.zeros((60, len(DELIVERY_CHANNELS)))
+        b.advance_rows(60, 157.0, 0.0, 1e7, p, v, delivery_rows=d)
+        expected = chunk.delivery_rows()
+        np.testing.assert_array_equal(d[:, 1:], expected[:, 1:])
+        np.testing.assert_array_equal(d[:, 0], np.arange(60) / RATE)
+        with pytest.raises(ValueError, match='do not fit delivery rows of 20 rows'):
+            b.advance_rows(30, 157.0, 0.0, 1e7, p, v, delivery_rows=d[:20])

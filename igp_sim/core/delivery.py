@@ -60,6 +60,45 @@ def outlet_chamber_rate(c: np.ndarray, phi: float) -> float:
     return rate
 
 
+@jit(inline=True)
+def _cell_exchange(c: np.ndarray, base: int, alive: bool, local: float, p: float,
+                   area_out: float, area_in: float, p_in: float, p_out: float
+                   ) -> tuple[float, float, float, float]:
+    """One cell's flows into the outlet and the inlet port (m^3/s), its share of the torque
+    (p - p_in)(-dV/dphi) (N m) and the dissipation in its two port paths (W); zeros for a cell
+    that is not ``alive``.
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        The model's constant vector (``kernel.C_*``).
+    base : int
+        Index of the cell's area parabola in c (``kernel.C_A1`` or ``kernel.C_A2``).
+    alive : bool
+        Whether the cell exists (and has a pressure).
+    local : float
+        The pair's local drive angle, rad.
+    p : float
+        The cell's gauge pressure, Pa.
+    area_out : float
+        Its flow area to the outlet port, m^2.
+    area_in : float
+        Its flow area to the inlet port, m^2.
+    p_in : float
+        Inlet port pressure, Pa gauge.
+    p_out : float
+        Outlet port pressure the cells see, Pa gauge.
+    """
+    if not alive:
+        return 0.0, 0.0, 0.0, 0.0
+    k = c[K.C_FLOW_COEFF]
+    dpt = c[K.C_TRANSITION]
+    qo, _ = K.orifice_flow(area_out, p - p_out, k, dpt)
+    qi, _ = K.orifice_flow(area_in, p - p_in, k, dpt)
+    _, rate = K.cell_area(c, base, local)
+    return qo, qi, -(p - p_in) * c[K.C_FACE_WIDTH] * rate, qo * (p - p_out) + qi * (p - p_in)
+
+
 #: What one tooth pair's live cells exchange at an instant (``pair_exchange``), as a tuple:
 #: to_outlet (m^3/s, into the outlet port), to_inlet (m^3/s, into the inlet port), torque
 #: (N m, the cells' share (p_i - p_in)(-dV_i/dphi)), through (m^3/s, from the outlet port
@@ -97,39 +136,14 @@ def pair_exchange(model: PairModel, local: float, p1: float, p2: float, p_in: fl
         return 0.0, 0.0, 0.0, 0.0, 0.0
     a1o, a1i, a12, a2o, a2i, _, _, _, _ = K.cell_geometry(
         c, local, 0.0, alive1, alive2, model.g_out1, model.g_in1, model.g_out2, model.g_in2)
-    k = c[K.C_FLOW_COEFF]
-    dpt = c[K.C_TRANSITION]
-    width = c[K.C_FACE_WIDTH]
-    to_outlet = 0.0
-    to_inlet = 0.0
-    torque = 0.0
-    loss = 0.0
-    entering = 0.0
-    leaving = 0.0
-    if alive1:
-        qo, _ = K.orifice_flow(a1o, p1 - p_out, k, dpt)
-        qi, _ = K.orifice_flow(a1i, p1 - p_in, k, dpt)
-        _, rate = K.cell_area(c, K.C_A1, local)
-        to_outlet += qo
-        to_inlet += qi
-        torque -= (p1 - p_in) * width * rate
-        loss += qo * (p1 - p_out) + qi * (p1 - p_in)
-        entering += max(-qo, 0.0)
-        leaving += max(qi, 0.0)
-    if alive2:
-        qo, _ = K.orifice_flow(a2o, p2 - p_out, k, dpt)
-        qi, _ = K.orifice_flow(a2i, p2 - p_in, k, dpt)
-        _, rate = K.cell_area(c, K.C_A2, local)
-        to_outlet += qo
-        to_inlet += qi
-        torque -= (p2 - p_in) * width * rate
-        loss += qo * (p2 - p_out) + qi * (p2 - p_in)
-        entering += max(-qo, 0.0)
-        leaving += max(qi, 0.0)
+    qo1, qi1, t1, loss1 = _cell_exchange(c, K.C_A1, alive1, local, p1, a1o, a1i, p_in, p_out)
+    qo2, qi2, t2, loss2 = _cell_exchange(c, K.C_A2, alive2, local, p2, a2o, a2i, p_in, p_out)
+    loss = loss1 + loss2
+    through = min(max(-qo1, 0.0) + max(-qo2, 0.0), max(qi1, 0.0) + max(qi2, 0.0))
     if alive1 and alive2:
-        q12, _ = K.orifice_flow(a12, p1 - p2, k, dpt)
+        q12, _ = K.orifice_flow(a12, p1 - p2, c[K.C_FLOW_COEFF], c[K.C_TRANSITION])
         loss += q12 * (p1 - p2)
-    return to_outlet, to_inlet, torque, min(entering, leaving), loss
+    return qo1 + qo2, qi1 + qi2, t1 + t2, through, loss
 
 
 @jit

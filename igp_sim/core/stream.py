@@ -296,10 +296,12 @@ class PressureStream:
             raise ValueError('circuit cannot change while the stream runs')
         self._circuit_constants(model.params)
         counters = self._slots.counters
-        counters[N_MODEL] = self._store(model)
-        if counters[N_RECORD] != REC_OFF:
+        row = self._store(model)
+        if counters[N_RECORD] != REC_OFF and row != counters[N_MODEL]:
             counters[N_RECORD] = REC_NONE  # the next pair admitted is recorded anew
+        counters[N_MODEL] = row
         self._model = model
+        self._given = None  # (the next call puts its load area in force: None is the model's)
         self._fit_slots()
 
     # --- model rows and slots ------------------------------------------------------------------
@@ -310,7 +312,7 @@ class PressureStream:
         if self._rows:
             used.add(int(self._slots.counters[N_MODEL]))
         for row, held in enumerate(self._rows):
-            if held is model:
+            if held is model or _same_pair_model(held, model):
                 return row
         free = [row for row in range(len(self._rows)) if row not in used]
         table = self._table
@@ -560,3 +562,11 @@ class PressureStream:
             self._slots.ints[:] = 0
             self._slots.counters[N_FULL] = 0
             self._fit_slots(extra=self._slots.ints.shape[0])
+
+
+def _same_pair_model(a: PressureModel | None, b: PressureModel) -> bool:
+    """Whether the pairs of ``a`` and ``b`` follow the same equations (the same constants and
+    groove tables: a model that differs only in the outlet circuit or the port pressures).
+    """
+    return a is not None and np.array_equal(a.constants, b.constants) and \
+        all(np.array_equal(x, y) for x, y in zip(a.tables, b.tables))
