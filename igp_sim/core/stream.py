@@ -28,11 +28,19 @@ is ``stepping.advance_pair``; its steps are free of the sample grid and a pair's
 reach past the last sample (cut back if the inputs change), so at constant inputs the samples
 do not depend on how they are grouped into ``advance`` calls.
 
-A pair none of whose cells can be reported (each has a newer cell of its kind) is frozen: it is
-not integrated until one of its cells is the newest again (after a reversal), when it is
-brought up to date at the mean speed since it was frozen (exact at constant speed). Turning
-forward this happens at the end of every pair's life (once the next pair's V2 is born), so it
-saves the work on cells nobody sees.
+A pair none of whose cells can be reported (each has a newer cell of its kind) is frozen
+(``delivery=False``): it is not integrated until one of its cells is the newest again (after a
+reversal), when it is brought up to date at the mean speed since it was frozen (exact at
+constant speed). Turning forward this happens at the end of every pair's life (once the next
+pair's V2 is born), so it saves the work on cells nobody sees. With delivery (the default)
+every live cell counts in the delivered flow and the shaft torque (docs/model.md section 10:
+``delivery.pair_exchange`` and ``delivery.outlet_chamber_rate``, summed over the slots at each
+sample), so nothing is frozen: such a pair goes on, replaying or recording the rest of its
+life.
+
+The outlet circuit (``circuit: orifice``, ``Slots.circuit``): the outlet pressure is a state,
+advanced at each sample by ``stream_kernels.circuit_pressure`` from the delivered flow; the
+cells see it held (``stream_kernels._held_pressure``), as an input that changes at a sample.
 
 Replay. Every pair enters its span at the same local drive angle in the same state, and its
 steps are free of the sample grid, so at constant inputs every pair admitted with the same
