@@ -50,6 +50,7 @@ def begin(s: int, omega: float, slots: Slots) -> None:
         ints[s, L.I_REPLAY] = L.REPLAY_RECORDING
         counters[L.N_RECORD] = L.REC_RECORDING
         counters[L.N_RECORD_ROWS] = 0
+        counters[L.N_RECORD_SEEN] = -1
         counters[L.N_RECORD_MODEL] = ints[s, L.I_MODEL]
 
 
@@ -101,6 +102,8 @@ def record_slot(s: int, phi: float, inputs: Inputs, model: ModelTable, tolerance
             continue
         if b & S.FINAL:
             counters[L.N_RECORD] = L.REC_DONE
+            if counters[L.N_RECORD_SEEN] < 0:
+                counters[L.N_RECORD_SEEN] = counters[L.N_RECORD_ROWS]
             ints[s, L.I_REPLAY] = L.REPLAY_NONE
             continue
         row = counters[L.N_RECORD_ROWS]
@@ -150,6 +153,9 @@ def replay_slot(s: int, phi: float, inputs: Inputs, model: ModelTable, tolerance
     local = phi - ints[s, L.I_PAIR] * model.period
     row = ints[s, L.I_REPLAY]
     rows = counters[L.N_RECORD_ROWS]
+    seen = counters[L.N_RECORD_SEEN]
+    if 0 <= row <= seen < rows:
+        rows = seen  # the reported part first, as without delivery (``REPLAY_TAIL``)
     births = 0
     while st[S.S_END] < 0.0 and row < rows:
         r = record[row]
@@ -164,5 +170,46 @@ def replay_slot(s: int, phi: float, inputs: Inputs, model: ModelTable, tolerance
     ints[s, L.I_REPLAY] = row
     stamp(s, births, slots)
     if st[S.S_END] < 0.0:
-        ints[s, L.I_REPLAY] = L.REPLAY_NONE
+        ints[s, L.I_REPLAY] = L.REPLAY_TAIL if row == seen < counters[L.N_RECORD_ROWS] \
+            else L.REPLAY_NONE
         advance_slot(s, phi, inputs, model, tolerance, slots)
+
+
+@jit
+def rejoin(s: int, phi: float, omega: float, model: ModelTable, slots: Slots) -> bool:
+    """Put a ``REPLAY_TAIL`` pair that nobody can report any longer back on the record: its
+    state becomes the recorded step that spans the current sample (what replaying would have
+    given it, to rounding), and it replays on from there. False (and nothing changed) if the
+    record holds no such step (discarded, of another model, or not that far yet).
+
+    Parameters
+    ----------
+    s : int
+        The slot.
+    phi : float
+        Drive angle of the current sample, rad.
+    omega : float
+        Speed in force (the record's), rad/s, nonzero.
+    model : ModelTable
+        The stream's model table.
+    slots : Slots
+        The stream's slots and counters, updated; the record, read.
+    """
+    ints = slots.ints
+    counters = slots.counters
+    if counters[L.N_RECORD] != L.REC_DONE or counters[L.N_RECORD_MODEL] != ints[s, L.I_MODEL]:
+        return False
+    record = slots.record
+    st = slots.state[s]
+    local = phi - ints[s, L.I_PAIR] * model.period
+    for r in range(max(counters[L.N_RECORD_SEEN], 1), counters[L.N_RECORD_ROWS]):
+        begins = record[r - 1, S.S_END]
+        ends = record[r, S.S_END]
+        if (omega > 0.0 and begins < local <= ends) or (omega < 0.0 and ends <= local < begins):
+            for i in range(S.S_SIZE):
+                st[i] = record[r, i]
+            st[S.S_START] = (begins - local) / omega
+            st[S.S_END] = (ends - local) / omega
+            ints[s, L.I_REPLAY] = r + 1
+            return True
+    return False

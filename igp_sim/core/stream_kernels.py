@@ -20,7 +20,7 @@ from igp_sim.core import stream_layout as L
 from igp_sim.core.bundles import Inputs, Tolerance
 from igp_sim.core.delivery import outlet_chamber_rate, pair_exchange
 from igp_sim.core.jit import jit
-from igp_sim.core.pair_replay import begin, record_slot, replay_slot
+from igp_sim.core.pair_replay import begin, record_slot, rejoin, replay_slot
 from igp_sim.core.pair_slots import admit, advance_slot, pair_model_of, span
 from igp_sim.core.stream_layout import ModelTable, Slots, StreamState
 
@@ -452,6 +452,7 @@ def advance_chunk(n: int, first: int, stream: StreamState, out: np.ndarray) -> i
                         # and its record with it, for the pairs replaying it
                         if counters[L.N_RECORD] == L.REC_RECORDING and recording:
                             counters[L.N_RECORD] = L.REC_DONE
+                            counters[L.N_RECORD_SEEN] = counters[L.N_RECORD_ROWS]
                         if delivery:
                             record_slot(s, phi_end, inputs, model, tolerance, slots)
                         else:
@@ -463,6 +464,10 @@ def advance_chunk(n: int, first: int, stream: StreamState, out: np.ndarray) -> i
                         replay_slot(s, phi_end, inputs, model, tolerance, slots)
                     elif ints[s, L.I_REPLAY] == L.REPLAY_RECORDING:
                         record_slot(s, phi_end, inputs, model, tolerance, slots)
+                    elif ints[s, L.I_REPLAY] == L.REPLAY_TAIL and omega != 0.0 and \
+                            _superseded(s, local_end, omega, slots, c_s) and \
+                            rejoin(s, phi_end, omega, model, slots):
+                        pass  # (back on the record: its state spans this sample)
                     else:
                         advance_slot(s, phi_end, inputs, model, tolerance, slots)
                 pair = ints[s, L.I_PAIR]

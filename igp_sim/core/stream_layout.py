@@ -54,6 +54,10 @@ UNBORN = -1
 REPLAY_NONE = -1
 #: I_REPLAY of the pair whose steps are being recorded (it is integrated too).
 REPLAY_RECORDING = -2
+#: I_REPLAY of a pair (with delivery) that replayed the record to the end of its reported part
+#: (``N_RECORD_SEEN``) and is integrated on from there, as without delivery, until nobody can
+#: report it: then it rejoins the record (``pair_replay.rejoin``).
+REPLAY_TAIL = -3
 
 #: Column of a slot's float row (after the stepping state) with the local drive angle at
 #: which the pair was frozen, rad.
@@ -81,7 +85,8 @@ N_RECORD_ROWS = 7  # rows of the record written
 N_RECORD_MODEL = 8  # model row of the recorded pair
 N_RECORD_GROW = 9  # set if the record ran out of rows (it is made longer, and redone)
 N_DELIVERY = 10  # 1: flow and torque are computed, so every live pair is integrated (none frozen)
-N_SIZE = 11
+N_RECORD_SEEN = 11  # rows of the record when the recorded pair could no longer be reported (-1)
+N_SIZE = 12
 
 #: N_RECORD: no record (the next pair admitted at a nonzero speed is recorded)
 REC_NONE = 0
