@@ -37,6 +37,7 @@ setup(
             'managed_pump_node = igp_sim.entry_points:managed_pump_node',
             'recorder_node = igp_sim.entry_points:recorder_node',
             'replay_node = igp_sim.entry_points:replay_node',
+            'pressure_controller = igp_sim.entry_points:pressure_controller',
         ],
     },
 )

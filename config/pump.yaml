@@ -66,6 +66,8 @@
     hardware_id: 'igp_sim'
     # in steady state, sleep, compute and publish in one compiled loop with no Python per message (false: every message from Python; the same samples); valid true or false
     compiled_loop: true
+    # publish delivery (t, angle, flow, torque, outlet_pressure on the sample grid of pressure); false saves its messages; valid true or false
+    publish_delivery: true
     # natural frequency of the transducer second-order response (0 = ideal); valid [0, 1e+06] Hz
     sensor_bandwidth: 0.0
     # damping ratio of the transducer second-order response; valid (0, 10]

@@ -10,7 +10,7 @@ import importlib
 import sys
 
 __all__ = ['EXECUTABLES', 'run', 'pump_node', 'managed_pump_node', 'recorder_node',
-           'replay_node', 'igp_sim']
+           'replay_node', 'pressure_controller', 'igp_sim']
 
 #: executable name -> module whose ``main()`` it runs
 EXECUTABLES = {
@@ -18,6 +18,7 @@ EXECUTABLES = {
     'managed_pump_node': 'igp_sim.nodes.managed_pump_node',
     'recorder_node': 'igp_sim.nodes.recorder_node',
     'replay_node': 'igp_sim.nodes.replay_node',
+    'pressure_controller': 'igp_sim.nodes.pressure_controller',
     'igp-sim': 'igp_sim.cli.main',
 }
 
@@ -54,6 +55,11 @@ def recorder_node() -> int:
 def replay_node() -> int:
     """``replay_node``."""
     return run('replay_node')
+
+
+def pressure_controller() -> int:
+    """``pressure_controller``."""
+    return run('pressure_controller')
 
 
 def igp_sim() -> int:

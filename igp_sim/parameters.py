@@ -15,7 +15,7 @@ from typing import Any
 
 __all__ = [
     'ParameterSpec', 'ParameterError', 'MODEL_PARAMETERS', 'NODE_PARAMETERS',
-    'INSTRUMENT_PARAMETERS', 'ModelParameters',
+    'INSTRUMENT_PARAMETERS', 'CONTROLLER_PARAMETERS', 'ModelParameters',
     'spec', 'validate_value', 'load_yaml', 'ATMOSPHERIC_PRESSURE',
 ]
 
@@ -144,6 +144,8 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _p('compiled_loop', '-', True, 'in steady state, sleep, compute and publish in one compiled '
        'loop with no Python per message (false: every message from Python; the same samples)',
        kind=bool, live=False),
+    _p('publish_delivery', '-', True, 'publish delivery (t, angle, flow, torque, outlet_pressure '
+       'on the sample grid of pressure); false saves its messages', kind=bool, live=False),
 )
 
 #: The bench instrument of pump_node (igp_sim/instrument): the transducer between the ideal
@@ -173,7 +175,27 @@ INSTRUMENT_PARAMETERS: tuple[ParameterSpec, ...] = (
        'value, rate} (see docs/pump_node.md)', kind=str),
 )
 
-_ALL = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS + INSTRUMENT_PARAMETERS}
+#: pressure_controller, the reference PI controller of the drive (igp_sim/nodes): it holds the
+#: outlet pressure of pump_node's ``delivery`` at ``setpoint`` by commanding ``speed``.
+CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
+    _p('setpoint', 'Pa', 1e7, 'outlet pressure to hold (gauge)', low=-9e4, high=1e8),
+    _p('kp', '(rad/s)/Pa', 2e-6, 'proportional gain: speed per pressure error', low=0.0,
+       high=1.0),
+    _p('ki', '(rad/s)/(Pa s)', 1e-4, 'integral gain: speed per pressure error and second',
+       low=0.0, high=100.0),
+    _p('speed_min', 'rad/s', 0.0, 'lowest speed commanded', low=-1100.0, high=1100.0),
+    _p('speed_max', 'rad/s', 600.0, 'highest speed commanded (above speed_min)', low=-1100.0,
+       high=1100.0),
+    _p('speed_start', 'rad/s', 157.08, 'speed commanded before the first measurement, and the '
+       "integral's start", low=-1100.0, high=1100.0),
+    _p('control_rate', 'Hz', 100.0, 'control steps per second (on the node clock: sim time '
+       'with use_sim_time)', low=1.0, high=10_000.0, live=False),
+    _p('measurement_timeout', 's', 0.5, 'no delivery for this long: the command is held and a '
+       'warning logged', low=0.001, high=3600.0),
+)
+
+_ALL = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS + INSTRUMENT_PARAMETERS +
+        CONTROLLER_PARAMETERS}
 
 
 def spec(name: str) -> ParameterSpec:

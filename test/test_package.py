@@ -237,6 +237,8 @@ def test_wheel_carries_share_files_and_ros_install_finds_them(tmp_path, monkeypa
 LAUNCH_ARGUMENTS = {
     'pump.launch.py': {'namespace', 'params_file', 'use_sim_time'},
     'bench.launch.py': {'namespace', 'params_file', 'use_sim_time', 'output', 'replay'},
+    'drive.launch.py': {'namespace', 'params_file', 'controller_params_file', 'use_sim_time',
+                        'output'},
 }
 
 

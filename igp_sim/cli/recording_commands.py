@@ -35,8 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser('analyze', help='per-mesh-cycle pressure peaks and minima of a recording',
                        description='A summary over the complete mesh cycles: peak and minimum '
-                                   'of p1 and p2, the drive angle of each peak and the speed; '
-                                   'with --cycles also every cycle.')
+                                   'of p1 and p2, the drive angle of each peak and the speed, '
+                                   'and, with a delivery topic, the mean flow and torque and '
+                                   'their ripple per cycle; with --cycles also every cycle.')
     recording_args(p)
     teeth_arg(p)
     p.add_argument('--json', action='store_true', help='print JSON (SI units) instead of text')
@@ -47,9 +48,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser('plot', help='report figure of a recording (PNG, PDF or SVG)',
                        description='p1/p2 over the drive angle of a mesh cycle (cycles '
-                                   'overlaid), over time, and the speed.')
+                                   'overlaid), over time, and the speed; with --delivery the '
+                                   'drive: outlet pressure, speed, torque and flow over time.')
     recording_args(p)
     teeth_arg(p)
+    p.add_argument('--delivery', action='store_true',
+                   help="the drive's figure from the delivery topic (outlet pressure, speed, "
+                        'torque and flow, per mesh cycle) instead of the pressure report')
     p.add_argument('-o', '--output', required=True, metavar='FIG',
                    help='figure file; the suffix picks the format (.png, .pdf, .svg)')
     p.add_argument('--title', default=None, help='figure title')
@@ -154,10 +159,18 @@ def _clean(value: Any) -> Any:
 
 def _analyze(args: argparse.Namespace) -> int:
     from igp_sim.recording.analysis import summarize
-    from igp_sim.recording.dataset import PRESSURE_CHANNELS
+    from igp_sim.recording.dataset import PRESSURE_CHANNELS, delivery_cycles
+    from igp_sim.recording.delivery import summarize_delivery
 
     recording = _load(args, PRESSURE_CHANNELS, 'analyze', index_only=True)
     tables = _tables(recording, args.teeth_pinion)
+    delivery_table = delivery_cycles(recording, args.teeth_pinion)
+    delivery = None
+    if delivery_table is not None:
+        delivery = {'topic': recording.delivery.topic,
+                    'summary': summarize_delivery(delivery_table)}
+        if args.cycles and not args.summary_only:
+            delivery['cycles'] = delivery_table.rows()
     cycles = args.cycles and not args.summary_only
     block = recording.pressure
     parts = []
@@ -177,9 +190,12 @@ def _analyze(args: argparse.Namespace) -> int:
             'lost_messages': recording.lost_messages,
             'problems': [str(p) for p in recording.problems],
             'notes': recording.notes,
-            'units': {'t': 's', 'angle': 'rad', 'pressure': 'Pa (gauge)', 'speed': 'rad/s'},
+            'units': {'t': 's', 'angle': 'rad', 'pressure': 'Pa (gauge)', 'speed': 'rad/s',
+                      'flow': 'm^3/s', 'torque': 'N m', 'ripple': 'peak to peak / mean'},
             'parts': parts,
         }
+        if delivery is not None:
+            doc['delivery'] = delivery
         if len(parts) == 1:  # one teeth_pinion for the whole recording
             doc['teeth_pinion_source'] = parts[0]['teeth_pinion_source']
             doc['summary'] = parts[0]['summary']
@@ -189,7 +205,46 @@ def _analyze(args: argparse.Namespace) -> int:
         sys.stdout.write('\n')
     else:
         _print_text(recording, tables, [p['summary'] for p in parts], cycles)
+        if delivery is not None:
+            _print_delivery(delivery)
     return _report_problems(recording)
+
+
+def _print_delivery(delivery: dict) -> None:
+    out = sys.stdout
+    s = delivery['summary']
+
+    def ripple(name: str) -> str:
+        r = s[name]
+        return 'n/a' if r['mean'] is None else \
+            f'mean {r["mean"]:.4f}, min {r["min"]:.4f}, max {r["max"]:.4f}'
+
+    def number(value: float | None, scale: float, form: str) -> str:
+        return 'n/a' if value is None else format(value * scale, form)
+
+    out.write(f'\ndelivery topic: {delivery["topic"]}, over {s["complete_cycles"]} complete of '
+              f'{s["cycles"]} mesh cycles, {s["gaps"]} gaps\n')
+    out.write(f'  mean flow     {number(s["mean_flow"], 6e4, ".4f")} L/min '
+              f'({number(s["mean_flow"], 1.0, ".6e")} m^3/s)\n')
+    out.write(f'  mean torque   {number(s["mean_torque"], 1.0, ".4f")} N m\n')
+    out.write(f'  mean outlet pressure {number(s["mean_outlet_pressure"], _MPA, ".4f")} MPa\n')
+    out.write(f'  flow ripple   {ripple("flow_ripple")} (peak to peak / mean, per cycle)\n')
+    out.write(f'  torque ripple {ripple("torque_ripple")}\n')
+    if 'cycles' in delivery:
+        out.write('\n  cycle   t_start[s] flow[L/min] ripple torque[N m] ripple p_out[MPa]\n')
+        for row in delivery['cycles']:
+            mark = ' ' if row['complete'] else '*'
+
+            def cell(value: float | None, scale: float, width: int, digits: int) -> str:
+                return '-'.rjust(width) if value is None else \
+                    f'{value * scale:{width}.{digits}f}'
+
+            out.write(f'{row["cycle"]:7d}{mark} {row["t_start"]:11.6f} '
+                      f'{cell(row["flow_mean"], 6e4, 11, 4)} '
+                      f'{cell(row["flow_ripple"], 1.0, 6, 3)} '
+                      f'{cell(row["torque_mean"], 1.0, 11, 4)} '
+                      f'{cell(row["torque_ripple"], 1.0, 6, 3)} '
+                      f'{cell(row["outlet_pressure_mean"], _MPA, 9, 4)}\n')
 
 
 def _deg(value: float | None) -> str:
@@ -273,6 +328,17 @@ def _plot(args: argparse.Namespace) -> int:
     from igp_sim.recording.plotting import plot_recording
 
     recording = _load(args, PRESSURE_CHANNELS, 'plot')
+    if args.delivery:
+        from igp_sim.recording.dataset import delivery_cycles
+        from igp_sim.recording.plotting import plot_delivery
+
+        table = delivery_cycles(recording, args.teeth_pinion)
+        if table is None:
+            topics = ', '.join(sorted(recording.topic_counts)) or 'none'
+            raise ValueError(f'--delivery: no delivery samples in the recording (topics: '
+                             f'{topics}); pump_node publishes them on delivery')
+        print(plot_delivery(recording, table, args.output, title=args.title))
+        return _report_problems(recording)
     tables = _tables(recording, args.teeth_pinion)
     part, table = max(tables, key=lambda pt: pt[0].stop - pt[0].start)
     if len(tables) > 1:

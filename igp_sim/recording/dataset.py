@@ -1,9 +1,10 @@
 """Load the pump's streams from a recording (our files, split sets, rosbag2 bags) into arrays.
 
-``pressure`` and ``volume`` are ``std_msgs/msg/Float64MultiArray`` blocks of N samples x K
-channels (row-major; ``layout.dim[1].label`` names the channels, comma-separated); ``speed``,
-``inlet_pressure`` and ``outlet_pressure`` are ``std_msgs/msg/Float64``. Topics are found by
-their last name component (so ``/pressure`` and ``/pump/pressure`` both work) unless named.
+``pressure``, ``volume`` and ``delivery`` are ``std_msgs/msg/Float64MultiArray`` blocks of N
+samples x K channels (row-major; ``layout.dim[1].label`` names the channels, comma-separated);
+``speed``, ``inlet_pressure``, ``outlet_pressure`` and ``load_area`` are
+``std_msgs/msg/Float64``. Topics are found by their last name component (so ``/pressure`` and
+``/pump/pressure`` both work) unless named.
 
 The recorder stores the pump's parameters as a ``pump_parameters`` Metadata record, again after
 every restart or parameter change; ``snapshots`` keeps each with its place in the pressure
@@ -23,6 +24,7 @@ import numpy as np
 from igp_sim.parameters import ParameterError, spec, validate_value
 from igp_sim.recording.analysis import CycleAccumulator, CycleTable
 from igp_sim.recording.cdr import CdrError, decode_float64, decode_float64_multi_array
+from igp_sim.recording.delivery import DELIVERY_CHANNELS, DeliveryCycles, DeliveryTable
 from igp_sim.recording.reader import (
     McapScanner,
     RawMessage,
@@ -35,11 +37,13 @@ from igp_sim.recording.snapshots import PUMP_METADATA
 
 __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pinion_of',
            'PUMP_METADATA', 'MissingChannel', 'TeethPart', 'teeth_parts', 'PRESSURE_CHANNELS',
-           'stream_cycles', 'decode_samples']
+           'stream_cycles', 'decode_samples', 'delivery_cycles']
 
 ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
 SCALAR_TYPE = 'std_msgs/msg/Float64'
-_SCALARS = ('speed', 'inlet_pressure', 'outlet_pressure')
+_SCALARS = ('speed', 'inlet_pressure', 'outlet_pressure', 'load_area')
+#: The sample topics, found by their last name component.
+_ARRAYS = ('pressure', 'volume', 'delivery')
 #: The channels analysis and plots need, in pump_node's order.
 PRESSURE_CHANNELS = ('t', 'angle', 'p1', 'p2')
 
@@ -132,6 +136,8 @@ class PumpRecording:
     snapshots: list[tuple[int, dict[str, str]]] = dataclasses.field(default_factory=list)
     #: Things the reader decided that the user should hear of (files read once, ...).
     notes: list[str] = dataclasses.field(default_factory=list)
+    #: The ``delivery`` topic (t, angle, flow, torque, outlet_pressure), if recorded.
+    delivery: SampleBlock | None = None
 
     def parameter(self, name: str) -> str | None:
         """A pump parameter stored by the recorder (as text; the last snapshot), if any."""
@@ -232,7 +238,7 @@ class _Undecodable:
 
 def _role(topic: str, type_name: str, wanted: dict[str, str | None]) -> str | None:
     for role, name in wanted.items():
-        expected = ARRAY_TYPE if role in ('pressure', 'volume') else SCALAR_TYPE
+        expected = ARRAY_TYPE if role in _ARRAYS else SCALAR_TYPE
         if name is not None:
             if topic == name or topic == '/' + name.lstrip('/'):
                 return role
@@ -243,11 +249,13 @@ def _role(topic: str, type_name: str, wanted: dict[str, str | None]) -> str | No
 
 def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = None,
                    volume_topic: str | None = None, volume: bool = True,
-                   index_only: bool = False) -> PumpRecording:
+                   index_only: bool = False, delivery_topic: str | None = None
+                   ) -> PumpRecording:
     """Read ``paths`` (files, split files, bag folders). Broken files are listed in
     ``problems`` with what they held before the break; ``volume=False`` skips the volume topic
     (less memory when it is not needed); ``index_only`` keeps of the pressure samples only
-    each message's first and last ``t`` (``SampleBlock.message_t``), for ``stream_cycles``.
+    each message's first and last ``t`` (``SampleBlock.message_t``), for ``stream_cycles``,
+    and so of the delivery samples (``delivery_cycles`` reads them again).
 
     Sequence numbers count lost messages within one publisher's stream: they carry over from
     a file to the next part of its split set only, and a sequence that goes back (a new
@@ -255,7 +263,8 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
     """
     notes: list[str] = []
     files = recording_files(paths, notes)
-    wanted: dict[str, str | None] = {'pressure': pressure_topic, 'volume': volume_topic}
+    wanted: dict[str, str | None] = {'pressure': pressure_topic, 'volume': volume_topic,
+                                     'delivery': delivery_topic}
     wanted.update({name: None for name in _SCALARS})
     problems: list[ScanProblem] = []
     scanners: list[McapScanner] = []
@@ -291,7 +300,7 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
         if key not in roles:
             type_name = message.schema.name if message.schema else ''
             roles[key] = _role(topic, type_name, wanted)
-            if roles[key] in ('pressure', 'volume') and type_name not in (ARRAY_TYPE, ''):
+            if roles[key] in _ARRAYS and type_name not in (ARRAY_TYPE, ''):
                 raise ValueError(f'{topic} is a {type_name} topic, not {ARRAY_TYPE}: name a '
                                  'sample topic (t,angle,p1,p2 like pump_node\'s pressure) with '
                                  '--topic')
@@ -307,7 +316,7 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
                 lost += message.sequence - previous - 1
             last_sequence[seq_key] = message.sequence
         try:
-            if role in ('pressure', 'volume'):
+            if role in _ARRAYS:
                 builder = builders.get(role)
                 if builder is None:
                     builder = builders[role] = _BlockBuilder(topic, keep=not index_only)
@@ -336,6 +345,7 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
         files=files,
         pressure=builders['pressure'].build() if 'pressure' in builders else None,
         volume=builders['volume'].build() if 'volume' in builders else None,
+        delivery=builders['delivery'].build() if 'delivery' in builders else None,
         scalars={role: Series(topic, np.asarray(times, dtype=np.int64),
                               np.asarray(values, dtype=np.float64))
                  for role, (topic, times, values) in scalars.items()},
@@ -470,3 +480,30 @@ def stream_cycles(recording: PumpRecording, override: int | None = None,
             flush()
     flush()
     return list(zip(parts, (a.finish() for a in accumulators)))
+
+
+def delivery_cycles(recording: PumpRecording, override: int | None = None
+                    ) -> DeliveryTable | None:
+    """The per-mesh-cycle delivery table (``igp_sim.recording.delivery``) of ``recording``
+    with the ``teeth_pinion`` of ``teeth_pinion_of``, or None without a delivery topic. A
+    recording loaded ``index_only`` is read again message by message (bounded memory).
+    """
+    block = recording.delivery
+    if block is None or len(block) == 0:
+        return None
+    block.require(DELIVERY_CHANNELS, 'the delivery analysis')
+    columns = [block.labels.index(name) for name in DELIVERY_CHANNELS]
+    cycles = DeliveryCycles(teeth_pinion_of(recording, override))
+    if block.message_t is None:
+        cycles.add(*(block.column(name) for name in DELIVERY_CHANNELS))
+        return cycles.finish()
+    for message in iter_messages(recording.files, topics=[block.topic], problems=[]):
+        try:
+            labels, rows = decode_samples(block.topic, message.payload)
+        except CdrError:  # skipped, as load_recording did (and reported)
+            continue
+        if labels != block.labels:
+            raise ValueError(f'{message.path}: {block.topic}: channels changed from '
+                             f'{block.labels} to {labels}')
+        cycles.add(*(rows[:, c] for c in columns))
+    return cycles.finish()

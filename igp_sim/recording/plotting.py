@@ -1,5 +1,6 @@
-"""A report figure of a recording: p1/p2 over the mesh cycle (cycles overlaid), over time, and
-the drive speed (matplotlib, Agg backend; no display needed).
+"""Report figures of a recording (matplotlib, Agg backend; no display needed): the pressure
+report (p1/p2 over the mesh cycle, cycles overlaid, over time, and the drive speed) and the
+drive figure (outlet pressure, speed, torque and flow over time from the delivery topic).
 """
 
 from __future__ import annotations
@@ -11,8 +12,9 @@ import numpy as np
 
 from igp_sim.recording.analysis import CycleTable, summarize
 from igp_sim.recording.dataset import PumpRecording
+from igp_sim.recording.delivery import DeliveryTable, summarize_delivery
 
-__all__ = ['plot_recording']
+__all__ = ['plot_delivery', 'plot_recording']
 
 _MAX_OVERLAID_CYCLES = 150
 _MAX_TIME_POINTS = 4000
@@ -183,5 +185,75 @@ def plot_recording(recording: PumpRecording, table: CycleTable, output: str | Pa
     fig.suptitle(title or f'Trapped-oil pressure: {recording.files[0].name}')
     output = Path(output)
     fig.savefig(output, dpi=150)
+    plt.close(fig)
+    return output
+
+
+def _drive_speed(t: np.ndarray, angle: np.ndarray, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The shaft speed from the drive angle, averaged over ``points`` bins of the samples."""
+    theta = np.unwrap(angle)
+    edges = np.unique(np.linspace(0, len(t) - 1, min(points, len(t) - 1) + 1).astype(np.int64))
+    a, b = edges[:-1], edges[1:]
+    with np.errstate(invalid='ignore', divide='ignore'):
+        speed = (theta[b] - theta[a]) / (t[b] - t[a])
+    return 0.5 * (t[a] + t[b]), speed
+
+
+def plot_delivery(recording: PumpRecording, table: DeliveryTable, output: str | Path,
+                  title: str | None = None) -> Path:
+    """The drive figure: outlet pressure, speed (from the drive angle, and the ``speed``
+    topic), shaft torque and delivered flow over time, each the mean of every mesh cycle with
+    its minimum-maximum band; written to ``output`` (format from the suffix). The recording
+    must have been loaded with its samples (not ``index_only``).
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    block = recording.delivery
+    if block is None or len(block) < 2 or not len(table):
+        raise ValueError('no delivery samples to plot')
+    t = block.column('t')
+    t0 = float(t[0])
+    summary = summarize_delivery(table)
+    mid = 0.5 * (table.t_start + table.t_end) - t0
+
+    fig, (ax_p, ax_w, ax_m, ax_q) = plt.subplots(
+        4, 1, sharex=True, figsize=(8.27, 9.0), layout='constrained',
+        height_ratios=(1.2, 0.8, 1.0, 1.0))
+    ax_p.plot(*_envelope(t - t0, block.column('outlet_pressure') * _MPA, _MAX_TIME_POINTS),
+              color='C3', lw=0.8, label='outlet_pressure')
+    ax_p.set_ylabel('outlet pressure\n(gauge) [MPa]')
+    ax_p.legend(loc='best', fontsize='small')
+
+    times, speed = _drive_speed(t, block.column('angle'), _MAX_TIME_POINTS // 4)
+    ax_w.plot(times - t0, speed, color='k', lw=0.8, label='from the drive angle')
+    commanded = _speed_on_sim_time(recording)
+    if commanded is not None:
+        ax_w.step(commanded[0] - t0, commanded[1], where='post', color='C2', lw=0.8,
+                  label=f'{recording.scalars["speed"].topic} (commanded)')
+    ax_w.set_ylabel('speed [rad/s]')
+    ax_w.legend(loc='best', fontsize='small')
+
+    for ax, name, scale, unit, color in ((ax_m, 'torque', 1.0, 'N m', 'C0'),
+                                         (ax_q, 'flow', 6e4, 'L/min', 'C1')):
+        low, high = getattr(table, f'{name}_min'), getattr(table, f'{name}_max')
+        ax.fill_between(mid, low * scale, high * scale, color=color, alpha=0.25, lw=0,
+                        label='min .. max of each mesh cycle')
+        ax.plot(mid, getattr(table, f'{name}_mean') * scale, color=color, lw=0.9,
+                label='mean of each mesh cycle')
+        ripple = summary[f'{name}_ripple']['mean']
+        ripple_text = '' if ripple is None else f', ripple {ripple:.3f} (peak to peak / mean)'
+        ax.set_title(f'{name}: mean {summary[f"mean_{name}"] * scale:.4g} {unit}{ripple_text}',
+                     fontsize='small')
+        ax.set_ylabel(f'{name} [{unit}]')
+        ax.legend(loc='best', fontsize='small')
+    for ax in (ax_p, ax_w, ax_m, ax_q):
+        ax.grid(True, alpha=0.3)
+        ax.ticklabel_format(axis='y', useOffset=False)
+    ax_q.set_xlabel(f'time since the first sample [s] (t0 = {t0:.6f} s)')
+    fig.suptitle(title or f'Drive: {recording.files[0].name} ({block.topic})')
+    output = Path(output)
+    fig.savefig(output, dpi=110)
     plt.close(fig)
     return output
