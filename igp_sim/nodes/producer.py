@@ -16,6 +16,7 @@ back first, so it produces no sample after that reading) and for the time of the
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -26,7 +27,7 @@ import numpy as np
 from igp_sim.core import jit
 from igp_sim.core.hold import hold_nonfinite
 from igp_sim.core.pressure import PressureModel
-from igp_sim.core.stream import PressureStream, StreamState
+from igp_sim.core.stream import DELIVERY_CHANNELS, PressureStream, StreamState
 from igp_sim.nodes import publishing_loop as loop
 from igp_sim.nodes.array_publisher import ArrayPublisher, rcl_publish_address
 from igp_sim.nodes.processor import MessageProcessor
@@ -37,7 +38,9 @@ from igp_sim.nodes.throttle import WarningThrottle, kind_of
 __all__ = ['INPUTS', 'LOOP_S', 'MAX_BACKLOG_S', 'MAX_SLEEP_S', 'StreamProducer']
 
 #: Inputs that arrive as messages as well as parameters; they take effect at the next sample.
-INPUTS = ('speed', 'inlet_pressure', 'outlet_pressure')
+#: ``load_area`` acts with ``circuit: orifice`` only; ``outlet_pressure`` with ``circuit: fixed``
+#: only (with ``orifice`` it is the circuit's start at a stream start).
+INPUTS = ('speed', 'inlet_pressure', 'outlet_pressure', 'load_area')
 #: Most simulated time the node catches up after falling behind, s; a clock that leaps further
 #: ahead is skipped (the stream resumes at the new time, on the same grid).
 MAX_BACKLOG_S = 1.0
@@ -54,19 +57,28 @@ class StreamProducer:
     """Produce and publish a pump's messages on its sample grid (see the module docstring).
 
     ``model`` is the model a new stream starts with (the runtime sets the latest one built);
-    ``pressure`` and ``volume`` are the message buffers; ``log`` has the methods of an rclpy
-    logger (``info``, ``warning``, ``error`` with ``throttle_duration_sec``).
+    ``pressure`` and ``volume`` are the message buffers, ``delivery`` the third (None: not
+    published, and the stream computes flow and torque only if its circuit needs them);
+    ``log`` has the methods of an rclpy logger (``info``, ``warning``, ``error`` with
+    ``throttle_duration_sec``).
+
+    The delivery rows are written with the pressures, into the delivery message's buffer
+    (the processor never sees them: the bench instrument acts on ``pressure``), and published
+    after ``pressure`` and ``volume`` as each message is produced.
     """
 
     def __init__(self, model: PressureModel, sample_rate: float, n: int,
                  schedule: InputSchedule, processor: MessageProcessor,
-                 pressure: ArrayPublisher, volume: ArrayPublisher, counters: StreamCounters,
+                 pressure: ArrayPublisher, volume: ArrayPublisher,
+                 delivery: ArrayPublisher | None, counters: StreamCounters,
                  log: Any, compiled_loop: bool) -> None:
         self.model = model
         self.sample_rate, self.n = sample_rate, n
         self.message_period = n / sample_rate
         self.schedule, self.processor, self.counters = schedule, processor, counters
-        self.pressure, self.volume = pressure, volume
+        self.pressure, self.volume, self.delivery = pressure, volume, delivery
+        self._delivery_rows = (np.zeros((n, len(DELIVERY_CHANNELS))) if delivery is None
+                               else delivery.rows)
         self._log = log
         self.clock = StreamClock(sample_rate, n, tolerance_ns=int(self.message_period * 1e9),
                                  max_backlog_s=MAX_BACKLOG_S)
@@ -85,10 +97,10 @@ class StreamProducer:
         # compile the writing of samples into these very arrays now, not at t = 0 (the
         # message buffers and the processor's input buffers; their numba types are those of
         # production), on a throw-away stream
-        scratch = PressureStream(model, sample_rate)
+        scratch = self._stream(0.0)
         for p_rows, v_rows in ((pressure.rows, volume.rows),
                                (self._pressure_rows, self._volume_rows)):
-            scratch.advance_rows(1, *self._inputs(), p_rows, v_rows)
+            self._advance(scratch, 1, p_rows, v_rows, 0, None)
             hold_nonfinite(p_rows, v_rows, np.full(2, math.nan), 0.0)
         self._loop = self._make_loop(compiled_loop, scratch)
         self._loop_args: StreamState | None = None  # (the stream's hand_over)
@@ -98,9 +110,28 @@ class StreamProducer:
         self._count_lock = threading.Lock()  # the counters while the loop runs
         self._fence_lock = threading.Lock()  # (see call_back)
 
-    def _inputs(self) -> tuple[float, float, float]:
+    def _inputs(self) -> tuple[float, float, float, float]:
+        """speed, inlet pressure, outlet pressure and load area in force."""
         inputs = self.schedule.inputs
-        return inputs['speed'], inputs['inlet_pressure'], inputs['outlet_pressure']
+        return (inputs['speed'], inputs['inlet_pressure'], inputs['outlet_pressure'],
+                inputs['load_area'])
+
+    def _stream(self, angle: float) -> PressureStream:
+        """A new stream of the model in force from ``angle``: with flow and torque when they
+        are published or the outlet circuit needs them.
+        """
+        return PressureStream(self.model, self.sample_rate, start_angle=angle,
+                              delivery=self.delivery is not None or
+                              self.model.params.circuit == 'orifice')
+
+    def _advance(self, stream: PressureStream, count: int, p_rows: np.ndarray,
+                 v_rows: np.ndarray, row: int, index: int | None) -> None:
+        """``count`` samples of ``stream`` at the inputs in force into rows ``row ..`` of
+        ``p_rows``, ``v_rows`` and the delivery rows.
+        """
+        speed, p_in, p_out, load_area = self._inputs()
+        stream.advance_rows(count, speed, p_in, p_out, p_rows, v_rows, row, index,
+                            delivery_rows=self._delivery_rows, load_area=load_area)
 
     # --- any thread ----------------------------------------------------------------------
 
@@ -218,7 +249,7 @@ class StreamProducer:
         if first and self.stream is not None:
             turned = self.schedule.inputs['speed'] * (first - self._next + 1) / self.sample_rate
             angle = math.fmod(self.stream.angle + turned, 2.0 * math.pi)
-        self.stream = PressureStream(self.model, self.sample_rate, start_angle=angle)
+        self.stream = self._stream(angle)
         self._offset = self._next = first
         self._resume = None
         self._last_t = math.nan
@@ -253,7 +284,7 @@ class StreamProducer:
                 for event in self.schedule.take(k):
                     stream.set_model(event[3])
                 stop = max(k + 1, self.schedule.next_index(end))
-                stream.advance_rows(stop - k, *self._inputs(), rows, volume, k - start, k)
+                self._advance(stream, stop - k, rows, volume, k - start, k)
                 k = stop
         except Exception as exc:  # noqa: BLE001 - keep streaming, report in diagnostics
             self.counters.solver_failed(f'{type(exc).__name__}: {exc}')
@@ -275,6 +306,8 @@ class StreamProducer:
             for p_rows, v_rows in self.processor.process(rows, start, volume):
                 self.pressure.publish(p_rows)
                 self.volume.publish(v_rows)
+        if self.delivery is not None:
+            self.delivery.publish()
         self.counters.messages += 1
         return True
 
@@ -305,10 +338,12 @@ class StreamProducer:
         state = loop.LoopState(0, *exact, self.n, round(MAX_BACKLOG_S / 2 * 1e9),
                                max(1, round(LOOP_S / self.message_period)),
                                round(MAX_SLEEP_S * 1e9), publish)
+        published = [self.pressure, self.volume] + \
+            ([] if self.delivery is None else [self.delivery])
         self._loop_messages = loop.Messages.of(
-            (self.pressure.publisher.handle.pointer, self.volume.publisher.handle.pointer),
-            (self.pressure.serialized.ctypes.data, self.volume.serialized.ctypes.data),
-            self.pressure.rows, self.volume.rows)
+            [m.publisher.handle.pointer for m in published],
+            [m.serialized.ctypes.data for m in published],
+            self.pressure.rows, self.volume.rows, self._delivery_rows)
         hand = scratch.hand_over(self.n, *self._inputs())
         if not jit.is_cached([loop.publish_loop]):
             self._log.info('compiling the publishing loop (once per version of the source, a '
@@ -362,7 +397,10 @@ class StreamProducer:
             self._in_loop = True
         try:
             # (holding the handles: the publishers cannot be destroyed under the loop)
-            with self.pressure.publisher.handle, self.volume.publisher.handle:
+            with contextlib.ExitStack() as handles:
+                for message in (self.pressure, self.volume, self.delivery):
+                    if message is not None:
+                        handles.enter_context(message.publisher.handle)
                 code = state.run(self._loop_args, self._loop_messages, self._last_good,
                                  self.schedule.inputs['inlet_pressure'], self._loop_sensor)
         finally:

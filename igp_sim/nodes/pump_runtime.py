@@ -46,7 +46,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
 from igp_sim.core.startup import warm_up
-from igp_sim.core.stream import PRESSURE_CHANNELS, VOLUME_CHANNELS
+from igp_sim.core.stream import DELIVERY_CHANNELS, PRESSURE_CHANNELS, VOLUME_CHANNELS
 from igp_sim.core.summary import interference_log_level, interference_note
 from igp_sim.nodes.array_publisher import ArrayPublisher, layout
 from igp_sim.nodes.gate import samples_per_message
@@ -151,6 +151,7 @@ class PumpRuntime:
         self._rates = RateWindow()
         self._rejections = WarningThrottle(self._log.warning, WARN_THROTTLE_S,
                                            'more rejected since the last warning')
+        self._circuit_notes = WarningThrottle(self._log.warning, WARN_THROTTLE_S)
 
         log = self.node.get_logger()
         self._model = warm_up(self._params, self.sample_rate, self.n,
@@ -167,9 +168,12 @@ class PumpRuntime:
             reliability=ReliabilityPolicy.RELIABLE)
         self.pressure = ArrayPublisher(node, 'pressure', PRESSURE_CHANNELS, self.n, qos)
         self.volume = ArrayPublisher(node, 'volume', VOLUME_CHANNELS, self.n, qos)
+        self.delivery = ArrayPublisher(node, 'delivery', DELIVERY_CHANNELS, self.n, qos) \
+            if values['publish_delivery'] else None
         self.producer = StreamProducer(self._model, self.sample_rate, self.n, self._schedule,
                                        self.processor, self.pressure, self.volume,
-                                       self.counters, self._log, values['compiled_loop'])
+                                       self.delivery, self.counters, self._log,
+                                       values['compiled_loop'])
         self._stop = threading.Event()
         self._wake = threading.Event()
         self._thread: threading.Thread | None = None
@@ -193,10 +197,12 @@ class PumpRuntime:
             JumpThreshold(min_forward=Duration(nanoseconds=1),
                           min_backward=Duration(nanoseconds=-1), on_clock_change=True),
             post_callback=lambda _jump: self._attend())
+        topics = [self.pressure.topic_name, self.volume.topic_name] + \
+            ([] if self.delivery is None else [self.delivery.topic_name])
         self._log.info(
             f'ready: {self.sample_rate:g} samples/s, {self.n} samples per message on '
-            f'{self.pressure.topic_name} and {self.volume.topic_name}; '
-            f'speed {self._schedule.inputs["speed"]:g} rad/s')
+            f'{", ".join(topics[:-1])} and {topics[-1]}; speed '
+            f'{self._schedule.inputs["speed"]:g} rad/s; outlet circuit {self._params.circuit}')
 
     # --- what the parts report -----------------------------------------------------------
 
@@ -282,6 +288,8 @@ class PumpRuntime:
             node.destroy_subscription(sub)
         for pub in (self.pressure.publisher, self.volume.publisher, self._pub_diag):
             node.destroy_publisher(pub)
+        if self.delivery is not None:
+            node.destroy_publisher(self.delivery.publisher)
         gc.unfreeze()
 
     # --- production thread ---------------------------------------------------------------
@@ -333,7 +341,24 @@ class PumpRuntime:
         except ParameterError as exc:
             self._reject(name, value, str(exc))
             return
+        self._note_circuit(name, f'{self._subs[name].topic_name}: {value:g}')
         self.queue_input(name, value)
+
+    def _note_circuit(self, name: str, what: str) -> None:
+        """A throttled warning when an input has no effect in the outlet circuit in force:
+        ``outlet_pressure`` with ``circuit: orifice`` (the outlet pressure is a state),
+        ``load_area`` with ``circuit: fixed`` (there is no orifice).
+        """
+        circuit = self._params.circuit
+        if name == 'outlet_pressure' and circuit == 'orifice':
+            self._circuit_notes.warn(name, (
+                f'{what} does not set the outlet pressure with circuit: orifice (it is a state '
+                f'of the outlet circuit, on delivery); it is only the start pressure of the '
+                f'next stream start; set the load with load_area'))
+        elif name == 'load_area' and circuit == 'fixed':
+            self._circuit_notes.warn(name, (
+                f'{what} has no effect with circuit: fixed (the outlet pressure is the '
+                f'outlet_pressure input); the load orifice acts with circuit: orifice'))
 
     def _reject(self, name: str, value: Any, reason: str) -> None:
         self.counters.reject(name)
@@ -390,6 +415,7 @@ class PumpRuntime:
             self._hardware_id = changes['hardware_id']
         for name in INPUTS:
             if name in changes:
+                self._note_circuit(name, f'parameter {name} = {changes[name]:g}')
                 self.queue_input(name, changes[name])
 
     # --- diagnostics (executor thread) ---------------------------------------------------
@@ -413,7 +439,7 @@ class PumpRuntime:
                    'clock_skips': sc.skips, 'stream_fell_behind': sc.falls_behind,
                    'samples_skipped': sc.samples_skipped},
             stream_start_ns=sc.grid.start_ns if started else None,
-            inputs=dict(self._schedule.inputs))
+            inputs=self._inputs_in_force(started))
         level, problems, values = stream_status(report)
         extra_level, extra_problems, extra_values = self.processor.diagnostics()
         if isinstance(extra_level, bytes):  # a DiagnosticStatus constant
@@ -426,6 +452,13 @@ class PumpRuntime:
             level=bytes([level]), name=self.node.get_fully_qualified_name(),
             message='; '.join(problems) if problems else 'ok', hardware_id=self._hardware_id,
             values=[KeyValue(key=k, value=value_text(v)) for k, v in values.items()])
+
+    def _inputs_in_force(self, started: bool) -> dict[str, float]:
+        """The inputs in force, the outlet pressure the orifice circuit's state."""
+        inputs = dict(self._schedule.inputs)
+        if started and self._params.circuit == 'orifice':
+            inputs['outlet_pressure'] = self.producer.stream.outlet_pressure
+        return inputs
 
     def publish_diagnostics(self) -> None:
         diag = DiagnosticArray(status=[self.diagnostic_status()])

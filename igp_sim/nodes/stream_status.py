@@ -158,6 +158,7 @@ def stream_status(report: StreamReport) -> tuple[int, list[str], dict[str, Any]]
         'speed_rad_s': r.inputs['speed'],
         'inlet_pressure_pa': r.inputs['inlet_pressure'],
         'outlet_pressure_pa': r.inputs['outlet_pressure'],
+        'load_area_m2': r.inputs.get('load_area', math.nan),
     }
     return level, problems, values
 

@@ -1,0 +1,148 @@
+"""pump_node as the plant of a drive, over real DDS on loopback: the delivery topic (layout,
+sample grid and timing of pressure), load_area as a topic (hostile values refused with the
+table's range), outlet_pressure ignored with a warning in the orifice circuit, and
+pressure_controller (in this process) holding the outlet pressure through a load step. One
+pump_node process (circuit: orifice) serves the whole module."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from conftest import Listener
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64
+
+from igp_sim.parameters import spec
+
+ROS_DOMAIN_ID = 77
+RATE = 5000.0
+N = 100  # samples per message at 50 messages/s
+LOAD = 3.0e-6  # m^2: the load orifice's area at the start
+
+
+@pytest.fixture(scope='module')
+def node(launch_node):
+    return launch_node('igp_sim.nodes.pump_node', '--ros-args', '-p', f'sample_rate:={RATE}',
+                       '-p', f'publish_rate:={RATE / N}', '-p', 'circuit:=orifice',
+                       '-p', f'load_area:={LOAD}', '-p', 'speed:=120.0')
+
+
+@pytest.fixture(scope='module')
+def listener(rclpy_context, node):
+    lis = Listener(rclpy_context, 'drive_listener', topics=('pressure', 'delivery'),
+                   diag_prefix='/pump_node')
+    assert lis.spin_until(lambda: min(len(s) for s in lis.streams.values()) >= 5, 20), \
+        node.output()
+    yield lis
+    lis.close()
+
+
+@pytest.fixture(scope='module')
+def inputs(listener):
+    pubs = {name: listener.node.create_publisher(Float64, name, 10)
+            for name in ('speed', 'outlet_pressure', 'load_area')}
+    assert listener.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values()))
+    return pubs
+
+
+def newest(listener, topic, seconds):
+    """The samples of the last ``seconds`` of stream time received on ``topic``."""
+    rows = listener.rows(topic)
+    return rows[rows[:, 0] > rows[-1, 0] - seconds]
+
+
+def wait_stream(listener, seconds):
+    """Spin until ``seconds`` more of stream time have come on delivery."""
+    stream = listener.streams['delivery']
+    t1 = stream[-1][2][-1, 0] + seconds
+    assert listener.spin_until(lambda: stream[-1][2][-1, 0] >= t1, 10 + 2 * seconds)
+
+
+def test_delivery_has_the_layout_grid_and_timing_of_pressure(listener):
+    listener.spin_for(1.0)
+    msg = listener.msgs['delivery'][0]
+    dims = msg.layout.dim
+    assert [(d.label, d.size, d.stride) for d in dims] == [
+        ('sample', N, N * 5), ('t,angle,flow,torque,outlet_pressure', 5, 5)]
+    assert msg.layout.data_offset == 0 and len(msg.data) == N * 5
+    p, d = listener.rows('pressure'), listener.rows('delivery')
+    t = d[:, 0]
+    np.testing.assert_array_equal(t, (round(t[0] * RATE) + np.arange(len(t))) / RATE)
+    start = int(np.searchsorted(p[:, 0], t[0]))
+    n = min(len(p) - start, len(d))
+    np.testing.assert_array_equal(p[start:start + n, :2], d[:n, :2])  # the same samples
+    assert np.isfinite(d[:, 2:]).all()
+    assert (d[:, 2] > 0).all() and (d[:, 4] > 0).all()  # pumping into a loaded outlet
+    # each delivery message goes out with its pressure message (received within 20 ms)
+    first_t = {round(r[0, 0] * RATE): at for at, _, r in listener.streams['pressure']}
+    gaps = [at - first_t[round(r[0, 0] * RATE)] for at, _, r in listener.streams['delivery']
+            if round(r[0, 0] * RATE) in first_t]
+    assert len(gaps) > 30 and np.median(np.abs(gaps)) < 0.02
+
+
+def test_hostile_load_areas_are_refused_with_the_tables_range(listener, inputs, node):
+    bad = [math.nan, math.inf, -math.inf, -1e-6, 1.0]
+    before = len(node.output())
+    for value in bad:
+        inputs['load_area'].publish(Float64(data=value))
+    wait_stream(listener, 0.5)
+    assert listener.spin_until(lambda: listener.diagnostics and
+                               int(listener.last_diagnostic()['rejected_load_area']) == len(bad))
+    diag = listener.last_diagnostic()
+    assert float(diag['load_area_m2']) == LOAD  # the last good value stays in force
+    out = node.output()[before:]
+    row = spec('load_area')
+    assert f"load_area: rejected nan: parameter 'load_area': invalid value nan (not finite); " \
+           f'valid: {row.valid_text}' in out, out
+    assert f'keeping {LOAD:g} m^2' in out
+    assert node.proc.poll() is None
+    d = newest(listener, 'delivery', 0.3)
+    assert np.isfinite(d[:, 2:]).all()
+
+
+def test_outlet_pressure_does_not_set_the_orifice_circuits_pressure(listener, inputs, node):
+    wait_stream(listener, 0.3)
+    steady = newest(listener, 'delivery', 0.2)[:, 4].mean()
+    for _ in range(3):
+        inputs['outlet_pressure'].publish(Float64(data=2e6))
+    wait_stream(listener, 0.4)
+    after = newest(listener, 'delivery', 0.2)[:, 4].mean()
+    assert after == pytest.approx(steady, rel=0.02)
+    out = node.output()
+    assert 'does not set the outlet pressure with circuit: orifice' in out
+    assert out.count('does not set the outlet pressure') == 1  # throttled
+
+
+def test_the_controller_brings_the_outlet_pressure_back_after_a_load_step(
+        listener, inputs, rclpy_context):
+    """pressure_controller in this process, on the same executor as the listener."""
+    from igp_sim.nodes.pressure_controller import PressureController
+
+    setpoint = 8e6
+    controller = PressureController(context=rclpy_context,
+                                    parameter_overrides=[
+                                        Parameter('setpoint', value=setpoint),
+                                        Parameter('control_rate', value=RATE / N)])
+    listener.executor.add_node(controller)
+    try:
+        wait_stream(listener, 2.0)
+        held = newest(listener, 'delivery', 0.4)
+        assert held[:, 4].mean() == pytest.approx(setpoint, rel=0.03)
+        speed_before = np.diff(np.unwrap(held[:, 1])).mean() * RATE
+        inputs['load_area'].publish(Float64(data=LOAD * 0.7))  # less load: the pressure rises
+        wait_stream(listener, 2.0)
+        back = newest(listener, 'delivery', 0.4)
+        assert back[:, 4].mean() == pytest.approx(setpoint, rel=0.03)
+        speed_after = np.diff(np.unwrap(back[:, 1])).mean() * RATE
+        # the orifice passes 0.7 of the flow at the same pressure: the speed follows
+        assert speed_after / speed_before == pytest.approx(0.7, rel=0.1)
+        rows = listener.rows('delivery')
+        step = rows[(rows[:, 0] > held[-1, 0])]
+        assert step[:, 4].max() > 1.05 * setpoint  # the step did disturb it
+    finally:
+        listener.executor.remove_node(controller)
+        controller.destroy_node()
+        inputs['load_area'].publish(Float64(data=LOAD))
