@@ -56,6 +56,16 @@
     outlet_pressure: 10000000.0
     # drive shaft speed (REP 103, positive = pumping); valid [-1100, 1100] rad/s
     speed: 157.08
+    # outlet circuit: fixed (the outlet pressure is an input) or orifice (an outlet volume drained by a load orifice and a relief valve; the outlet pressure is a state); valid one of 'fixed', 'orifice'
+    circuit: 'fixed'
+    # oil volume of the outlet circuit (orifice circuit); valid [1e-08, 1] m^3
+    outlet_volume: 0.0001
+    # flow area of the load orifice from the outlet to tank (orifice circuit; 0 = closed); valid [0, 0.01] m^2
+    load_area: 3.9e-06
+    # cracking pressure of the relief valve (gauge, orifice circuit); valid [0, 1e+08] Pa
+    relief_pressure: 15000000.0
+    # relief valve flow per Pa above its cracking pressure (orifice circuit); valid (0, 1e-06] m^3/(s Pa)
+    relief_gradient: 4.0e-10
     # sampling rate of the simulated pressure transducer; valid [100, 1e+06] Hz
     sample_rate: 20000.0
     # messages per second on pressure and volume; valid [1, 10000] Hz

@@ -7,7 +7,6 @@ pump_node process (circuit: orifice) serves the whole module."""
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest

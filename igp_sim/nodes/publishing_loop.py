@@ -9,13 +9,14 @@ ROS system time), sleeps with ``clock_nanosleep`` until the last sample is due o
 sample grid, calls the stream's compiled kernel (``PressureStream.rows_kernel``) into the
 message buffers, holds non-finite pressures (``hold_nonfinite``), runs the bench's transducer
 on p1, p2 if it has one (``grid[SENSE]``: ``sensor_kernel.sense``, the arithmetic
-``Transducer`` runs in Python, on the same state) and publishes both messages through a C
-function pointer (``rcl_publish_serialized_message``). Per message that is the work and the
+``Transducer`` runs in Python, on the same state) and publishes the messages (pressure,
+volume and, when the node publishes it, delivery) through a C function pointer
+(``rcl_publish_serialized_message``). Per message that is the work and the
 middleware's call, nothing else: no interpreter, no GIL, no executor. Faults, ``pressure_true``
 and held-back messages stay with Python.
 
 Python runs it through ``LoopState.run(stream, messages, last_good, fallback, sensor)``, with
-the stream's compiled state from ``PressureStream.hand_over`` and the two messages as
+the stream's compiled state from ``PressureStream.hand_over`` and the messages as
 ``Messages``; the loop itself, ``publish_loop``, takes five named bundles (``LoopArrays``,
 ``stream_layout.StreamState``, ``Messages``, ``Hold``, ``Sensor``).
 
@@ -121,25 +122,33 @@ class LoopArrays(NamedTuple):
 
 
 class Messages(NamedTuple):
-    """The two serialized messages the loop writes and publishes: pressure, then volume."""
+    """The serialized messages the loop writes and publishes, in this order: pressure,
+    volume and, when it is published, delivery (its rows are written either way: the stream's
+    kernel writes them).
+    """
 
-    #: ``rcl_publisher_t *`` of the two publishers (2, int64).
+    #: ``rcl_publisher_t *`` of the publishers (2 or 3, int64): pressure, volume[, delivery].
     publishers: np.ndarray
-    #: ``rcl_serialized_message_t *`` of the two messages (2, int64; ``serialized_message``).
+    #: ``rcl_serialized_message_t *`` of their messages (as many, int64;
+    #: ``serialized_message``).
     serialized: np.ndarray
     #: The pressure message's data section (n x 4, ``PRESSURE_CHANNELS``).
     p_rows: np.ndarray
     #: The volume message's data section (n x 5, ``VOLUME_CHANNELS``).
     v_rows: np.ndarray
-    #: The delivery rows (n x 5, ``DELIVERY_CHANNELS``).
+    #: The delivery rows (n x 5, ``DELIVERY_CHANNELS``): the delivery message's data section
+    #: when it is published, else scratch.
     d_rows: np.ndarray
 
     @classmethod
     def of(cls, publishers: Sequence[int], serialized: Sequence[int], p_rows: np.ndarray,
            v_rows: np.ndarray, d_rows: np.ndarray | None = None) -> Messages:
-        """The bundle from the two publishers' and messages' addresses and the rows (the
+        """The bundle from the publishers' and messages' addresses and the rows (the
         delivery rows, when not given, are scratch of the volume rows' shape).
         """
+        if len(publishers) not in (2, 3) or len(serialized) != len(publishers):
+            raise ValueError(f'2 or 3 publishers, each with its message: got '
+                             f'{len(publishers)} publishers, {len(serialized)} messages')
         return cls(np.array(publishers, dtype=np.int64), np.array(serialized, dtype=np.int64),
                    p_rows, v_rows, np.empty_like(v_rows) if d_rows is None else d_rows)
 
@@ -210,7 +219,7 @@ def publish_loop(loop: LoopArrays, stream: StreamState, messages: Messages, hold
     stream : StreamState
         The stream (``PressureStream.hand_over``), moved on by what the loop produces.
     messages : Messages
-        The two messages: the stream's samples go into their rows, then both are published.
+        The messages: the stream's samples go into their rows, then each is published.
     hold : Hold
         The guard on non-finite pressures (its ``last_good`` updated).
     sensor : Sensor
@@ -259,7 +268,7 @@ def publish_loop(loop: LoopArrays, stream: StreamState, messages: Messages, hold
         io[NEXT] = k + n
         io[HELD] += held
         done += 1
-        for m in range(2):
+        for m in range(messages.publishers.shape[0]):
             rc = c_call3(functions[PUBLISH], messages.publishers[m], messages.serialized[m], 0)
             if rc != 0:
                 io[PUBLISH_RC] = rc
@@ -336,7 +345,7 @@ class LoopState:
         its return code (``LIMIT`` .. ``PUBLISH_FAILED``).
 
         ``stream`` is ``PressureStream.hand_over``'s state (afterwards the caller accounts
-        with ``PressureStream.take_back``); ``messages`` the two messages; ``last_good`` and
+        with ``PressureStream.take_back``); ``messages`` the messages; ``last_good`` and
         ``fallback`` the hold's (``hold.hold_nonfinite``); ``sensor`` the transducer's
         ``(coefficients, state, key)`` to run on each message's p1, p2, or None.
         """
@@ -366,13 +375,13 @@ def exercise(model: PressureModel, sample_rate: float = 20_000.0, n: int = 20) -
     began = time.perf_counter()
     warm_up()  # the bench instrument's transducer in Python
     stream = PressureStream(model, sample_rate)
-    rows = [np.frombuffer(bytearray(8 * n * k)).reshape(n, k) for k in (4, 5)]
-    stream.advance_rows(n, 50.0 * math.pi, 0.0, 1e7, *rows)
+    rows = [np.frombuffer(bytearray(8 * n * k)).reshape(n, k) for k in (4, 5, 5)]
+    stream.advance_rows(n, 50.0 * math.pi, 0.0, 1e7, *rows[:2], delivery_rows=rows[2])
     num, den = exact_grid(sample_rate)
     state = LoopState(0, num, den, n, 1, 1, 1, 0)
     state.call()  # back at once
-    words = [serialized_message(bytearray(8)) for _ in range(2)]
+    words = [serialized_message(bytearray(8)) for _ in range(3)]
     state.run(stream.hand_over(n, 50.0 * math.pi, 0.0, 1e7),
-              Messages.of((0, 0), [w.ctypes.data for w in words], *rows),
+              Messages.of((0, 0, 0), [w.ctypes.data for w in words], *rows),
               np.full(2, math.nan), 0.0)
     return time.perf_counter() - began
