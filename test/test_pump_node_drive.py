@@ -116,16 +116,24 @@ def test_outlet_pressure_does_not_set_the_orifice_circuits_pressure(listener, in
 
 
 def test_the_controller_brings_the_outlet_pressure_back_after_a_load_step(
-        listener, inputs, rclpy_context):
-    """pressure_controller in this process, on the same executor as the listener."""
+        listener, inputs, rclpy_context, tmp_path):
+    """pressure_controller and recorder_node in this process, on the listener's executor;
+    the recording read back with the mcap library."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
     from igp_sim.nodes.pressure_controller import PressureController
+    from igp_sim.nodes.recorder_node import RecorderNode
 
     setpoint = 8e6
-    controller = PressureController(context=rclpy_context,
-                                    parameter_overrides=[
-                                        Parameter('setpoint', value=setpoint),
-                                        Parameter('control_rate', value=RATE / N)])
-    listener.executor.add_node(controller)
+    output = tmp_path / 'drive.mcap'
+    recorder = RecorderNode(context=rclpy_context, parameter_overrides=[
+        Parameter('output', value=str(output)),
+        Parameter('topics', value=['delivery', 'speed', 'pressure', 'load_area'])])
+    controller = PressureController(context=rclpy_context, parameter_overrides=[
+        Parameter('setpoint', value=setpoint), Parameter('control_rate', value=RATE / N)])
+    for extra in (recorder, controller):
+        listener.executor.add_node(extra)
     try:
         wait_stream(listener, 2.0)
         held = newest(listener, 'delivery', 0.4)
@@ -144,4 +152,77 @@ def test_the_controller_brings_the_outlet_pressure_back_after_a_load_step(
     finally:
         listener.executor.remove_node(controller)
         controller.destroy_node()
+        paths = recorder.finish()
+        listener.executor.remove_node(recorder)
+        recorder.destroy_node()
         inputs['load_area'].publish(Float64(data=LOAD))
+    assert paths == [str(output)]
+    with open(output, 'rb') as f:
+        decoded: dict[str, list] = {}
+        for _, channel, _, msg in make_reader(
+                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            decoded.setdefault(channel.topic, []).append(msg)
+    assert {'/delivery', '/speed', '/pressure', '/load_area'} <= decoded.keys()
+    assert decoded['/delivery'][0].layout.dim[1].label == 't,angle,flow,torque,outlet_pressure'
+    recorded = np.concatenate([np.asarray(m.data).reshape(-1, 5) for m in decoded['/delivery']])
+    np.testing.assert_array_equal(np.diff(np.round(recorded[:, 0] * RATE)), 1.0)  # gap-free
+    received = listener.rows('delivery')
+    at = np.searchsorted(received[:, 0], recorded[0, 0])
+    np.testing.assert_array_equal(received[at:at + len(recorded)], recorded[:len(received) - at])
+    commands = [m.data for m in decoded['/speed']]
+    assert len(commands) > 100 and max(commands) <= 600.0  # at control_rate, within its limits
+    assert [m.data for m in decoded['/load_area']][:1] == [LOAD * 0.7]
+
+
+def test_the_controller_refuses_hostile_parameters_and_messages(listener, rclpy_context):
+    """A controller of its own namespace (no pump there): bad sets are refused naming what is
+    allowed, malformed delivery messages are ignored, and the command is held meanwhile."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    from igp_sim.nodes.pressure_controller import PressureController
+
+    controller = PressureController(context=rclpy_context, namespace='/hostile',
+                                    parameter_overrides=[Parameter('speed_start', value=90.0)])
+    listener.executor.add_node(controller)
+    speeds = []
+    sub = listener.node.create_subscription(Float64, '/hostile/speed',
+                                            lambda m: speeds.append(m.data), 10)
+    bad = listener.node.create_publisher(Float64MultiArray, '/hostile/delivery', 10)
+    try:
+        for name, value, words in (('speed_min', 700.0, 'must be below speed_max'),
+                                   ('kp', -1.0, 'Max: 1.0'),  # (rclpy's descriptor check)
+                                   ('setpoint', math.nan, 'nan'),
+                                   ('control_rate', 10.0, 'read-only')):
+            result = controller.set_parameters([Parameter(name, value=value)])[0]
+            assert not result.successful and words in result.reason, (name, result.reason)
+        assert controller.set_parameters([Parameter('speed_max', value=80.0)])[0].successful
+        assert listener.spin_until(lambda: bad.get_subscription_count() and len(speeds) > 3)
+        layouts = [
+            ([MultiArrayDimension(label='sample', size=2, stride=10),
+              MultiArrayDimension(label='t,angle,flow,torque', size=4, stride=4)], [0.0] * 8),
+            ([MultiArrayDimension(label='sample', size=9, stride=45),
+              MultiArrayDimension(label='t,angle,flow,torque,outlet_pressure', size=5,
+                                  stride=5)], [1.0] * 10),
+            ([], [5.0] * 3)]
+        for dims, data in layouts:
+            msg = Float64MultiArray(data=data)
+            msg.layout.dim = dims
+            bad.publish(msg)
+        listener.spin_for(0.3)
+        assert controller.measurement.take() is None  # nothing taken from them
+        assert set(speeds[-5:]) == {80.0}  # speed_start, clipped to the new limit, held
+    finally:
+        listener.node.destroy_subscription(sub)
+        listener.node.destroy_publisher(bad)
+        listener.executor.remove_node(controller)
+        controller.destroy_node()
+
+
+def test_the_controller_params_file_equals_its_table():
+    from pathlib import Path
+
+    from igp_sim.nodes.pressure_controller import params_file
+
+    path = Path(__file__).resolve().parent.parent / 'config' / 'controller.yaml'
+    assert path.read_text() == params_file(), \
+        'config/controller.yaml is stale: regenerate it (see its header)'

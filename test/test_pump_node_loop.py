@@ -1,5 +1,6 @@
 """pump_node's compiled publishing loop over real DDS (PumpRuntime in this process, 1 kHz
-messages): the samples are those of the offline stream, bit for bit, with the loop on or off,
+messages): the samples (pressure, volume and delivery) are those of the offline stream, bit for
+bit, with the loop on or off,
 an input set while the loop runs applies from the first sample after it was set, and a real
 transducer reads the same in the loop as in Python."""
 
@@ -21,21 +22,22 @@ SPEED = 157.08
 
 
 def offline(samples: int, change: tuple[int, float] | None = None) -> tuple[np.ndarray, ...]:
-    """The first ``samples`` pressure and volume rows of pump_node's stream (speed switched
-    at sample ``change[0]`` to ``change[1]``), computed as the node computes them."""
+    """The first ``samples`` pressure, volume and delivery rows of pump_node's stream (speed
+    switched at sample ``change[0]`` to ``change[1]``), computed as the node computes them."""
     stream = PressureStream(ModelParameters(), RATE)
-    p, v = np.zeros((samples, 4)), np.zeros((samples, 5))
+    p, v, d = np.zeros((samples, 4)), np.zeros((samples, 5)), np.zeros((samples, 5))
     for first in range(0, samples, N):
         cut = first + N
         if change is not None and first < change[0] < first + N:
             cut = change[0]
         speed = SPEED if change is None or first < change[0] else change[1]
         stream.advance_rows(cut - first, speed, 0.0, 1e7, p[first:first + N],
-                            v[first:first + N], 0, first)
+                            v[first:first + N], 0, first, delivery_rows=d[first:first + N])
         if cut < first + N:
             stream.advance_rows(first + N - cut, change[1], 0.0, 1e7, p[first:first + N],
-                                v[first:first + N], cut - first, cut)
-    return p, v
+                                v[first:first + N], cut - first, cut,
+                                delivery_rows=d[first:first + N])
+    return p, v, d
 
 
 @pytest.fixture(params=[True, False], ids=['compiled_loop', 'python'])
@@ -57,8 +59,8 @@ def runtime(request, rclpy_context):
 
 def test_samples_and_an_input_set_while_running(runtime, rclpy_context):
     rt, compiled = runtime
-    lis = Listener(rclpy_context, f'loop_listener_{compiled}', topics=('pressure', 'volume'),
-                   diag_prefix=None)
+    lis = Listener(rclpy_context, f'loop_listener_{compiled}',
+                   topics=('pressure', 'volume', 'delivery'), diag_prefix=None)
     try:
         assert lis.spin_until(lambda: all(s.get_publisher_count() for s in lis.subs), 10)
         rt.start()
@@ -66,19 +68,21 @@ def test_samples_and_an_input_set_while_running(runtime, rclpy_context):
         before = rt.due_now()
         rt.node.set_parameters([Parameter('speed', value=300.0)])
         after = rt.due_now()
-        assert lis.spin_until(lambda: len(lis.streams['volume']) >= 300, 15)
+        assert lis.spin_until(lambda: len(lis.streams['delivery']) >= 300, 15)
         rt.stop()
         lis.spin_for(0.2)
-        p, v = lis.rows('pressure'), lis.rows('volume')
+        p, v, d = lis.rows('pressure'), lis.rows('volume'), lis.rows('delivery')
         assert np.array_equal(p[:, 0], np.arange(len(p)) / RATE)  # every sample, in order
         # where the speed changed: the angle (mod 2 pi) steps by speed / rate
         step = np.mod(np.diff(p[:, 1]), 2 * np.pi)
         change = int(np.argmax(np.abs(step - 300.0 / RATE) < 1e-9)) + 1
         assert np.allclose(step[:change - 1], SPEED / RATE, rtol=1e-9, atol=1e-9)
         assert before <= change <= after  # from the first sample after it was set
-        ref_p, ref_v = offline(len(p), (change, 300.0))
+        ref_p, ref_v, ref_d = offline(len(p), (change, 300.0))
         np.testing.assert_array_equal(p, ref_p)
         np.testing.assert_array_equal(v[:len(p)], ref_v[:len(v)])
+        np.testing.assert_array_equal(d[:len(p)], ref_d[:len(d)])
+        assert np.isfinite(d).all()
         if compiled and jit.ENABLED:  # most messages came from the loop
             assert rt.loop_messages > 0.8 * rt.messages
         else:
@@ -123,7 +127,7 @@ def test_a_transducer_reads_the_same_in_the_loop_and_in_python(compiled, rclpy_c
         assert np.array_equal(p[:, 0], np.arange(len(p)) / RATE)
         step = np.mod(np.diff(p[:, 1]), 2 * np.pi)
         change = int(np.argmax(np.abs(step - 300.0 / RATE) < 1e-9)) + 1
-        ref, _ = offline(len(p), (change, 300.0))
+        ref = offline(len(p), (change, 300.0))[0]
         instrument = Instrument(TransducerSettings.from_parameters(SENSOR), RATE)
         for first in range(0, len(p), N):
             ref[first:first + N, 2:4] = instrument.process(first, ref[first:first + N, 2:4])
@@ -164,5 +168,39 @@ def test_a_reading_taken_as_use_sim_time_switches_is_read_again(rclpy_context):
         assert rt.producer.clock.jumps_back == 0 and rt.producer.clock.source_changes == 0
         clock._set_ros_time_is_active(False)
     finally:
+        rt.destroy()
+        node.destroy_node()
+
+
+def test_without_delivery_there_is_no_delivery_topic_and_the_same_pressures(rclpy_context):
+    """publish_delivery false: no delivery publisher, the stream computes no flow or torque
+    (the pairs nobody reports are frozen), and pressure and volume are those of the stream
+    with delivery, at constant speed, from the compiled loop."""
+    import rclpy
+
+    from igp_sim.nodes.pump_runtime import PumpRuntime
+
+    node = rclpy.create_node('no_delivery_pump', context=rclpy_context, parameter_overrides=[
+        Parameter('sample_rate', value=RATE), Parameter('publish_rate', value=RATE / N),
+        Parameter('publish_delivery', value=False)])
+    rt = PumpRuntime(node)
+    lis = Listener(rclpy_context, 'no_delivery_listener', topics=('pressure', 'volume'),
+                   diag_prefix=None)
+    try:
+        assert rt.delivery is None
+        assert lis.spin_until(lambda: all(s.get_publisher_count() for s in lis.subs), 10)
+        rt.start()
+        assert lis.spin_until(lambda: len(lis.streams['volume']) >= 150, 15)
+        rt.stop()
+        lis.spin_for(0.2)
+        assert node.count_publishers('delivery') == 0 and not rt.producer.stream.delivery
+        p, v = lis.rows('pressure'), lis.rows('volume')
+        ref_p, ref_v, _ = offline(len(p))
+        np.testing.assert_allclose(p, ref_p, rtol=1e-9, atol=1e-3)
+        np.testing.assert_allclose(v[:len(p)], ref_v[:len(v)], rtol=1e-12, atol=0)
+        if jit.ENABLED:
+            assert rt.loop_messages > 0.8 * rt.messages
+    finally:
+        lis.node.destroy_node()
         rt.destroy()
         node.destroy_node()

@@ -38,6 +38,8 @@ __all__ = ['PressureController', 'main']
 MEASURED = 'outlet_pressure'
 #: Shortest interval between two warnings of one kind, s (steady time).
 WARN_S = 2.0
+#: Parameters fixed at start (read-only): the timer's rate.
+READ_ONLY = frozenset(row.name for row in CONTROLLER_PARAMETERS if not row.live)
 
 
 def check_limits(values: Mapping[str, Any]) -> None:
@@ -53,7 +55,7 @@ class PressureController(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('pressure_controller', **kwargs)
-        self.parameters = NodeParameters(self, CONTROLLER_PARAMETERS)
+        self.parameters = NodeParameters(self, CONTROLLER_PARAMETERS, READ_ONLY)
         values = self.parameters.start_values()
         check_limits(values)
         self.values = values
@@ -138,7 +140,7 @@ def help_text() -> str:
     from igp_sim.nodes.runner import usage_text
 
     return usage_text('pressure_controller', __doc__.split('\n\n')[0],
-                      ros_params.text_table(CONTROLLER_PARAMETERS))
+                      ros_params.text_table(CONTROLLER_PARAMETERS, READ_ONLY))
 
 
 def main(args: list[str] | None = None) -> int:

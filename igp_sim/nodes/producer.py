@@ -4,7 +4,8 @@
 (``StreamClock``), the index of the next sample and where a message the solver failed in goes
 on. At each clock reading of the production thread (``step``) it starts, restarts or skips
 the stream as the clock says and produces every message that is due, in Python
-(``_produce_message``: the samples through the processor, then the message buffers), or
+(``_produce_message``: the samples through the processor, then the message buffers; the
+delivery rows straight into theirs), or
 hands the stream to the compiled publishing loop for up to ``LOOP_S`` (``_run_loop``), which
 produces the same bytes and returns the position it reached. Both paths go through the same
 position (``_next``) and the same counters, so the stream never has two owners.

@@ -3,10 +3,12 @@
 A thin ROS 2 adapter over ``igp_sim.core.stream.PressureStream``. Interface (relative names):
 
 - subscribes ``speed`` (rad/s, REP 103), ``inlet_pressure``, ``outlet_pressure`` (Pa gauge),
-  all ``std_msgs/Float64``; until a message arrives the parameters of the same names apply;
-- publishes ``pressure`` (channels ``t,angle,p1,p2``) and ``volume`` (``t,angle,V1,V2,V``) as
-  ``std_msgs/Float64MultiArray``, N samples x K channels row-major, NaN where a cell does not
-  exist; and ``/diagnostics`` at 1 Hz;
+  ``load_area`` (m^2, the load orifice of ``circuit: orifice``), all ``std_msgs/Float64``;
+  until a message arrives the parameters of the same names apply;
+- publishes ``pressure`` (channels ``t,angle,p1,p2``), ``volume`` (``t,angle,V1,V2,V``) and
+  ``delivery`` (``t,angle,flow,torque,outlet_pressure``; unless ``publish_delivery`` is false)
+  as ``std_msgs/Float64MultiArray``, N samples x K channels row-major, NaN where a cell does
+  not exist; and ``/diagnostics`` at 1 Hz;
 - bench instrument (``igp_sim.nodes.bench_instrument``): p1/p2 on ``pressure`` pass through
   the transducer model and the ``faults`` list; ``pressure_true`` (if
   ``publish_true_pressure``) has the ideal p1/p2; the ``~/reset`` service restarts at t = 0.
@@ -63,7 +65,7 @@ def build_runtime(node: Node, parameters: NodeParameters | None = None) -> PumpR
 
 
 class PumpNode(Node):
-    """Publish the simulated transducer signals p1/p2 and cell volumes V1/V2/V."""
+    """Publish the simulated transducer signals p1/p2, cell volumes V1/V2/V and delivery."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('pump_node', **kwargs)
