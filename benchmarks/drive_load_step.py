@@ -73,6 +73,7 @@ def main() -> int:
 
     load = spec('load_area').default
     output = Path(args.output)
+    output.parent.mkdir(parents=True, exist_ok=True)
     output.unlink(missing_ok=True)
     logs = [output.with_suffix(f'.{name}.log') for name in ('pump', 'controller', 'recorder')]
     procs = [

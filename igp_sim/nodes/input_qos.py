@@ -1,4 +1,5 @@
-"""The QoS of pump_node's command inputs (``speed``, ``inlet_pressure``, ``outlet_pressure``).
+"""The QoS of pump_node's command inputs (``speed``, ``inlet_pressure``, ``outlet_pressure``,
+``load_area``), and of pressure_controller's ``speed`` publisher.
 
 ``INPUT_QOS`` is RELIABLE, VOLATILE, KEEP_LAST 10: what ``ros2 topic pub`` and a default
 rclpy/rclcpp publisher offer, and compatible with every reliable publisher, volatile or

@@ -46,8 +46,8 @@ from igp_sim.recording.snapshots import PUMP_METADATA
 from igp_sim.recording.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriteError
 
 #: The pump's topics (relative names resolve in the recorder's namespace).
-DEFAULT_TOPICS = ['pressure', 'volume', 'speed', 'inlet_pressure', 'outlet_pressure',
-                  '/diagnostics']
+DEFAULT_TOPICS = ['pressure', 'volume', 'delivery', 'speed', 'inlet_pressure',
+                  'outlet_pressure', 'load_area', '/diagnostics']
 #: Messages taken in one go from a subscription before other callbacks get a turn.
 DRAIN_LIMIT = 2000
 
