@@ -226,3 +226,25 @@ def test_the_controller_params_file_equals_its_table():
     path = Path(__file__).resolve().parent.parent / 'config' / 'controller.yaml'
     assert path.read_text() == params_file(), \
         'config/controller.yaml is stale: regenerate it (see its header)'
+
+
+def test_drive_launch_file_runs_the_orifice_circuit_and_records_the_loop():
+    """Without the launch package: the file's Node actions, read from its syntax tree (the
+    arguments and executables are checked for every launch file in test_package.py)."""
+    import ast
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / 'launch' / 'drive.launch.py'
+    tree = ast.parse(path.read_text())
+    nodes = {}
+    for call in ast.walk(tree):
+        if isinstance(call, ast.Call) and getattr(call.func, 'id', None) == 'Node':
+            keywords = {k.arg: k.value for k in call.keywords}
+            nodes[keywords['executable'].value] = ast.unparse(keywords['parameters'])
+    assert set(nodes) == {'pump_node', 'pressure_controller', 'recorder_node'}
+    assert "'circuit': 'orifice'" in nodes['pump_node']
+    assert all("'use_sim_time': use_sim_time" in text for text in nodes.values())
+    recorded = next(n.value for n in ast.walk(tree) if isinstance(n, ast.Assign) and
+                    getattr(n.targets[0], 'id', None) == 'RECORDED')
+    assert {e.value for e in recorded.elts} >= {'delivery', 'speed', 'pressure'}
+    assert "'topics': RECORDED" in nodes['recorder_node']
