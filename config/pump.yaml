@@ -61,7 +61,7 @@
     # oil volume of the outlet circuit (orifice circuit); valid [1e-08, 1] m^3
     outlet_volume: 0.0001
     # flow area of the load orifice from the outlet to tank (orifice circuit; 0 = closed); valid [0, 0.01] m^2
-    load_area: 3.9e-06
+    load_area: 4.14e-06
     # cracking pressure of the relief valve (gauge, orifice circuit); valid [0, 1e+08] Pa
     relief_pressure: 15000000.0
     # relief valve flow per Pa above its cracking pressure (orifice circuit); valid (0, 1e-06] m^3/(s Pa)
