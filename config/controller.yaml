@@ -16,7 +16,7 @@
     speed_max: 600.0
     # speed commanded before the first measurement, and the integral's start; valid [-1100, 1100] rad/s
     speed_start: 157.08
-    # control steps per second (on the node clock: sim time with use_sim_time); valid [1, 10000] Hz
+    # control steps per second on the node clock (sim time with use_sim_time); 0 = one step per delivery message, over its stream time; valid [0, 10000] Hz
     control_rate: 100.0
     # no delivery for this long: the command is held and a warning logged; valid [0.001, 3600] s
     measurement_timeout: 0.5

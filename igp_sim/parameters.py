@@ -199,8 +199,9 @@ CONTROLLER_PARAMETERS: tuple[ParameterSpec, ...] = (
        high=1100.0),
     _p('speed_start', 'rad/s', 157.08, 'speed commanded before the first measurement, and the '
        "integral's start", low=-1100.0, high=1100.0),
-    _p('control_rate', 'Hz', 100.0, 'control steps per second (on the node clock: sim time '
-       'with use_sim_time)', low=1.0, high=10_000.0, live=False),
+    _p('control_rate', 'Hz', 100.0, 'control steps per second on the node clock (sim time with '
+       'use_sim_time); 0 = one step per delivery message, over its stream time', low=0.0,
+       high=10_000.0, live=False),
     _p('measurement_timeout', 's', 0.5, 'no delivery for this long: the command is held and a '
        'warning logged', low=0.001, high=3600.0),
 )

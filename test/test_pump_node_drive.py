@@ -248,3 +248,46 @@ def test_drive_launch_file_runs_the_orifice_circuit_and_records_the_loop():
                     getattr(n.targets[0], 'id', None) == 'RECORDED')
     assert {e.value for e in recorded.elts} >= {'delivery', 'speed', 'pressure'}
     assert "'topics': RECORDED" in nodes['recorder_node']
+
+
+def test_with_control_rate_zero_the_controller_steps_once_per_message_over_its_stream_time(
+        listener, rclpy_context):
+    """One speed per delivery message, the PI law with dt the message's stream time: a
+    function of the messages alone (what makes the loop repeat in lockstep)."""
+    from std_msgs.msg import Float64MultiArray
+
+    from igp_sim.nodes.array_publisher import layout
+    from igp_sim.nodes.pi_control import PILaw
+    from igp_sim.nodes.pressure_controller import PressureController
+
+    values = {'setpoint': 9e6, 'kp': 2e-6, 'ki': 1e-4, 'speed_min': 0.0, 'speed_max': 600.0,
+              'speed_start': 150.0}
+    controller = PressureController(context=rclpy_context, namespace='/sync',
+                                    parameter_overrides=[
+                                        Parameter('control_rate', value=0.0),
+                                        *(Parameter(k, value=v) for k, v in values.items())])
+    listener.executor.add_node(controller)
+    speeds = []
+    sub = listener.node.create_subscription(Float64, '/sync/speed',
+                                            lambda m: speeds.append(m.data), 10)
+    pub = listener.node.create_publisher(Float64MultiArray, '/sync/delivery', 10)
+    channels = ('t', 'angle', 'flow', 'torque', 'outlet_pressure')
+    rng = np.random.default_rng(3)
+    pressures = [rng.uniform(8e6, 1e7, N) for _ in range(6)]
+    try:
+        assert listener.spin_until(lambda: pub.get_subscription_count() and
+                                   sub.get_publisher_count())
+        for m, p_out in enumerate(pressures):
+            rows = np.zeros((N, 5))
+            rows[:, 0] = (m * N + np.arange(N)) / RATE
+            rows[:, 4] = p_out
+            pub.publish(Float64MultiArray(layout=layout(channels, N), data=rows.ravel()))
+            assert listener.spin_until(lambda m=m: len(speeds) > m)
+        law = PILaw(values['kp'], values['ki'], 0.0, 600.0, output=150.0)
+        expected = [law.step(9e6 - p.mean(), N / RATE) for p in pressures]
+        np.testing.assert_allclose(speeds, expected, rtol=1e-12)
+    finally:
+        listener.node.destroy_subscription(sub)
+        listener.node.destroy_publisher(pub)
+        listener.executor.remove_node(controller)
+        controller.destroy_node()

@@ -6,7 +6,9 @@ The stand-in for the drive controller under test on a HIL bench (relative names)
   torque, outlet_pressure``); the measurement of a control step is the mean outlet pressure
   of the samples received since the step before (the mesh ripple averaged out);
 - publishes ``speed`` (``std_msgs/Float64``, rad/s) at ``control_rate`` on the node clock
-  (sim time with ``use_sim_time``: the loop then runs in lockstep with /clock).
+  (sim time with ``use_sim_time``: the loop then runs in lockstep with /clock), or, with
+  ``control_rate`` 0, once per delivery message with dt its stream time (a function of the
+  messages alone: the loop repeats bit for bit in lockstep).
 
 The law (``igp_sim.nodes.pi_control.PILaw``): speed = clip(kp e + I, speed_min, speed_max)
 with e = setpoint - measurement and the integral kept within the same limits (anti-windup);
@@ -68,13 +70,16 @@ class PressureController(Node):
         self.publisher = self.create_publisher(Float64, 'speed', INPUT_QOS)
         self.create_subscription(Float64MultiArray, 'delivery', self.on_delivery,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self.period = 1.0 / values['control_rate']
-        self.create_timer(self.period, self.step)
+        self._last_t: float | None = None  # t of the last message's last sample (rate 0)
+        self.period = 1.0 / values['control_rate'] if values['control_rate'] else None
+        if self.period is not None:
+            self.create_timer(self.period, self.step)
         self.parameters.listen(self)
         self.get_logger().info(
             f'ready: holding {MEASURED} of {self.resolve_topic_name("delivery")} at '
             f'{values["setpoint"]:g} Pa with speed on {self.publisher.topic_name}, '
-            f'{values["control_rate"]:g} steps/s')
+            f'{values["control_rate"]:g} steps/s' if self.period else
+            'one step per delivery message')
 
     def on_delivery(self, msg: Float64MultiArray) -> None:
         dims = msg.layout.dim
@@ -88,6 +93,27 @@ class PressureController(Node):
         rows = np.frombuffer(msg.data, dtype=np.float64).reshape(dims[0].size, dims[1].size)
         self.measurement.add(rows[:, labels.index(MEASURED)])
         self._last_sample = self.get_clock().now().nanoseconds
+        if self.period is None and 't' in labels and len(rows):
+            self.step_on_message(rows[:, labels.index('t')])
+
+    def step_on_message(self, t: np.ndarray) -> None:
+        """One control step per message (``control_rate`` 0): dt is the stream time since the
+        last message's last sample (the message's own span, one sample more, for the first
+        message of a stream; held for a single-sample first message).
+        """
+        last, self._last_t = self._last_t, float(t[-1])
+        if last is not None and last < t[-1]:
+            dt = float(t[-1]) - last
+        elif len(t) > 1:  # the first message, or the stream restarted at t = 0
+            dt = float(t[-1] - t[0]) * len(t) / (len(t) - 1)
+        else:
+            dt = 0.0
+        measured = self.measurement.take()
+        if measured is None or not (dt > 0.0 and np.isfinite(dt)):
+            self.publisher.publish(Float64(data=self.law.output))
+            return
+        self.publisher.publish(Float64(data=self.law.step(self.values['setpoint'] - measured,
+                                                          dt)))
 
     def step(self) -> None:
         """One control step: the PI law on the mean since the last step, published."""
