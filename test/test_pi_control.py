@@ -120,3 +120,13 @@ def test_the_measurement_is_the_mean_of_the_finite_samples_since_the_last_take()
     assert mean.take() == pytest.approx(2.0)
     assert mean.nonfinite == 2
     assert mean.take() is None
+
+
+def test_a_messages_stream_time_counts_from_the_last_sample_before_it():
+    from igp_sim.nodes.pi_control import message_dt
+
+    t = np.arange(200, 400) / 20_000.0
+    assert message_dt(t, 199 / 20_000.0) == pytest.approx(0.01, rel=1e-12)
+    assert message_dt(t, None) == pytest.approx(0.01, rel=1e-12)  # its span, one sample more
+    assert message_dt(np.arange(200) / 20_000.0, 0.5) == pytest.approx(0.01, rel=1e-12)
+    assert message_dt(np.array([3.0]), None) == 0.0

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['PILaw', 'SampleMean']
+__all__ = ['PILaw', 'SampleMean', 'message_dt']
 
 
 class PILaw:
@@ -93,3 +93,15 @@ class SampleMean:
         mean = self._sum / self._count
         self._sum, self._count = 0.0, 0
         return mean
+
+
+def message_dt(t: np.ndarray, last_t: float | None) -> float:
+    """The stream time a message of sample times ``t`` covers: since ``last_t``, the last
+    sample of the message before (if given and earlier); else, for the first message of a
+    stream, its own span and one sample more; 0 for a single-sample first message.
+    """
+    if last_t is not None and last_t < t[-1]:
+        return float(t[-1]) - last_t
+    if len(t) > 1:
+        return float(t[-1] - t[0]) * len(t) / (len(t) - 1)
+    return 0.0

@@ -30,7 +30,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 
 from igp_sim.nodes.input_qos import INPUT_QOS
 from igp_sim.nodes.node_parameters import NodeParameters
-from igp_sim.nodes.pi_control import PILaw, SampleMean
+from igp_sim.nodes.pi_control import PILaw, SampleMean, message_dt
 from igp_sim.nodes.throttle import WarningThrottle
 from igp_sim.parameters import CONTROLLER_PARAMETERS, ParameterError
 
@@ -101,13 +101,8 @@ class PressureController(Node):
         last message's last sample (the message's own span, one sample more, for the first
         message of a stream; held for a single-sample first message).
         """
-        last, self._last_t = self._last_t, float(t[-1])
-        if last is not None and last < t[-1]:
-            dt = float(t[-1]) - last
-        elif len(t) > 1:  # the first message, or the stream restarted at t = 0
-            dt = float(t[-1] - t[0]) * len(t) / (len(t) - 1)
-        else:
-            dt = 0.0
+        dt = message_dt(t, self._last_t)
+        self._last_t = float(t[-1])
         measured = self.measurement.take()
         if measured is None or not (dt > 0.0 and np.isfinite(dt)):
             self.publisher.publish(Float64(data=self.law.output))
