@@ -244,3 +244,18 @@ def test_writes_through_the_compiled_loop_with_the_writer_profile(listener, node
     output = node.output()
     assert 'Fast DDS writer profile' in output and 'NACK suppression 5 ms' in output
     assert 'XMLPARSER' not in output and 'Error' not in output, output
+
+
+def test_a_load_area_has_no_effect_in_the_fixed_circuit_and_says_so(listener, node):
+    pub = listener.node.create_publisher(Float64, 'load_area', 10)
+    try:
+        assert listener.spin_until(lambda: pub.get_subscription_count() > 0)
+        pub.publish(Float64(data=2e-6))
+        assert listener.spin_until(lambda: '/load_area: 2e-06 has no effect with circuit: '
+                                   'fixed' in node.output(), 5), node.output()
+        pub.publish(Float64(data=-1.0))  # and a bad one is refused with the table's range
+        assert listener.spin_until(lambda: "/load_area: rejected -1.0: parameter 'load_area': "
+                                   'invalid value -1.0; valid range [0, 0.01] m^2'
+                                   in node.output(), 5), node.output()
+    finally:
+        listener.node.destroy_publisher(pub)

@@ -54,9 +54,11 @@ def newest(listener, topic, seconds):
 
 
 def wait_stream(listener, seconds):
-    """Spin until ``seconds`` more of stream time have come on delivery."""
+    """Spin for ``seconds``, and until as much stream time has come on delivery (so that a
+    backlog taken first does not shorten the wait)."""
     stream = listener.streams['delivery']
     t1 = stream[-1][2][-1, 0] + seconds
+    listener.spin_for(seconds)
     assert listener.spin_until(lambda: stream[-1][2][-1, 0] >= t1, 10 + 2 * seconds)
 
 
@@ -113,6 +115,23 @@ def test_outlet_pressure_does_not_set_the_orifice_circuits_pressure(listener, in
     out = node.output()
     assert 'does not set the outlet pressure with circuit: orifice' in out
     assert out.count('does not set the outlet pressure') == 1  # throttled
+    listener.spin_for(1.1)  # (past the throttle's interval) a parameter set says so too
+    assert node_set(listener, 'outlet_pressure', 3e6).successful
+    assert listener.spin_until(lambda: 'parameter outlet_pressure = 3e+06 does not set the '
+                               'outlet pressure' in node.output(), 5), node.output()
+    wait_stream(listener, 0.3)
+    assert newest(listener, 'delivery', 0.2)[:, 4].mean() == pytest.approx(steady, rel=0.02)
+
+
+def node_set(listener, name, value):
+    """Set one double parameter of the pump through its service; the SetParametersResult."""
+    from rcl_interfaces.msg import Parameter as Param
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    request = SetParameters.Request(parameters=[Param(name=name, value=pv)])
+    return listener.call(SetParameters, '/pump_node/set_parameters', request).results[0]
 
 
 def test_the_controller_brings_the_outlet_pressure_back_after_a_load_step(
