@@ -28,11 +28,19 @@ is ``stepping.advance_pair``; its steps are free of the sample grid and a pair's
 reach past the last sample (cut back if the inputs change), so at constant inputs the samples
 do not depend on how they are grouped into ``advance`` calls.
 
-A pair none of whose cells can be reported (each has a newer cell of its kind) is frozen: it is
-not integrated until one of its cells is the newest again (after a reversal), when it is
-brought up to date at the mean speed since it was frozen (exact at constant speed). Turning
-forward this happens at the end of every pair's life (once the next pair's V2 is born), so it
-saves the work on cells nobody sees.
+A pair none of whose cells can be reported (each has a newer cell of its kind) is frozen
+(``delivery=False``): it is not integrated until one of its cells is the newest again (after a
+reversal), when it is brought up to date at the mean speed since it was frozen (exact at
+constant speed). Turning forward this happens at the end of every pair's life (once the next
+pair's V2 is born), so it saves the work on cells nobody sees. With delivery (the default)
+every live cell counts in the delivered flow and the shaft torque (docs/model.md section 10:
+``delivery.pair_exchange`` and ``delivery.outlet_chamber_rate``, summed over the slots at each
+sample), so nothing is frozen: such a pair goes on, replaying or recording the rest of its
+life.
+
+The outlet circuit (``circuit: orifice``, ``Slots.circuit``): the outlet pressure is a state,
+advanced at each sample by ``stream_kernels.circuit_pressure`` from the delivered flow; the
+cells see it held (``stream_kernels._held_pressure``), as an input that changes at a sample.
 
 Replay. Every pair enters its span at the same local drive angle in the same state, and its
 steps are free of the sample grid, so at constant inputs every pair admitted with the same
@@ -296,10 +304,12 @@ class PressureStream:
             raise ValueError('circuit cannot change while the stream runs')
         self._circuit_constants(model.params)
         counters = self._slots.counters
-        counters[N_MODEL] = self._store(model)
-        if counters[N_RECORD] != REC_OFF:
+        row = self._store(model)
+        if counters[N_RECORD] != REC_OFF and row != counters[N_MODEL]:
             counters[N_RECORD] = REC_NONE  # the next pair admitted is recorded anew
+        counters[N_MODEL] = row
         self._model = model
+        self._given = None  # (the next call puts its load area in force: None is the model's)
         self._fit_slots()
 
     # --- model rows and slots ------------------------------------------------------------------
@@ -310,7 +320,7 @@ class PressureStream:
         if self._rows:
             used.add(int(self._slots.counters[N_MODEL]))
         for row, held in enumerate(self._rows):
-            if held is model:
+            if held is model or _same_pair_model(held, model):
                 return row
         free = [row for row in range(len(self._rows)) if row not in used]
         table = self._table
@@ -560,3 +570,11 @@ class PressureStream:
             self._slots.ints[:] = 0
             self._slots.counters[N_FULL] = 0
             self._fit_slots(extra=self._slots.ints.shape[0])
+
+
+def _same_pair_model(a: PressureModel | None, b: PressureModel) -> bool:
+    """Whether the pairs of ``a`` and ``b`` follow the same equations (the same constants and
+    groove tables: a model that differs only in the outlet circuit or the port pressures).
+    """
+    return a is not None and np.array_equal(a.constants, b.constants) and \
+        all(np.array_equal(x, y) for x, y in zip(a.tables, b.tables))
