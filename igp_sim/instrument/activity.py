@@ -217,11 +217,6 @@ class Activity:
         """Drive angle turned since armed at each of the angles ``a`` (rad, wrapped to
         [0, 2 pi)); a step between samples is taken as the shorter way round.
         """
-        if self._teeth is None:
-            from igp_sim.parameters import ParameterError
-            raise ParameterError(f'parameter faults: entry {self.fault.index} '
-                                 f'({self.fault.name}): a mesh trigger needs the pinion\'s '
-                                 f'teeth, which this instrument was not given')
         previous = a[0] if math.isnan(self._last_angle) else self._last_angle
         step = np.diff(a, prepend=previous)
         step = np.mod(step + math.pi, _TWO_PI) - math.pi

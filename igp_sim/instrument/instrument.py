@@ -29,6 +29,7 @@ from igp_sim.instrument.faults import (
 )
 from igp_sim.instrument.noise import standard_normal, stream_id, uniform
 from igp_sim.instrument.transducer import Transducer, TransducerSettings
+from igp_sim.parameters import ParameterError
 
 __all__ = ['Instrument', 'warm_up', 'MAX_EVENTS']
 
@@ -113,6 +114,11 @@ class Instrument:
             self._held: dict[tuple[str, int], float] = {}  # (name, channel) -> held reading
 
     def _run(self, fault: Fault) -> _Run:
+        if fault.trigger == 'mesh' and self.teeth is None:
+            raise ParameterError(f'parameter faults: entry {fault.index} ({fault.name}): '
+                                 f'field \'trigger\': invalid value \'mesh\'; valid: p1, p2, '
+                                 f'angle, external (this instrument is not given the pinion\'s '
+                                 f'teeth, so it counts no mesh cycles)')
         activity = Activity(fault, self.sample_rate, self._settings.seed, self.teeth)
 
         def emit(edge: str, index: int) -> None:

@@ -53,7 +53,8 @@ class BenchInstrument(MessageProcessor):
         self._settings = settings  # the latest accepted (may not have reached the stream yet)
         self._faults_text: str = values['faults']
         self.instrument = Instrument(settings, self.sample_rate,
-                                     parse_faults(self._faults_text, 0.0))
+                                     parse_faults(self._faults_text, 0.0),
+                                     teeth=int(values['teeth_pinion']))
         self._lock = threading.Lock()
         self._delay = DelayLine()
         self.dropped = self.delayed = self.resets = self.lost_at_restart = 0
@@ -135,9 +136,10 @@ class BenchInstrument(MessageProcessor):
                 ) -> list[tuple[np.ndarray, np.ndarray]]:
         if self._true is not None:
             self._true.publish(rows)
-        rows[:, 2:4] = self.instrument.process(first_index, rows[:, 2:4])
+        # (t, angle feed the angle triggers and change in place where a freeze fault acts)
+        rows[:, 2:4] = self.instrument.process(first_index, rows[:, 2:4], rows[:, 0:2])
         dropped, delay = self.instrument.message_fate(first_index, len(rows))
-        t_last = float(rows[-1, 0])
+        t_last = (first_index + len(rows) - 1) / self.sample_rate  # (t itself may be frozen)
         out: list[tuple[np.ndarray, np.ndarray]] = []
         if dropped:
             self.dropped += 1
