@@ -70,7 +70,7 @@
     sensor_bandwidth: 0.0
     # damping ratio of the transducer second-order response; valid (0, 10]
     sensor_damping: 0.7071067811865475
-    # white noise on p1 and p2, rms; valid [0, 1e+09] Pa
+    # white noise of the reading, rms; valid [0, 1e+09] Pa
     sensor_noise: 0.0
     # seed of the transducer noise and the random faults; valid [0, 2.14748e+09]
     sensor_seed: 0
@@ -84,7 +84,39 @@
     sensor_offset: 0.0
     # transducer gain (sensitivity error); valid [-100, 100]
     sensor_gain: 1.0
+    # p1 only: natural frequency of the transducer second-order response (0 = ideal) (nan: sensor_bandwidth applies); valid [0, 1e+06] or nan (as sensor_bandwidth) Hz
+    sensor_p1_bandwidth: .nan
+    # p1 only: damping ratio of the transducer second-order response (nan: sensor_damping applies); valid (0, 10] or nan (as sensor_damping)
+    sensor_p1_damping: .nan
+    # p1 only: white noise of the reading, rms (nan: sensor_noise applies); valid [0, 1e+09] or nan (as sensor_noise) Pa
+    sensor_p1_noise: .nan
+    # p1 only: transducer resolution, Pa per count (0 = none) (nan: sensor_resolution applies); valid [0, 1e+08] or nan (as sensor_resolution) Pa
+    sensor_p1_resolution: .nan
+    # p1 only: transducer range minimum (gauge); readings saturate (nan: sensor_range_min applies); valid [-1e+12, 1e+12] or nan (as sensor_range_min) Pa
+    sensor_p1_range_min: .nan
+    # p1 only: transducer range maximum (gauge); readings saturate (nan: sensor_range_max applies); valid [-1e+12, 1e+12] or nan (as sensor_range_max) Pa
+    sensor_p1_range_max: .nan
+    # p1 only: transducer zero offset (nan: sensor_offset applies); valid [-1e+09, 1e+09] or nan (as sensor_offset) Pa
+    sensor_p1_offset: .nan
+    # p1 only: transducer gain (sensitivity error) (nan: sensor_gain applies); valid [-100, 100] or nan (as sensor_gain)
+    sensor_p1_gain: .nan
+    # p2 only: natural frequency of the transducer second-order response (0 = ideal) (nan: sensor_bandwidth applies); valid [0, 1e+06] or nan (as sensor_bandwidth) Hz
+    sensor_p2_bandwidth: .nan
+    # p2 only: damping ratio of the transducer second-order response (nan: sensor_damping applies); valid (0, 10] or nan (as sensor_damping)
+    sensor_p2_damping: .nan
+    # p2 only: white noise of the reading, rms (nan: sensor_noise applies); valid [0, 1e+09] or nan (as sensor_noise) Pa
+    sensor_p2_noise: .nan
+    # p2 only: transducer resolution, Pa per count (0 = none) (nan: sensor_resolution applies); valid [0, 1e+08] or nan (as sensor_resolution) Pa
+    sensor_p2_resolution: .nan
+    # p2 only: transducer range minimum (gauge); readings saturate (nan: sensor_range_min applies); valid [-1e+12, 1e+12] or nan (as sensor_range_min) Pa
+    sensor_p2_range_min: .nan
+    # p2 only: transducer range maximum (gauge); readings saturate (nan: sensor_range_max applies); valid [-1e+12, 1e+12] or nan (as sensor_range_max) Pa
+    sensor_p2_range_max: .nan
+    # p2 only: transducer zero offset (nan: sensor_offset applies); valid [-1e+09, 1e+09] or nan (as sensor_offset) Pa
+    sensor_p2_offset: .nan
+    # p2 only: transducer gain (sensitivity error) (nan: sensor_gain applies); valid [-100, 100] or nan (as sensor_gain)
+    sensor_p2_gain: .nan
     # also publish pressure_true, the ideal p1/p2 on the same sample grid; valid true or false
     publish_true_pressure: false
-    # sensor faults, a YAML list of {channel, kind, start, duration, value, rate} (see docs/pump_node.md); valid any text
+    # sensor faults, a YAML list of {name, channel, kind, start, duration, value, ...} (see --help and docs/pump_node.md); valid any text
     faults: '[]'

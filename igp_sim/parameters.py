@@ -35,6 +35,8 @@ class ParameterSpec:
     ``choices`` lists the allowed values of a string or enumerated integer parameter.
     ``live`` is False for what cannot change while the pump runs: the gear and side-plate
     geometry (the cells would have to be generated anew) and the stream's sample grid.
+    ``inherits`` names the row whose value applies while this (float) one is NaN, "not set"
+    (its default): a per-channel setting over the shared one.
     """
 
     name: str
@@ -48,6 +50,7 @@ class ParameterSpec:
     high_open: bool = False
     choices: tuple[Any, ...] | None = None
     live: bool = True
+    inherits: str | None = None
 
     @property
     def range_text(self) -> str:
@@ -62,7 +65,8 @@ class ParameterSpec:
         hi = ')' if self.high_open else ']'
         low = '-inf' if self.low is None else f'{self.low:g}'
         high = 'inf' if self.high is None else f'{self.high:g}'
-        return f'{lo}{low}, {high}{hi}'
+        unset = f' or nan (as {self.inherits})' if self.inherits else ''
+        return f'{lo}{low}, {high}{hi}{unset}'
 
     @property
     def valid_text(self) -> str:
@@ -146,16 +150,15 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
        kind=bool, live=False),
 )
 
-#: The bench instrument of pump_node (igp_sim/instrument): the transducer between the ideal
-#: cell pressures and the published ``pressure`` topic (defaults ideal) and the fault list.
-INSTRUMENT_PARAMETERS: tuple[ParameterSpec, ...] = (
+#: The transducer settings of both channels (the per-channel rows below override them).
+_SHARED_SENSOR: tuple[ParameterSpec, ...] = (
     _p('sensor_bandwidth', 'Hz', 0.0,
        'natural frequency of the transducer second-order response (0 = ideal)', low=0.0,
        high=1e6),
     _p('sensor_damping', '-', 1.0 / math.sqrt(2.0),
        'damping ratio of the transducer second-order response', low=0.0, high=10.0,
        low_open=True),
-    _p('sensor_noise', 'Pa', 0.0, 'white noise on p1 and p2, rms', low=0.0, high=1e9),
+    _p('sensor_noise', 'Pa', 0.0, 'white noise of the reading, rms', low=0.0, high=1e9),
     _p('sensor_seed', '-', 0, 'seed of the transducer noise and the random faults', kind=int,
        low=0, high=2**31 - 1),
     _p('sensor_resolution', 'Pa', 0.0, 'transducer resolution, Pa per count (0 = none)',
@@ -166,11 +169,22 @@ INSTRUMENT_PARAMETERS: tuple[ParameterSpec, ...] = (
        low=-1e12, high=1e12),
     _p('sensor_offset', 'Pa', 0.0, 'transducer zero offset', low=-1e9, high=1e9),
     _p('sensor_gain', '-', 1.0, 'transducer gain (sensitivity error)', low=-100.0, high=100.0),
+)
+
+#: The bench instrument of pump_node (igp_sim/instrument): the transducers between the ideal
+#: cell pressures and the published ``pressure`` topic (defaults ideal; ``sensor_p1_*`` and
+#: ``sensor_p2_*`` give one channel its own setting) and the fault list.
+INSTRUMENT_PARAMETERS: tuple[ParameterSpec, ...] = (
+    *_SHARED_SENSOR,
+    *(_p(f'sensor_{channel}_{row.name[7:]}', row.unit, math.nan,
+         f'{channel} only: {row.description} (nan: sensor_{row.name[7:]} applies)',
+         low=row.low, high=row.high, low_open=row.low_open, inherits=row.name)
+      for channel in ('p1', 'p2') for row in _SHARED_SENSOR if row.name != 'sensor_seed'),
     _p('publish_true_pressure', '-', False,
        'also publish pressure_true, the ideal p1/p2 on the same sample grid', kind=bool,
        live=False),
-    _p('faults', '-', '[]', 'sensor faults, a YAML list of {channel, kind, start, duration, '
-       'value, rate} (see docs/pump_node.md)', kind=str),
+    _p('faults', '-', '[]', 'sensor faults, a YAML list of {name, channel, kind, start, '
+       'duration, value, ...} (see --help and docs/pump_node.md)', kind=str),
 )
 
 _ALL = {p.name: p for p in MODEL_PARAMETERS + NODE_PARAMETERS + INSTRUMENT_PARAMETERS}
@@ -208,6 +222,8 @@ def validate_value(name: str, value: Any) -> Any:
         number = float(value)
     except (TypeError, ValueError):
         raise ParameterError(f'{bad} (not a number); valid: {row.valid_text}') from None
+    if math.isnan(number) and row.inherits and row.kind is float:
+        return number  # not set: the row it inherits applies
     if not math.isfinite(number):
         raise ParameterError(f'{bad} (not finite); valid: {row.valid_text}')
     if row.kind is int:

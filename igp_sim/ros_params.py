@@ -62,7 +62,8 @@ def descriptor(row: ParameterSpec, read_only: bool = False) -> ParameterDescript
         additional_constraints=f'valid: {row.range_text}' +
         (f' {row.unit}' if row.unit not in ('', '-') and row.choices is None else ''),
         read_only=read_only)
-    if row.kind is float and (row.low is not None or row.high is not None):
+    if row.kind is float and (row.low is not None or row.high is not None) and not row.inherits:
+        # (a row that may be NaN, "not set", states its range in the constraints only)
         desc.floating_point_range = [FloatingPointRange(
             from_value=-math.inf if row.low is None else float(row.low),
             to_value=math.inf if row.high is None else float(row.high), step=0.0)]

@@ -33,7 +33,9 @@ def test_descriptors_follow_the_table():
         if row.unit not in ('', '-'):
             assert f'[{row.unit}]' in d.description
         assert row.range_text in d.additional_constraints
-        if row.kind is float:
+        if row.kind is float and row.inherits:  # NaN, "not set", is outside any ROS range
+            assert not d.floating_point_range and 'or nan' in d.additional_constraints
+        elif row.kind is float:
             r = d.floating_point_range[0]
             assert (r.from_value, r.to_value) == (row.low, row.high)
         if row.kind is int:
@@ -49,7 +51,8 @@ def test_committed_params_file_equals_the_table():
     values = load_yaml(path)
     assert list(values) == [row.name for row in ROWS]
     for row in ROWS:
-        assert values[row.name] == row.default and type(values[row.name]) is row.kind, row.name
+        same = values[row.name] == row.default or (row.inherits and math.isnan(values[row.name]))
+        assert same and type(values[row.name]) is row.kind, row.name
 
 
 def test_yaml_scalars_keep_their_type():

@@ -140,6 +140,18 @@ def instrument_two_messages() -> np.ndarray:
 
 
 @scenario
+def instrument_per_channel() -> np.ndarray:
+    """The readings of ``instrument_input()`` through p1 and p2 with settings of their own
+    (test_instrument_channels' ``VALUES``)."""
+    from test_instrument_channels import FS, VALUES
+
+    from igp_sim.instrument import Instrument, TransducerSettings
+
+    return Instrument(TransducerSettings.from_parameters(VALUES), FS).process(
+        0, instrument_input())
+
+
+@scenario
 def held_rows() -> tuple[Any, ...]:
     """Rows of ``advance_rows`` with non-finite pressures put in and held by
     ``hold_nonfinite``: (hold.ENABLED, p, v, the hold's result, the last finite values)."""

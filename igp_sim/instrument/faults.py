@@ -41,9 +41,12 @@ import dataclasses
 import functools
 import math
 from collections.abc import Iterable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from igp_sim.parameters import ParameterError
+
+if TYPE_CHECKING:
+    from igp_sim.instrument.transducer import TransducerSettings
 
 __all__ = ['Fault', 'parse_faults', 'check_cost', 'check_saturation', 'cost', 'KINDS',
            'SIGNAL_KINDS', 'MESSAGE_KINDS', 'MAX_DELAY_S', 'MAX_ENTRIES', 'MAX_TEXT']
@@ -279,24 +282,29 @@ def check_cost(faults: tuple[Fault, ...], sample_rate: float, message_rate: floa
             f'lower sample_rate')
 
 
-def check_saturation(faults: tuple[Fault, ...], range_min: float, range_max: float) -> None:
+def check_saturation(faults: tuple[Fault, ...], settings: TransducerSettings) -> None:
     """``ParameterError`` if a ``saturate`` fault, or a ``wire_break`` without a value, would
-    read a range bound left at its default (+-1e12 Pa, "no range"): a saturating sensor reads
-    the end of its range, so it needs one.
+    read a range bound of its channel left at its default (+-1e12 Pa, "no range"): a
+    saturating sensor reads the end of its range, so it needs one.
     """
     for f in faults:
         if f.kind == 'saturate':
-            name, bound = (('sensor_range_min', range_min) if f.value < 0 else
-                           ('sensor_range_max', range_max))
+            field = 'range_min' if f.value < 0 else 'range_max'
             other = '' if f.value < 0 else ' (or give value < 0 to read sensor_range_min)'
         elif f.kind == 'wire_break' and math.isnan(f.value):
-            name, bound, other = 'sensor_range_min', range_min, ' (or give the value it reads)'
+            field, other = 'range_min', ' (or give the value it reads)'
         else:
             continue
-        if abs(bound) >= NO_RANGE:
-            raise ParameterError(
-                f'parameter faults: entry {f.index} ({f.kind}) reads {name}, which is not set '
-                f'({bound:g} Pa, no range): set {name} to the transducer\'s range' + other)
+        for c in f.channels:
+            bound = getattr(settings.channel(c), field)
+            if abs(bound) >= NO_RANGE:
+                ch = ('p1', 'p2')[c]
+                own = field in dict(settings.p1 if c == 0 else settings.p2)
+                name = f'sensor_{ch}_{field}' if own else f'sensor_{field}'
+                raise ParameterError(
+                    f'parameter faults: entry {f.index} ({f.kind}) reads {name}, which is not '
+                    f'set ({bound:g} Pa, no range) on {ch}: set {name} to the transducer\'s '
+                    f'range' + ('' if own else f' (sensor_{ch}_{field} for {ch} alone)') + other)
 
 
 #: A range bound at or beyond this (Pa) is "no range" (the table's default).

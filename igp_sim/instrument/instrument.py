@@ -271,7 +271,7 @@ class Instrument:
             kind = run.fault.kind
             if kind in SENSITIVITY_KINDS:
                 for c in run.fault.channels:
-                    self._sensitivity(run, mask, out[:, c], t)
+                    self._sensitivity(run, mask, out[:, c], t, c)
         for run, mask, _ in acting:
             if run.fault.kind in ADDITIVE_KINDS:
                 for c in run.fault.channels:
@@ -300,10 +300,11 @@ class Instrument:
         a = run.activity
         return run.fault.start if not run.fault.trigger else a.k0 / self.sample_rate
 
-    def _sensitivity(self, run: _Run, mask: np.ndarray, y: np.ndarray, t: np.ndarray) -> None:
+    def _sensitivity(self, run: _Run, mask: np.ndarray, y: np.ndarray, t: np.ndarray,
+                     channel: int) -> None:
         """``gain_step``: the sensitivity times ``value`` (the zero offset stays)."""
         factor = 1.0 + (run.fault.value - 1.0) * self._ramp(run, t[mask])
-        offset = self._settings.offset
+        offset = self._settings.channel(channel).offset
         y[mask] = (y[mask] - offset) * factor + offset
 
     def _add(self, run: _Run, mask: np.ndarray, y: np.ndarray, t: np.ndarray, seed: int,
@@ -336,7 +337,7 @@ class Instrument:
     def _replace(self, run: _Run, mask: np.ndarray, was_on: bool, y: np.ndarray,
                  channel: int) -> None:
         """Apply a fault that replaces the reading to ``y`` in place where ``mask``."""
-        fault, s = run.fault, self._settings
+        fault, s = run.fault, self._settings.channel(channel)
         if fault.kind == 'stuck':
             self._hold(run, mask, was_on, y, channel)
         elif fault.kind == 'saturate':

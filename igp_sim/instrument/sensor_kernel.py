@@ -16,7 +16,8 @@ Three in-place steps over ``x`` (n samples x C channels, Pa), in the order of
   ``np.round``), then saturation at ``RANGE_MIN`` / ``RANGE_MAX``; NaN stays NaN.
 
 ``sense`` runs all three. The settings are one float64 array (``coefficients``, layout below);
-nothing allocates. Without numba the same functions run on numpy and scipy, with the same
+nothing allocates. With channels of their own settings the array holds one such block per
+channel (``block``). Without numba the same functions run on numpy and scipy, with the same
 numbers.
 """
 
@@ -36,7 +37,7 @@ if ENABLED:
 
 _jit.register(__name__)
 
-__all__ = ['coefficients', 'respond', 'add_noise', 'digitise', 'sense', 'SIZE']
+__all__ = ['coefficients', 'block', 'respond', 'add_noise', 'digitise', 'sense', 'SIZE']
 
 # --- layout of the settings array ---------------------------------------------------------
 FILTER = 0  # 1 if the biquad runs
@@ -75,6 +76,21 @@ def coefficients(b: np.ndarray | None, a: np.ndarray | None, rest: np.ndarray | 
     return out
 
 
+@jit(inline=True)
+def block(coef: np.ndarray, c: int) -> int:
+    """The index of channel ``c``'s settings in ``coef``: 0 with one block for all channels,
+    else ``c * SIZE`` (the last block for a channel beyond the blocks).
+
+    Parameters
+    ----------
+    coef : numpy.ndarray
+        The settings (``SIZE`` or ``C * SIZE``; ``coefficients``).
+    c : int
+        The channel.
+    """
+    return min(c, coef.shape[0] // SIZE - 1) * SIZE
+
+
 @jit
 def respond(x: np.ndarray, coef: np.ndarray, zi: np.ndarray) -> None:
     """The sensing element's dynamics, gain and offset, in place on ``x`` (n x C, Pa); the
@@ -85,14 +101,16 @@ def respond(x: np.ndarray, coef: np.ndarray, zi: np.ndarray) -> None:
     x : numpy.ndarray
         Samples (n x C, Pa), in place.
     coef : numpy.ndarray
-        The settings (``SIZE``; ``coefficients``).
+        The settings (``SIZE``, or ``SIZE`` per channel; ``coefficients``).
     zi : numpy.ndarray
         The filter state (2 x C), carried across calls.
     """
     n, channels = x.shape
-    if coef[FILTER] != 0.0:
-        b0, b1, b2, a1, a2 = coef[B0], coef[B1], coef[B2], coef[A1], coef[A2]
-        for c in range(channels):
+    for c in range(channels):
+        o = block(coef, c)
+        if coef[o + FILTER] != 0.0:
+            b0, b1, b2 = coef[o + B0], coef[o + B1], coef[o + B2]
+            a1, a2 = coef[o + A1], coef[o + A2]
             z0, z1 = zi[0, c], zi[1, c]
             for i in range(n):
                 v = x[i, c]
@@ -100,22 +118,20 @@ def respond(x: np.ndarray, coef: np.ndarray, zi: np.ndarray) -> None:
                     z0 = z1 = math.nan
                     continue
                 if math.isnan(z0):
-                    z0 = coef[ZS0] * v
+                    z0 = coef[o + ZS0] * v
                 if math.isnan(z1):
-                    z1 = coef[ZS1] * v
+                    z1 = coef[o + ZS1] * v
                 y = z0 + b0 * v
                 z0 = z1 + v * b1 - y * a1
                 z1 = v * b2 - y * a2
                 x[i, c] = y
             zi[0, c], zi[1, c] = z0, z1
-    gain, offset = coef[GAIN], coef[OFFSET]
-    if gain != 1.0:
-        for i in range(n):
-            for c in range(channels):
+        gain, offset = coef[o + GAIN], coef[o + OFFSET]
+        if gain != 1.0:
+            for i in range(n):
                 x[i, c] *= gain
-    if offset != 0.0:
-        for i in range(n):
-            for c in range(channels):
+        if offset != 0.0:
+            for i in range(n):
                 x[i, c] += offset
 
 
@@ -132,19 +148,19 @@ def add_noise(x: np.ndarray, first: int, coef: np.ndarray, key: np.ndarray,
     first : int
         Stream index of the first sample.
     coef : numpy.ndarray
-        The settings (``SIZE``).
+        The settings (``SIZE``, or ``SIZE`` per channel).
     key : numpy.ndarray
         The seed's key (uint64, ``noise.key``).
     ndtri : int
         Address of scipy's ``ndtri`` (``ccall.ndtri_address``).
     """
-    scale = coef[NOISE]
-    if scale == 0.0:
-        return
     n, channels = x.shape
     k = key[0]
-    for i in range(n):
-        for c in range(channels):
+    for c in range(channels):
+        scale = coef[block(coef, c) + NOISE]
+        if scale == 0.0:
+            continue
+        for i in range(n):
             index = np.uint64((first + i) * channels + c + 1)
             bits = index * _GOLDEN ^ k
             bits = (bits ^ (bits >> _S30)) * _MIX1
@@ -163,12 +179,13 @@ def digitise(x: np.ndarray, coef: np.ndarray) -> None:
     x : numpy.ndarray
         Samples (n x C, Pa), in place.
     coef : numpy.ndarray
-        The settings (``SIZE``).
+        The settings (``SIZE``, or ``SIZE`` per channel).
     """
-    resolution, low, high = coef[RESOLUTION], coef[RANGE_MIN], coef[RANGE_MAX]
     n, channels = x.shape
-    for i in range(n):
-        for c in range(channels):
+    for c in range(channels):
+        o = block(coef, c)
+        resolution, low, high = coef[o + RESOLUTION], coef[o + RANGE_MIN], coef[o + RANGE_MAX]
+        for i in range(n):
             v = x[i, c]
             if resolution > 0.0:
                 v = np.rint(v / resolution) * resolution
@@ -205,15 +222,20 @@ def sense(x: np.ndarray, first: int, coef: np.ndarray, zi: np.ndarray, key: np.n
 
 
 if not ENABLED:  # without numba: numpy and scipy, the same numbers
+    def block(coef: np.ndarray, c: int) -> int:  # noqa: F811
+        """The index of channel ``c``'s settings in ``coef`` (see above)."""
+        return min(c, coef.shape[0] // SIZE - 1) * SIZE
+
     def respond(x: np.ndarray, coef: np.ndarray, zi: np.ndarray) -> None:  # noqa: F811
         """The sensing element's dynamics, gain and offset, in place (see above)."""
-        if coef[FILTER] != 0.0:
-            from scipy.signal import lfilter  # (here: scipy.signal takes about 1 s to import)
+        for c in range(x.shape[1]):
+            o = block(coef, c)
+            if coef[o + FILTER] != 0.0:
+                from scipy.signal import lfilter  # (here: scipy.signal takes about 1 s)
 
-            b = coef[[B0, B1, B2]]
-            a = np.array([1.0, coef[A1], coef[A2]])
-            rest = coef[[ZS0, ZS1]]
-            for c in range(x.shape[1]):
+                b = coef[[o + B0, o + B1, o + B2]]
+                a = np.array([1.0, coef[o + A1], coef[o + A2]])
+                rest = coef[[o + ZS0, o + ZS1]]
                 ok = np.isfinite(x[:, c])
                 edges = np.flatnonzero(np.diff(np.concatenate(([0], ok, [0]))))
                 for begin, end in zip(edges[::2], edges[1::2], strict=True):
@@ -223,26 +245,30 @@ if not ENABLED:  # without numba: numpy and scipy, the same numbers
                     x[begin:end, c], zi[:, c] = lfilter(b, a, x[begin:end, c], zi=state)
                 if len(ok) and not ok[-1]:
                     zi[:, c] = np.nan
-        if coef[GAIN] != 1.0:
-            x *= coef[GAIN]
-        if coef[OFFSET] != 0.0:
-            x += coef[OFFSET]
+            if coef[o + GAIN] != 1.0:
+                x[:, c] *= coef[o + GAIN]
+            if coef[o + OFFSET] != 0.0:
+                x[:, c] += coef[o + OFFSET]
 
     def add_noise(x: np.ndarray, first: int, coef: np.ndarray, key: np.ndarray,  # noqa: F811
                   ndtri: int) -> None:
         """Add the white noise of stream samples ``first ..`` in place (see above)."""
-        if coef[NOISE] == 0.0:
-            return
         n, channels = x.shape
+        scales = np.array([coef[block(coef, c) + NOISE] for c in range(channels)])
+        if not scales.any():
+            return
         draws = standard_normal(int(key[1]), 0, first * channels, n * channels)
-        x += coef[NOISE] * draws.reshape(n, channels)
+        draws = draws.reshape(n, channels)
+        for c in np.flatnonzero(scales):
+            x[:, c] += scales[c] * draws[:, c]
 
     def digitise(x: np.ndarray, coef: np.ndarray) -> None:  # noqa: F811
         """Quantise and saturate in place (see above)."""
-        if coef[RESOLUTION] > 0.0:
-            np.round(x / coef[RESOLUTION], out=x)
-            x *= coef[RESOLUTION]
-        np.clip(x, coef[RANGE_MIN], coef[RANGE_MAX], out=x)
+        for c in range(x.shape[1]):
+            o = block(coef, c)
+            if coef[o + RESOLUTION] > 0.0:
+                x[:, c] = np.round(x[:, c] / coef[o + RESOLUTION]) * coef[o + RESOLUTION]
+            np.clip(x[:, c], coef[o + RANGE_MIN], coef[o + RANGE_MAX], out=x[:, c])
 
     def sense(x: np.ndarray, first: int, coef: np.ndarray, zi: np.ndarray,  # noqa: F811
               key: np.ndarray, ndtri: int) -> None:

@@ -43,11 +43,24 @@ SETTING_PARAMETERS = {
     'seed': 'sensor_seed', 'resolution': 'sensor_resolution', 'range_min': 'sensor_range_min',
     'range_max': 'sensor_range_max', 'offset': 'sensor_offset', 'gain': 'sensor_gain',
 }
+#: The settings one channel may have of its own (``sensor_p1_bandwidth``, ...): all but seed.
+CHANNEL_FIELDS = tuple(field for field in SETTING_PARAMETERS if field != 'seed')
+CHANNELS = ('p1', 'p2')
+
+
+def channel_parameter(channel: int, field: str) -> str:
+    """The table row of ``field`` for channel 0 (p1) or 1 (p2) alone: ``sensor_p1_gain``."""
+    return f'sensor_{CHANNELS[channel]}_{field}'
 
 
 @dataclasses.dataclass(frozen=True)
 class TransducerSettings:
-    """Validated transducer settings (defaults ideal); units as in the parameter table."""
+    """Validated transducer settings (defaults ideal); units as in the parameter table.
+
+    The fields are the shared settings; ``p1`` and ``p2`` hold a channel's own settings
+    (``(field, value)`` pairs, sorted: those of its ``sensor_p1_*`` rows that are set), which
+    override the shared ones on that channel (``channel(c)``).
+    """
 
     bandwidth: float = 0.0  #: natural frequency of the response, Hz; 0 = ideal
     damping: float = 1.0 / math.sqrt(2.0)  #: damping ratio zeta
@@ -58,24 +71,80 @@ class TransducerSettings:
     range_max: float = 1e12  #: Pa gauge
     offset: float = 0.0  #: Pa
     gain: float = 1.0  #: -
+    p1: tuple[tuple[str, float], ...] = ()  #: p1's own settings over the shared ones
+    p2: tuple[tuple[str, float], ...] = ()  #: p2's own settings over the shared ones
 
     def __post_init__(self) -> None:
         for field, name in SETTING_PARAMETERS.items():
             object.__setattr__(self, field, validate_value(name, getattr(self, field)))
+        for c, own in enumerate((self.p1, self.p2)):
+            checked = {}
+            for field, value in dict(own).items():
+                if field not in CHANNEL_FIELDS:
+                    raise ParameterError(f'transducer setting {field!r} of {CHANNELS[c]}: not '
+                                         f'a setting of one channel; one of '
+                                         f'{", ".join(CHANNEL_FIELDS)}')
+                value = validate_value(channel_parameter(c, field), value)
+                if not math.isnan(value):
+                    checked[field] = value
+            object.__setattr__(self, CHANNELS[c], tuple(sorted(checked.items())))
+        for c, own in enumerate((dict(self.p1), dict(self.p2))):
+            low, high = own.get('range_min', self.range_min), own.get('range_max', self.range_max)
+            if own.keys() & {'range_min', 'range_max'} and not low < high:
+                raise ParameterError(
+                    f'parameters {_name(c, "range_min", self)}={low:g} Pa and '
+                    f'{_name(c, "range_max", self)}={high:g} Pa: the minimum must be below the '
+                    f'maximum')
         if not self.range_min < self.range_max:
             raise ParameterError(
                 f'parameters sensor_range_min={self.range_min:g} Pa and sensor_range_max='
                 f'{self.range_max:g} Pa: the minimum must be below the maximum')
 
+    @property
+    def shared(self) -> bool:
+        """True when both channels have the shared settings (no channel of its own)."""
+        return not (self.p1 or self.p2)
+
+    def channel(self, c: int) -> TransducerSettings:
+        """The settings of channel 0 (p1) or 1 (p2): the shared ones with its own over them."""
+        return self._channels[c]
+
+    @functools.cached_property
+    def _channels(self) -> tuple[TransducerSettings, TransducerSettings]:
+        if self.shared:
+            return self, self
+        return tuple(dataclasses.replace(self, p1=(), p2=(), **dict(own))
+                     for own in (self.p1, self.p2))
+
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any],
                         base: TransducerSettings | None = None) -> TransducerSettings:
-        """Build from ``{sensor_*: value}`` (other names ignored) over ``base``."""
-        merged = dataclasses.asdict(base or cls())
+        """Build from ``{sensor_*: value}`` (other names ignored) over ``base``; a channel
+        row set to NaN gives that setting back to the shared one.
+        """
+        base = base or cls()
+        merged = {field: getattr(base, field) for field in SETTING_PARAMETERS}
         for field, name in SETTING_PARAMETERS.items():
             if name in values:
                 merged[field] = values[name]
+        for c, key in enumerate(CHANNELS):
+            own = dict(getattr(base, key))
+            for field in CHANNEL_FIELDS:
+                name = channel_parameter(c, field)
+                if name in values:
+                    value = validate_value(name, values[name])
+                    if math.isnan(value):
+                        own.pop(field, None)
+                    else:
+                        own[field] = value
+            merged[key] = tuple(own.items())
         return cls(**merged)
+
+
+def _name(c: int, field: str, settings: TransducerSettings) -> str:
+    """The row a channel's setting comes from: its own, or the shared one."""
+    own = dict(settings.p1 if c == 0 else settings.p2)
+    return channel_parameter(c, field) if field in own else SETTING_PARAMETERS[field]
 
 
 def biquad(bandwidth: float, damping: float, sample_rate: float
@@ -102,10 +171,11 @@ def biquad(bandwidth: float, damping: float, sample_rate: float
 
 
 class Transducer:
-    """The transducers of a stream's channels (the columns of the arrays it is given), all
-    with the same settings, stateful across chunks (see the module docstring). The arithmetic
-    is ``sensor_kernel``'s, which pump_node's compiled loop runs too: ``coefficients``,
-    ``state`` and ``key`` are the arrays it is given.
+    """The transducers of a stream's channels (the columns of the arrays it is given), with
+    shared settings or each its own (``TransducerSettings.channel``), stateful across chunks
+    (see the module docstring). The arithmetic is ``sensor_kernel``'s, which pump_node's
+    compiled loop runs too: ``coefficients``, ``state`` and ``key`` are the arrays it is given
+    (``coefficients`` one block for all channels, or one per channel).
     """
 
     def __init__(self, settings: TransducerSettings, sample_rate: float,
@@ -113,27 +183,39 @@ class Transducer:
         self._sample_rate = float(sample_rate)
         #: filter state (2 x channels); NaN = at rest on the next finite input
         self.state = np.full((2, channels), np.nan)
+        self._filters: list[tuple] = []
         self.settings = settings
 
     @property
     def settings(self) -> TransducerSettings:
-        """The settings in force; new bandwidth or damping restarts the filter at rest."""
+        """The settings in force; new bandwidth or damping restarts that channel's filter at
+        rest.
+        """
         return self._settings
 
     @settings.setter
     def settings(self, settings: TransducerSettings) -> None:
-        old = getattr(self, '_settings', None)
         self._settings = settings
-        if old is None or (settings.bandwidth, settings.damping) != (old.bandwidth, old.damping):
-            if settings.bandwidth > 0:
-                b, a = biquad(settings.bandwidth, settings.damping, self._sample_rate)
-                self._filter = (b, a, _steady_state(b, a))
-            else:
-                self._filter = (None, None, None)
-            self.state[:] = np.nan
-        self.coefficients = sensor_kernel.coefficients(
-            *self._filter, settings.gain, settings.offset, settings.noise, settings.resolution,
-            settings.range_min, settings.range_max)
+        blocks = [settings] if settings.shared else [settings.channel(c) for c in (0, 1)]
+        known = {f[0]: f for f in self._filters}
+        filters = []
+        for s in blocks:
+            dynamics = (s.bandwidth, s.damping)
+            if dynamics not in known:
+                if s.bandwidth > 0:
+                    b, a = biquad(s.bandwidth, s.damping, self._sample_rate)
+                    known[dynamics] = (dynamics, (b, a, _steady_state(b, a)))
+                else:
+                    known[dynamics] = (dynamics, (None, None, None))
+            filters.append(known[dynamics])
+        for c in range(self.state.shape[1]):  # a channel's new dynamics: at rest again
+            before = self._filters[min(c, len(self._filters) - 1)][0] if self._filters else None
+            if before != filters[min(c, len(filters) - 1)][0]:
+                self.state[:, c] = np.nan
+        self._filters = filters
+        self.coefficients = np.concatenate([sensor_kernel.coefficients(
+            *f[1], s.gain, s.offset, s.noise, s.resolution, s.range_min, s.range_max)
+            for f, s in zip(filters, blocks, strict=True)])
         self.key = sensor_kernel.seed_key(settings.seed)
 
     def reset(self) -> None:

@@ -128,7 +128,7 @@ class ParameterGate:
             try:
                 faults = parse_faults(values['faults'])
                 if settings is not None:
-                    check_saturation(faults, settings.range_min, settings.range_max)
+                    check_saturation(faults, settings)
                 if 'sample_rate' in values and 'publish_rate' in values:
                     rate = values['sample_rate']
                     n = samples_per_message(rate, values['publish_rate'])
