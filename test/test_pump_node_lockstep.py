@@ -34,9 +34,13 @@ INPUTS = {5: [('speed', 300.0)], 8: [('speed', math.nan), ('outlet_pressure', 5e
 #: the bench instrument's runs: transducer settings and faults from the command line, and a
 #: new fault list set through the parameter service after this many messages
 SENSOR = {'sensor_noise': 1e5, 'sensor_seed': 7, 'sensor_bandwidth': 3000.0,
-          'sensor_resolution': 1000.0}
+          'sensor_resolution': 1000.0, 'sensor_p2_bandwidth': 800.0}
 FAULTS = ('[{channel: p1, kind: stuck, start: 0.02, duration: 0.015}, '
-          '{channel: p2, kind: spike, value: 1e6, rate: 500}]')
+          '{channel: p2, kind: spike, value: 1e6, rate: 500}, '
+          '{name: over, channel: p1, kind: offset, value: 1e6, trigger: p1, above: 6e7, '
+          'start: 0.04, duration: 0.002}, '
+          '{name: flaky, channel: p2, kind: offset, value: -2e5, start: 0.03, period: 0.01, '
+          'duty: 0.3}]')
 FAULTS_AT = (6, '[{channel: both, kind: drift, value: 1e7}, {channel: p2, kind: noise, '
                 'value: 5e4, start: 0.09}]')
 
@@ -248,6 +252,10 @@ def test_bench_run_equals_the_offline_stream_through_the_instrument(bench_runs):
     expected = np.concatenate([instrument.process(k, p_ref[k:k + N, 2:])
                                for k in range(0, len(p_ref), N)])
     np.testing.assert_array_equal(p[:, 2:], expected)
+    # the triggered offset started on the first sample above 60 MPa from t = 0.04 s
+    over = [e.index for e in instrument.take_events() if e.name == 'over']
+    first = 800 + int(np.flatnonzero(p_ref[800:, 2] > 6e7)[0])
+    assert over == [first, first + 39]
     # and the faults did act: p1 stuck for 0.015 s from t = 0.02, the drift from the set
     stuck = p[400:700, 2]
     assert np.all(stuck == stuck[0]) and p[399, 2] != stuck[0] and p[700, 2] != stuck[0]

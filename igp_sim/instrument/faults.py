@@ -273,9 +273,10 @@ def check_cost(faults: tuple[Fault, ...], sample_rate: float, message_rate: floa
     """
     estimate = cost(faults, sample_rate, message_rate)
     if estimate > MAX_COST:
-        random = sum(f.kind in _SAMPLE_COST for f in faults)
+        random = sum(f.kind in _SAMPLE_COST or f.length is not None for f in faults)
         raise ParameterError(
-            f'parameter faults: {len(faults)} entries ({random} of them noise or spike) would '
+            f'parameter faults: {len(faults)} entries ({random} of them drawing random numbers) '
+            f'would '
             f'take about {100 * estimate:.0f} % of a core at {sample_rate:g} samples/s and '
             f'{message_rate:g} messages/s, more than the {100 * MAX_COST:.0f} % that keeps the '
             f'stream in real time; use fewer entries (or channel both instead of two), or a '
