@@ -29,20 +29,29 @@ RATE = 20_000.0
 N = 200
 
 
-def campaign(path: Path, seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple]:
-    """t, ideal (M x 2), readings (M x 2; NaN where a message was dropped), the faults."""
+def campaign(path: Path, seconds: float, calls: dict[int, str] | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple, np.ndarray, list]:
+    """t, ideal (M x 2), readings (M x 2; NaN where a message was dropped), the faults, the
+    t/angle columns as published (M x 2) and the fault events; ``calls``: external triggers
+    fired before the message that starts at that sample index.
+    """
     values = load_yaml(path)
+    params = ModelParameters()
     faults = parse_faults(values.get('faults', '[]'))
-    instrument = Instrument(TransducerSettings.from_parameters(values), RATE, faults)
-    stream = PressureStream(ModelParameters(), RATE)
+    instrument = Instrument(TransducerSettings.from_parameters(values), RATE, faults,
+                            teeth=params.teeth_pinion)
+    stream = PressureStream(params, RATE)
     chunk = stream.advance(int(seconds * RATE), 157.08, 0.0, 1e7)
     ideal = np.column_stack([chunk.p1, chunk.p2])
+    clock = np.column_stack([chunk.t, chunk.angle])
     read = np.empty_like(ideal)
     for k in range(0, len(ideal), N):
-        read[k:k + N] = instrument.process(k, ideal[k:k + N])
+        if calls and k in calls:
+            instrument.trigger(calls[k])
+        read[k:k + N] = instrument.process(k, ideal[k:k + N], clock[k:k + N])
         if instrument.message_fate(k, N)[0]:
             read[k:k + N] = np.nan  # not published
-    return np.arange(len(ideal)) / RATE, ideal, read, faults
+    return np.arange(len(ideal)) / RATE, ideal, read, faults, clock, instrument.take_events()
 
 
 def main() -> int:
@@ -52,7 +61,7 @@ def main() -> int:
     args = parser.parse_args()
     import matplotlib.pyplot as plt
 
-    t, ideal, read, faults = campaign(Path(args.params), 7.0)
+    t, ideal, read, faults, _, _ = campaign(Path(args.params), 7.0)
     by_kind = {f.kind: f for f in faults}
     stuck, drift, dropout = by_kind['stuck'], by_kind['drift'], by_kind['dropout']
     panels = [

@@ -98,6 +98,13 @@ def test_a_gain_step_scales_the_sensitivity_and_keeps_the_zero_offset():
                                rtol=1e-12)
 
 
+def test_every_kind_is_listed_once_with_what_it_does():
+    from igp_sim.instrument.faults import CLOCK_KINDS, EFFECTS, KINDS, MESSAGE_KINDS, SIGNAL_KINDS
+
+    assert sorted(KINDS) == sorted(SIGNAL_KINDS + CLOCK_KINDS + MESSAGE_KINDS)
+    assert set(EFFECTS) == set(KINDS)
+
+
 def test_the_cost_rule_counts_the_new_kinds_and_schedules():
     rate, messages = 100_000.0, 1000.0
     plain = cost(parse_faults('[{channel: both, kind: offset, value: 1}]'), rate, messages)

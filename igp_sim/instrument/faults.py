@@ -4,28 +4,47 @@ Pure Python/numpy, no ROS. ``parse_faults(text, now)`` validates the whole list 
 ``ParameterError`` naming the entry and the field, so nothing is half-applied; ``[]`` (or an
 empty string) clears. Each entry::
 
-    {channel: p1|p2|both, kind: KIND, start: s, duration: s, value: V, rate: 1/s}
+    {name: N, channel: p1|p2|both, kind: KIND, start: s, duration: s, value: V, rate: 1/s,
+     trigger: p1|p2|angle|mesh|external, above: L, below: L,
+     period: s, duty: 0..1, length: s, ramp: s}
 
-``start`` is stream time ``t`` in s (omitted = ``now``, the time the list is set);
-``duration`` in s (omitted = until cleared). A fault acts on the samples with
-``start <= t < start + duration``. Kinds and their ``value``:
+``name`` is unique in the list (default ``<kind>-<index>``); events, services and the random
+draws know a fault by it. ``start`` is stream time ``t`` in s (omitted = ``now``, the time the
+list is set); ``duration`` in s (omitted = until cleared). A fault acts on the samples with
+``start <= t < start + duration``, or, with a ``trigger`` (armed from ``start``), for
+``duration`` from the sample the trigger fires on: the first whose true pressure on ``p1`` /
+``p2`` or drive angle (rad, [0, 2 pi)) is ``above`` (or ``below``) the level, the first after
+more than ``above`` mesh cycles since it was armed, or (``external``) the first sample of the
+next chunk processed after ``Instrument.trigger(name)``. Within its window a fault is on all
+the time, or on/off: ``period`` and ``duty`` (on for the first ``duty`` of each period), or
+random bursts of mean ``length`` s starting at ``rate`` per s of the time it is off
+(``igp_sim.instrument.activity`` states the rules to the sample). ``ramp``: ``value`` is
+reached linearly over ``ramp`` s from the start (a drift's rate, an offset, a gain's or gain
+step's deviation from 1, a noise's rms). Kinds and their ``value``:
 
-===========  ====================================================================
-``stuck``    holds the reading of the fault's first sample (no value)
-``offset``   adds ``value`` Pa
-``gain``     multiplies by ``value``
-``drift``    adds ``value`` Pa/s times (t - start)
-``noise``    adds white noise of ``value`` Pa rms
-``spike``    adds ``value`` Pa at random samples, ``rate`` per s on average (default 1)
-``saturate`` reads ``sensor_range_max`` (or ``sensor_range_min`` if ``value`` < 0)
-``nan``      reads NaN (no value)
-``dropout``  no ``pressure``/``volume`` messages: the samples are lost, t continues
-``delay``    messages held back by ``value`` s
-===========  ====================================================================
+===============  ================================================================
+``stuck``        holds the reading of the first sample of each on-time (no value)
+``offset``       adds ``value`` Pa
+``gain``         multiplies the reading by ``value``
+``drift``        adds ``value`` Pa/s times (t - start)
+``noise``        adds white noise of ``value`` Pa rms
+``spike``        adds ``value`` Pa at random samples, ``rate`` per s on average (default 1)
+``noise_drift``  adds white noise of ``value`` Pa rms per s times (t - start)
+``gain_step``    multiplies the sensitivity by ``value``; the zero offset stays
+``saturate``     reads ``sensor_range_max`` (or ``sensor_range_min`` if ``value`` < 0)
+``nan``          reads NaN (no value)
+``wire_break``   reads ``value`` Pa (omitted: ``sensor_range_min``)
+``freeze``       channel ``t``, ``angle`` or ``both``: holds them (an encoder fault)
+``dropout``      no ``pressure``/``volume`` messages: the samples are lost, t continues
+``delay``        messages held back by ``value`` s
+===============  ================================================================
 
-``dropout`` and ``delay`` act on whole messages (``channel`` omitted or ``both``); the others on
-the samples of their channel. Random draws are functions of ``sensor_seed``, the entry's index
-and the sample index (``igp_sim.instrument.noise``).
+``dropout`` and ``delay`` act on whole messages (``channel`` omitted or ``both``); ``freeze``
+on the t/angle columns; the others on the samples of their channel, in the order: gain step,
+then the additive and multiplicative kinds (entry order), the transducer's noise and
+quantisation, then the kinds that replace the reading. The "start" of a drift or ramp is when
+the fault's window began (a trigger's sample). Random draws are functions of ``sensor_seed``,
+the fault's name and the sample index (``igp_sim.instrument.noise``).
 
 Limits (a client may send anything): at most ``MAX_TEXT`` characters and ``MAX_ENTRIES``
 entries, flat mappings of scalars (a list or mapping as a field's value is refused without
@@ -62,7 +81,9 @@ SIGNAL_KINDS = SENSITIVITY_KINDS + ADDITIVE_KINDS + REPLACING_KINDS
 CLOCK_KINDS = ('freeze',)
 #: Kinds that act on whole messages.
 MESSAGE_KINDS = ('dropout', 'delay')
-KINDS = SIGNAL_KINDS + CLOCK_KINDS + MESSAGE_KINDS
+#: All kinds, in the order they are listed (the older ones first).
+KINDS = ('stuck', 'offset', 'gain', 'drift', 'noise', 'spike', 'saturate', 'nan', 'dropout',
+         'delay', 'wire_break', 'gain_step', 'noise_drift', 'freeze')
 CHANNELS = ('p1', 'p2', 'both')
 CLOCK_CHANNELS = ('t', 'angle', 'both')
 #: What a trigger watches: the ideal (true) pressure of a channel, the drive angle (rad,
@@ -459,7 +480,7 @@ _VALUE_TEXT = {
 
 #: What each kind does (``pump_node --help``; the docstring's table says the same).
 EFFECTS = {
-    'stuck': 'holds the reading of the fault\'s first sample (no value)',
+    'stuck': 'holds the reading of the first sample of each on-time (no value)',
     'offset': 'adds value Pa',
     'gain': 'multiplies by value',
     'drift': 'adds value Pa/s times (t - start)',
@@ -468,12 +489,9 @@ EFFECTS = {
     'saturate': 'reads sensor_range_max (sensor_range_min if value < 0); needs that range set',
     'nan': 'reads NaN (no value)',
     'wire_break': 'reads value Pa (omitted: sensor_range_min, which must then be set)',
-    'gain_step': 'multiplies the sensitivity by value (the zero offset stays: a diaphragm '
-                 'damaged)',
-    'noise_drift': 'adds white noise of value Pa rms per s times (t - start): a noise floor '
-                   'that grows',
-    'freeze': 'channel t|angle|both: holds the t/angle of the fault\'s first sample (an '
-              'encoder fault)',
+    'gain_step': 'multiplies the sensitivity by value, the zero offset kept (a damaged diaphragm)',
+    'noise_drift': 'adds white noise of value Pa rms per s times (t - start)',
+    'freeze': 'holds t and/or angle at their first sample of each on-time (an encoder fault)',
     'dropout': 'no pressure/volume messages: the samples are lost, t continues',
     'delay': f'pressure/volume messages held back by value s (<= {MAX_DELAY_S:g})',
 }
@@ -485,10 +503,23 @@ def help_text() -> str:
     kinds = '\n'.join(f'  {kind:<{width}}  {EFFECTS[kind]}' for kind in KINDS)
     return (
         'faults (a YAML list, one string parameter; [] clears):\n'
-        '  [{channel: p1|p2|both, kind: KIND, start: s, duration: s, value: V, rate: 1/s}, ...]\n'
-        '  start: stream time t, s (omitted: the first sample after the list is set);\n'
-        '  duration: s (omitted: until cleared); acts on start <= t < start + duration;\n'
-        '  dropout and delay act on whole messages (channel omitted or both).\n'
+        '  [{name: N, channel: p1|p2|both, kind: KIND, start: s, duration: s, value: V, '
+        'rate: 1/s,\n'
+        '    trigger: p1|p2|angle|mesh|external, above: L, below: L, period: s, duty: 0..1,\n'
+        '    length: s, ramp: s}, ...]\n'
+        '  name: unique (default <kind>-<index>); start: stream time t, s (omitted: the first\n'
+        '  sample after the list is set); duration: s (omitted: until cleared); acts on\n'
+        '  start <= t < start + duration.\n'
+        '  trigger (armed from start; then duration from the sample it fires on): p1/p2: the\n'
+        '  first sample whose true pressure is above/below L Pa; angle: whose drive angle is\n'
+        '  above/below L rad; mesh: after more than L mesh cycles; external: the first sample\n'
+        '  of the next message after the bench calls it by name.\n'
+        '  period + duty: on for duty x period at the start of each period; rate + length:\n'
+        '  random bursts of mean length s, rate per s while off; ramp: value reached over\n'
+        f'  ramp s ({", ".join(RAMP_KINDS)}).\n'
+        '  dropout and delay act on whole messages (channel omitted or both); freeze on\n'
+        '  channel t|angle|both.\n'
         f'kinds:\n{kinds}\n'
-        f'limits: {MAX_TEXT} characters, {MAX_ENTRIES} entries, flat mappings; the faults '
-        f'together at most {100 * MAX_COST:.0f} % of a core if all in force\n')
+        f'limits: {MAX_TEXT} characters, {MAX_ENTRIES} entries, flat mappings; period >= '
+        f'{MIN_PERIOD:g} s; the faults together at most {100 * MAX_COST:.0f} % of a core if '
+        f'all in force\n')
