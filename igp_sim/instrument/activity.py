@@ -174,8 +174,11 @@ class Activity:
                                                   self.fault.duty * self._period)
                 elif self.fault.length is not None:
                     self._bursts(lo, hi, out[lo - first:hi - first])
-                else:
+                else:  # one run: recorded as it is
                     out[lo - first:hi - first] = True
+                    self._add_run(lo, hi)
+                    self.advanced = max(self.advanced, end)
+                    return out
         self._record(first, out)
         self.advanced = max(self.advanced, end)
         return out
@@ -247,12 +250,17 @@ class Activity:
 
     def _record(self, first: int, out: np.ndarray) -> None:
         """Keep the runs of ``out`` (samples ``first ..``), merged with the last one."""
+        if not out.any():
+            return
         m = out.astype(np.int8)
         d = np.diff(m, prepend=np.int8(0), append=np.int8(0))
         starts, ends = np.flatnonzero(d > 0), np.flatnonzero(d < 0)
-        for a, b in zip(starts, ends, strict=True):
-            a, b = first + int(a), first + int(b)
-            if self.runs and self.runs[-1][1] == a:
-                self.runs[-1][1] = b
-            else:
-                self.runs.append([a, b])
+        for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+            self._add_run(first + a, first + b)
+
+    def _add_run(self, a: int, b: int) -> None:
+        """Keep the run of samples ``a .. b - 1``, merged with the last one if they touch."""
+        if self.runs and self.runs[-1][1] == a:
+            self.runs[-1][1] = b
+        else:
+            self.runs.append([a, b])

@@ -58,7 +58,11 @@ class EdgeTracker:
         n = len(mask)
         if self.open is not None and first != self.last_on + 1:
             self.close()  # (not contiguous: the run ended where it was last seen)
-        if n:
+        if n and mask.all() and self.open is not None:  # (the run goes on: the common case)
+            self.last_on = first + n - 1
+        elif n and self.open is None and not mask.any():
+            pass
+        elif n:
             m = mask.astype(np.int8)
             d = np.diff(m, prepend=np.int8(self.open is not None))
             for i in np.flatnonzero(d):

@@ -264,7 +264,9 @@ class Instrument:
             if mask.any():
                 self._seen.add(run.fault.label)
         acting = [(run, mask, was_on) for run, mask, was_on in acting if mask.any()]
-        t = self.times(first, n)
+        timed = any(run.fault.ramp or run.fault.kind in ('drift', 'noise_drift')
+                    for run, _, _ in acting)
+        t = self.times(first, n) if timed else None  # (only where a fault reads it)
         out = self._transducer.respond(ideal)
         seed = self._settings.seed
         for run, mask, _ in acting:
@@ -288,10 +290,12 @@ class Instrument:
                     self._hold(run, mask, was_on, clock[:, c], c)
         return out
 
-    def _ramp(self, run: _Run, t: np.ndarray) -> np.ndarray | float:
-        """The fraction of the fault's value reached at times ``t`` (1 without a ramp)."""
+    def _ramp(self, run: _Run, t: np.ndarray | None, mask: np.ndarray) -> np.ndarray | float:
+        """The fraction of the fault's value reached at the times ``t[mask]`` (1 without a
+        ramp).
+        """
         ramp = run.fault.ramp
-        return 1.0 if ramp == 0.0 else np.clip((t - self._since(run)) / ramp, 0.0, 1.0)
+        return 1.0 if ramp == 0.0 else np.clip((t[mask] - self._since(run)) / ramp, 0.0, 1.0)
 
     def _since(self, run: _Run) -> float:
         """The time the fault's window began, s: its start, or the sample its trigger
@@ -300,22 +304,22 @@ class Instrument:
         a = run.activity
         return run.fault.start if not run.fault.trigger else a.k0 / self.sample_rate
 
-    def _sensitivity(self, run: _Run, mask: np.ndarray, y: np.ndarray, t: np.ndarray,
+    def _sensitivity(self, run: _Run, mask: np.ndarray, y: np.ndarray, t: np.ndarray | None,
                      channel: int) -> None:
         """``gain_step``: the sensitivity times ``value`` (the zero offset stays)."""
-        factor = 1.0 + (run.fault.value - 1.0) * self._ramp(run, t[mask])
+        factor = 1.0 + (run.fault.value - 1.0) * self._ramp(run, t, mask)
         offset = self._settings.channel(channel).offset
         y[mask] = (y[mask] - offset) * factor + offset
 
-    def _add(self, run: _Run, mask: np.ndarray, y: np.ndarray, t: np.ndarray, seed: int,
+    def _add(self, run: _Run, mask: np.ndarray, y: np.ndarray, t: np.ndarray | None, seed: int,
              channel: int, first: int) -> None:
         """Apply an additive or multiplicative fault to ``y`` in place where ``mask``."""
         fault = run.fault
         kind, value = fault.kind, fault.value
         if kind == 'offset':
-            y[mask] += value * self._ramp(run, t[mask])
+            y[mask] += value * self._ramp(run, t, mask)
         elif kind == 'gain':
-            y[mask] *= 1.0 + (value - 1.0) * self._ramp(run, t[mask])
+            y[mask] *= 1.0 + (value - 1.0) * self._ramp(run, t, mask)
         elif kind == 'drift':
             tau = t[mask] - self._since(run)
             if fault.ramp == 0.0:
@@ -327,7 +331,7 @@ class Instrument:
             code = 1 if kind == 'noise' else 5
             draws = standard_normal(seed, stream_id(code, run.activity.key, channel), first,
                                     len(y))
-            scale = (value * self._ramp(run, t[mask]) if kind == 'noise' else
+            scale = (value * self._ramp(run, t, mask) if kind == 'noise' else
                      value * (t[mask] - self._since(run)))
             y[mask] += scale * draws[mask]
         elif kind == 'spike':
