@@ -80,12 +80,17 @@ def main() -> int:
         ax.set_ylabel(f'p{c + 1} [MPa gauge]')
         ax.grid(alpha=0.3)
     axes[0].legend(loc='upper right', fontsize=8)
+    return save(fig, axes, args.params, args.out)
+
+
+def save(fig: object, axes: object, params: str, out: str) -> int:
+    """Label the time axis and the figure (by its params file) and write it to ``out``."""
     axes[-1].set_xlabel('t [s since the stream start]')
-    fig.suptitle('pump_node bench instrument: config/fault_campaign.yaml, 1500 rpm, 20 kHz',
-                 fontsize=11)
+    name = Path(params).relative_to(REPO) if Path(params).is_relative_to(REPO) else params
+    fig.suptitle(f'pump_node bench instrument: {name}, 1500 rpm, 20 kHz', fontsize=11)
     fig.tight_layout()
-    fig.savefig(args.out, dpi=110)
-    print(args.out)
+    fig.savefig(out, dpi=110)
+    print(out)
     return 0
 
 

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from bench_figure import RATE, REPO, campaign
+from bench_figure import RATE, REPO, campaign, save
 
 #: The sample the external trigger ``inject`` is fired before (t = 7.3 s).
 INJECT_AT = int(7.3 * RATE)
@@ -73,13 +73,7 @@ def main() -> int:
         ax.set_ylabel('MPa gauge' if name != 'zero-creep' else 'MPa')
         ax.grid(alpha=0.3)
         ax.legend(loc='upper right', fontsize=8)
-    axes[-1].set_xlabel('t [s since the stream start]')
-    fig.suptitle('pump_node bench instrument: config/trigger_campaign.yaml, 1500 rpm, 20 kHz',
-                 fontsize=11)
-    fig.tight_layout()
-    fig.savefig(args.out, dpi=110)
-    print(args.out)
-    return 0
+    return save(fig, axes, args.params, args.out)
 
 
 if __name__ == '__main__':
