@@ -28,6 +28,7 @@ what ``Instrument.process`` decided. The semantics, in sample indices k (t = k /
 from __future__ import annotations
 
 import collections
+import functools
 import hashlib
 import math
 
@@ -36,7 +37,7 @@ import numpy as np
 from igp_sim.instrument.faults import Fault
 from igp_sim.instrument.noise import stream_id, uniform
 
-__all__ = ['Activity', 'first_index', 'name_id']
+__all__ = ['Activity', 'first_index', 'name_id', 'whole']
 
 #: On-runs remembered per fault (for a message's fate and ``active``); older ones are dropped.
 KEPT_RUNS = 256
@@ -50,6 +51,16 @@ def first_index(t: float, sample_rate: float) -> float:
     if math.isinf(t):
         return t
     return math.ceil(t * sample_rate - 1e-9)
+
+
+@functools.lru_cache(maxsize=16)
+def whole(n: int) -> np.ndarray:
+    """A read-only mask of ``n`` samples all acted on (``mask`` of a chunk inside a steady
+    fault's window: no array made per message).
+    """
+    out = np.ones(n, dtype=bool)
+    out.flags.writeable = False
+    return out
 
 
 def name_id(name: str) -> int:
@@ -81,6 +92,7 @@ class Activity:
         self._last_angle = math.nan
         self._period = None if fault.period is None else fault.period * fs
         self.key = name_id(fault.name)  #: the stream number of its random draws
+        self._streams: dict[tuple[int, int | None], int] = {}
         self._seed = seed
         if fault.length is not None:
             m = fault.length * fs
@@ -90,6 +102,14 @@ class Activity:
         self._next_start = 0  # bursts: first sample a new burst may start on
         self.runs: collections.deque[list[int]] = collections.deque(maxlen=KEPT_RUNS)
         self.advanced = 0  # samples before this are decided (their runs are in ``runs``)
+
+    def stream(self, code: int, channel: int | None = None) -> int:
+        """The stream number of this fault's draws of kind ``code`` (on ``channel``)."""
+        key = (code, channel)
+        if key not in self._streams:
+            parts = (code, self.key) if channel is None else (code, self.key, channel)
+            self._streams[key] = stream_id(*parts)
+        return self._streams[key]
 
     def reseed(self, seed: int) -> None:
         """Draw the bursts from ``seed`` from the next sample decided on."""
@@ -138,7 +158,7 @@ class Activity:
             if k < self._on_until:
                 return True
             return (k >= self._next_start and k == self.advanced and
-                    bool(uniform(self._seed, stream_id(3, self.key), k, 1)[0] < self._p))
+                    bool(uniform(self._seed, self.stream(3), k, 1)[0] < self._p))
         return True
 
     # --- advancing ----------------------------------------------------------------------
@@ -175,9 +195,11 @@ class Activity:
                 elif self.fault.length is not None:
                     self._bursts(lo, hi, out[lo - first:hi - first])
                 else:  # one run: recorded as it is
-                    out[lo - first:hi - first] = True
                     self._add_run(lo, hi)
                     self.advanced = max(self.advanced, end)
+                    if lo == first and hi == end:
+                        return whole(n)
+                    out[lo - first:hi - first] = True
                     return out
         self._record(first, out)
         self.advanced = max(self.advanced, end)
@@ -229,7 +251,7 @@ class Activity:
 
     def _bursts(self, lo: int, hi: int, out: np.ndarray) -> None:
         """Random bursts on the samples ``lo .. hi - 1`` (all in the window) into ``out``."""
-        starts = uniform(self._seed, stream_id(3, self.key), lo, hi - lo) < self._p
+        starts = uniform(self._seed, self.stream(3), lo, hi - lo) < self._p
         k = lo
         while k < hi:
             if k < self._on_until:
@@ -242,7 +264,7 @@ class Activity:
             if not len(hits):
                 return
             j = begin + int(hits[0])
-            u = uniform(self._seed, stream_id(4, self.key), j, 1)[0]
+            u = uniform(self._seed, self.stream(4), j, 1)[0]
             length = 1 if self._log_q == 0.0 else 1 + int(math.log(u) / self._log_q)
             self._on_until = j + length
             self._next_start = self._on_until + 1

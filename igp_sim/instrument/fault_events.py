@@ -18,6 +18,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from igp_sim.instrument.activity import whole
+
 __all__ = ['FaultEvent', 'EdgeTracker', 'EDGES']
 
 #: The two edges of a run, in the order they occur.
@@ -58,7 +60,8 @@ class EdgeTracker:
         n = len(mask)
         if self.open is not None and first != self.last_on + 1:
             self.close()  # (not contiguous: the run ended where it was last seen)
-        if n and mask.all() and self.open is not None:  # (the run goes on: the common case)
+        if n and self.open is not None and (mask is whole(n) or mask.all()):
+            # (the run goes on: the common case)
             self.last_on = first + n - 1
         elif n and self.open is None and not mask.any():
             pass

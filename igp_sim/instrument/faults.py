@@ -144,7 +144,7 @@ class Fault:
         names = CLOCK_CHANNEL_NAMES if self.kind in CLOCK_KINDS else CHANNEL_NAMES
         return names[self.channels]
 
-    @property
+    @functools.cached_property
     def label(self) -> str:
         """``kind:channel`` as reported in ``active_faults``."""
         if self.kind in MESSAGE_KINDS:

@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from igp_sim.instrument.activity import Activity, first_index
+from igp_sim.instrument.activity import Activity, first_index, whole
 from igp_sim.instrument.fault_events import EdgeTracker, FaultEvent
 from igp_sim.instrument.faults import (
     ADDITIVE_KINDS,
@@ -27,7 +27,7 @@ from igp_sim.instrument.faults import (
     Fault,
     check_names,
 )
-from igp_sim.instrument.noise import standard_normal, stream_id, uniform
+from igp_sim.instrument.noise import standard_normal, uniform
 from igp_sim.instrument.transducer import Transducer, TransducerSettings
 from igp_sim.parameters import ParameterError
 
@@ -251,7 +251,7 @@ class Instrument:
         n = len(ideal)
         end = first + n
         angle = None if clock is None else clock[:, 1].copy()
-        acting: list[tuple[_Run, np.ndarray, bool]] = []
+        acting: list[tuple[_Run, np.ndarray | slice, bool]] = []
         for run in self._acts:
             if not (run.tracker.on or run.activity.may_act(first, end)):
                 continue
@@ -259,11 +259,14 @@ class Instrument:
             if run.fault.kind in MESSAGE_KINDS:
                 continue  # (their events come with the message's fate)
             was_on = run.tracker.on and run.tracker.last_on == first - 1
-            acting.append((run, mask, was_on))
             run.tracker.feed(first, mask, not run.activity.on_at(end))
-            if mask.any():
-                self._seen.add(run.fault.label)
-        acting = [(run, mask, was_on) for run, mask, was_on in acting if mask.any()]
+            if mask is whole(n) or mask.all():  # (a view of a chunk it acts on whole)
+                acting.append((run, slice(None), was_on))
+            elif mask.any():
+                acting.append((run, mask, was_on))
+            else:
+                continue
+            self._seen.add(run.fault.label)
         timed = any(run.fault.ramp or run.fault.kind in ('drift', 'noise_drift')
                     for run, _, _ in acting)
         t = self.times(first, n) if timed else None  # (only where a fault reads it)
@@ -290,7 +293,8 @@ class Instrument:
                     self._hold(run, mask, was_on, clock[:, c], c)
         return out
 
-    def _ramp(self, run: _Run, t: np.ndarray | None, mask: np.ndarray) -> np.ndarray | float:
+    def _ramp(self, run: _Run, t: np.ndarray | None, mask: np.ndarray | slice
+              ) -> np.ndarray | float:
         """The fraction of the fault's value reached at the times ``t[mask]`` (1 without a
         ramp).
         """
@@ -304,15 +308,15 @@ class Instrument:
         a = run.activity
         return run.fault.start if not run.fault.trigger else a.k0 / self.sample_rate
 
-    def _sensitivity(self, run: _Run, mask: np.ndarray, y: np.ndarray, t: np.ndarray | None,
-                     channel: int) -> None:
+    def _sensitivity(self, run: _Run, mask: np.ndarray | slice, y: np.ndarray,
+                     t: np.ndarray | None, channel: int) -> None:
         """``gain_step``: the sensitivity times ``value`` (the zero offset stays)."""
         factor = 1.0 + (run.fault.value - 1.0) * self._ramp(run, t, mask)
         offset = self._settings.channel(channel).offset
         y[mask] = (y[mask] - offset) * factor + offset
 
-    def _add(self, run: _Run, mask: np.ndarray, y: np.ndarray, t: np.ndarray | None, seed: int,
-             channel: int, first: int) -> None:
+    def _add(self, run: _Run, mask: np.ndarray | slice, y: np.ndarray, t: np.ndarray | None,
+             seed: int, channel: int, first: int) -> None:
         """Apply an additive or multiplicative fault to ``y`` in place where ``mask``."""
         fault = run.fault
         kind, value = fault.kind, fault.value
@@ -329,16 +333,19 @@ class Instrument:
                 y[mask] += value * np.where(tau < r, tau * tau / (2.0 * r), tau - r / 2.0)
         elif kind in ('noise', 'noise_drift'):
             code = 1 if kind == 'noise' else 5
-            draws = standard_normal(seed, stream_id(code, run.activity.key, channel), first,
+            draws = standard_normal(seed, run.activity.stream(code, channel), first,
                                     len(y))
             scale = (value * self._ramp(run, t, mask) if kind == 'noise' else
                      value * (t[mask] - self._since(run)))
             y[mask] += scale * draws[mask]
         elif kind == 'spike':
-            draws = uniform(seed, stream_id(2, run.activity.key, channel), first, len(y))
-            y[mask & (draws < fault.rate / self.sample_rate)] += value
+            draws = uniform(seed, run.activity.stream(2, channel), first, len(y))
+            hits = draws < fault.rate / self.sample_rate
+            if isinstance(mask, np.ndarray):
+                hits &= mask
+            y[hits] += value
 
-    def _replace(self, run: _Run, mask: np.ndarray, was_on: bool, y: np.ndarray,
+    def _replace(self, run: _Run, mask: np.ndarray | slice, was_on: bool, y: np.ndarray,
                  channel: int) -> None:
         """Apply a fault that replaces the reading to ``y`` in place where ``mask``."""
         fault, s = run.fault, self._settings.channel(channel)
@@ -351,12 +358,17 @@ class Instrument:
         elif fault.kind == 'wire_break':
             y[mask] = s.range_min if math.isnan(fault.value) else fault.value
 
-    def _hold(self, run: _Run, mask: np.ndarray, was_on: bool, y: np.ndarray,
+    def _hold(self, run: _Run, mask: np.ndarray | slice, was_on: bool, y: np.ndarray,
               channel: int) -> None:
         """Hold ``y`` at its value on the first sample of each run of ``mask`` (a run going
         on from the last chunk keeps the value it held).
         """
         key = (run.fault.name, channel)
+        if isinstance(mask, slice):  # the whole chunk: one run
+            if not (was_on and key in self._held):
+                self._held[key] = float(y[0])
+            y[:] = self._held[key]
+            return
         d = np.diff(mask.astype(np.int8), prepend=np.int8(0), append=np.int8(0))
         for a, b in zip(np.flatnonzero(d > 0), np.flatnonzero(d < 0), strict=True):
             if not (a == 0 and was_on and key in self._held):
