@@ -111,3 +111,33 @@ def test_replacing_the_list_ends_the_faults_acting():
     instrument.process(100, ideal)
     assert [(e.name, e.edge, e.index) for e in instrument.take_events()] == [
         ('offset-0', 'start', 0), ('offset-0', 'end', 129)]
+
+
+def test_events_not_taken_are_bounded_and_the_loss_counted():
+    from igp_sim.instrument.instrument import MAX_EVENTS
+
+    faults = parse_faults('[{channel: p1, kind: offset, value: 1, period: 0.002, duty: 0.5}]')
+    instrument = Instrument(TransducerSettings(), FS, faults)
+    ideal = np.zeros((1000, 2))
+    for first in range(0, 12_000 * 2, 1000):  # 12 000 on-times: 24 000 events
+        instrument.process(first, ideal)
+    events = instrument.take_events()
+    assert len(events) == MAX_EVENTS and instrument.events_lost == 24_000 - MAX_EVENTS
+    assert events[-1].edge == 'end' and events[-1].index == 23_999 - 1  # the newest kept
+
+
+@pytest.mark.parametrize('text, field', [
+    ('[{name: {a: 1}, channel: p1, kind: nan}]', "'name': invalid value a mapping of 1 keys"),
+    ('[{channel: p1, kind: nan, trigger: [p1]}]', "'trigger': invalid value a list of 1"),
+    ('[{channel: p1, kind: nan, trigger: p1, above: .inf}]', "'above': invalid value inf"),
+    ('[{channel: p1, kind: nan, period: 1.0e-9, duty: 0.5}]', "'period'"),
+    ('[{channel: p1, kind: offset, value: 1, rate: 0, length: 1}]', "'rate'"),
+    ('[{channel: p1, kind: offset, value: 1, ramp: -1}]', "'ramp'"),
+    ('[{channel: t, kind: nan}]', "'channel': invalid value 't'; valid: one of p1, p2, both"),
+    ('[{channel: p1, kind: freeze}]', "valid: one of t, angle, both"),
+    ('[{channel: angle, kind: freeze, value: 3}]', "'value'"),
+])
+def test_hostile_when_fields_are_refused_by_name(text, field):
+    with pytest.raises(ParameterError, match='entry 0') as info:
+        parse_faults(text)
+    assert field in str(info.value), str(info.value)

@@ -122,10 +122,10 @@ class Instrument:
         activity = Activity(fault, self.sample_rate, self._settings.seed, self.teeth)
 
         def emit(edge: str, index: int) -> None:
+            if len(self._events) == MAX_EVENTS:
+                self.events_lost += 1  # (the oldest goes)
             self._events.append(FaultEvent(fault.name, fault.kind, fault.channel, edge, index,
                                            index / self.sample_rate))
-            if len(self._events) == MAX_EVENTS:
-                self.events_lost += 1
 
         return _Run(fault, activity, EdgeTracker(emit))
 
