@@ -201,3 +201,32 @@ def test_refusals_name_the_field_the_value_and_what_is_allowed(text, field, allo
 def test_a_missing_partner_field_is_named(text, field):
     with pytest.raises(ParameterError, match=field):
         parse_faults(text)
+
+
+def test_the_trigger_campaign_passes_the_gate_and_triggers_on_its_first_sample(model):
+    """config/trigger_campaign.yaml (docs/pump_node.md's worked campaign): accepted whole by
+    the node's gate, and its p1 stuck starts on the first sample above 30 MPa after t = 1 s
+    of a real stream (1500 rpm, 20 kHz, 200-sample messages)."""
+    from pathlib import Path
+
+    from igp_sim.core.stream import PressureStream
+    from igp_sim.nodes.gate import ParameterGate
+    from igp_sim.nodes.pump_node import ALL_PARAMETERS
+    from igp_sim.parameters import load_yaml
+
+    values = load_yaml(Path(__file__).resolve().parent.parent / 'config' /
+                       'trigger_campaign.yaml')
+    defaults = {row.name: row.kind(row.default) for row in ALL_PARAMETERS}
+    assert ParameterGate({**defaults, **values}).problems() == []
+    settings = TransducerSettings.from_parameters(values)
+    assert settings.channel(1).bandwidth == 1500.0 and settings.channel(0).bandwidth == 5000.0
+    rate, n = 20_000.0, 200
+    instrument = Instrument(settings, rate, parse_faults(values['faults']), teeth=13)
+    chunk = PressureStream(model, rate).advance(int(1.1 * rate), 157.08, 0.0, 1e7)
+    ideal = np.column_stack([chunk.p1, chunk.p2])
+    out = np.concatenate([instrument.process(k, ideal[k:k + n])
+                          for k in range(0, len(ideal), n)])
+    first = 20_000 + int(np.flatnonzero(ideal[20_000:, 0] > 3e7)[0])
+    assert np.all(out[first:, 0] == out[first, 0]) and out[first - 1, 0] != out[first, 0]
+    assert [(e.name, e.edge, e.index) for e in instrument.take_events()] == [
+        ('stuck-high', 'start', first)]
