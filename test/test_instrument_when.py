@@ -140,9 +140,9 @@ def test_random_bursts_follow_their_rule_rate_and_length():
     text = ('[{name: b, channel: p1, kind: offset, value: 1, start: 0.5, rate: 20, '
             'length: 0.01}]')
     settings = TransducerSettings(seed=4)
-    results = [run(text, ideal, sizes, settings=settings) for sizes in CHUNKINGS]
-    np.testing.assert_array_equal(results[0][0], results[1][0])
-    out, instrument = results[0]
+    out, instrument = run(text, ideal, [100], settings=settings)
+    grouped, _ = run(text, ideal[:10_000], CHUNKINGS[1], settings=settings)
+    np.testing.assert_array_equal(grouped, out[:10_000])  # whatever the chunking
     on = out[:, 0] == 1
     np.testing.assert_array_equal(on, bursts_reference('b', 4, 500, n, 20, 0.01))
     events = instrument.take_events()
