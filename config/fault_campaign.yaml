@@ -7,6 +7,8 @@
 # pressure_true carries the ideal p1/p2 for comparison. Use:
 #   ros2 run igp_sim pump_node --ros-args --params-file config/fault_campaign.yaml
 #   python scripts/bench_figure.py --params config/fault_campaign.yaml   (offline, the figure)
+#   ros2 launch igp_sim bench.launch.py params_file:=config/fault_campaign.yaml output:=run.mcap
+#     (the recorder's default topics include pressure_true and faults/events)
 /**:
   ros__parameters:
     publish_true_pressure: true

@@ -12,6 +12,10 @@ Arguments:
   replay        a recording (.mcap file or bag folder) to play instead of running pump_node
                 (default: empty = run pump_node); replay_node publishes the recorded topic
                 names as they are, so give the namespace the recording was made in
+  topics        the topics to record, a YAML list even of one name, e.g.
+                ``topics:="[pressure, pressure_true, /diagnostics]"`` (default: empty =
+                recorder_node's default list: the pump's topics, ``pressure_true`` and
+                ``faults/events`` included, each recorded once a publisher appears)
 
 Both nodes subscribe to ``speed``: a command sent once must wait for both, e.g.
 ``ros2 topic pub --once -w 2 /bench1/speed std_msgs/msg/Float64 "{data: 120.0}"``.
@@ -41,6 +45,9 @@ def generate_launch_description() -> LaunchDescription:
     namespace = LaunchConfiguration('namespace')
     use_sim_time = LaunchConfiguration('use_sim_time')
     replay = LaunchConfiguration('replay')
+    topics = LaunchConfiguration('topics')
+    recorder = {'output': ParameterValue(LaunchConfiguration('output'), value_type=str),
+                'use_sim_time': use_sim_time}
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value='',
                               description='namespace of the nodes and their topics'),
@@ -53,6 +60,9 @@ def generate_launch_description() -> LaunchDescription:
                                           'for ./igp_<date-time>.mcap'),
         DeclareLaunchArgument('replay', default_value='',
                               description='recording to play instead of running pump_node'),
+        DeclareLaunchArgument('topics', default_value='',
+                              description='topics to record, a YAML list (empty: the '
+                                          "recorder's default list)"),
         Node(package='igp_sim', executable='pump_node', name='pump_node', namespace=namespace,
              output='screen', emulate_tty=True,
              parameters=[LaunchConfiguration('params_file'), {'use_sim_time': use_sim_time}],
@@ -62,8 +72,16 @@ def generate_launch_description() -> LaunchDescription:
              parameters=[{'file': ParameterValue(replay, value_type=str),
                           'publish_clock': use_sim_time}],
              condition=IfCondition(NotEqualsSubstitution(replay, ''))),
-        Node(package='igp_sim', executable='recorder_node', name='recorder_node',
-             namespace=namespace, output='screen', emulate_tty=True,
-             parameters=[{'output': ParameterValue(LaunchConfiguration('output'), value_type=str),
-                          'use_sim_time': use_sim_time}]),
+        _recorder(namespace, recorder, IfCondition(EqualsSubstitution(topics, ''))),
+        _recorder(namespace, {**recorder, 'topics': topics},
+                  IfCondition(NotEqualsSubstitution(topics, ''))),
     ])
+
+
+def _recorder(namespace: LaunchConfiguration, parameters: dict, condition: IfCondition) -> Node:
+    """recorder_node with ``parameters``, started if ``condition`` holds (``topics`` is given
+    only when the argument is not empty: launch reads its value as YAML, a list of names).
+    """
+    return Node(package='igp_sim', executable='recorder_node', name='recorder_node',
+                namespace=namespace, output='screen', emulate_tty=True,
+                parameters=[parameters], condition=condition)

@@ -236,7 +236,8 @@ def test_wheel_carries_share_files_and_ros_install_finds_them(tmp_path, monkeypa
 #: launch file -> the arguments it must declare (README and the files' docstrings list them)
 LAUNCH_ARGUMENTS = {
     'pump.launch.py': {'namespace', 'params_file', 'use_sim_time'},
-    'bench.launch.py': {'namespace', 'params_file', 'use_sim_time', 'output', 'replay'},
+    'bench.launch.py': {'namespace', 'params_file', 'use_sim_time', 'output', 'replay',
+                        'topics'},
 }
 
 

@@ -45,9 +45,11 @@ from igp_sim.recording.schemas import normalize_type_name, type_hash
 from igp_sim.recording.snapshots import PUMP_METADATA
 from igp_sim.recording.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriteError
 
-#: The pump's topics (relative names resolve in the recorder's namespace).
+#: The pump's topics (relative names resolve in the recorder's namespace); those a pump
+#: publishes only on request (``pressure_true`` with ``publish_true_pressure``, ``faults/events``
+#: of a bench instrument) are recorded once a publisher appears, like every other.
 DEFAULT_TOPICS = ['pressure', 'volume', 'speed', 'inlet_pressure', 'outlet_pressure',
-                  '/diagnostics']
+                  '/diagnostics', 'pressure_true', 'faults/events']
 #: Messages taken in one go from a subscription before other callbacks get a turn.
 DRAIN_LIMIT = 2000
 
