@@ -158,6 +158,7 @@ def _analyze(args: argparse.Namespace) -> int:
 
     recording = _load(args, PRESSURE_CHANNELS, 'analyze', index_only=True)
     tables = _tables(recording, args.teeth_pinion)
+    missing, windows = _missing(recording)
     cycles = args.cycles and not args.summary_only
     block = recording.pressure
     parts = []
@@ -175,6 +176,9 @@ def _analyze(args: argparse.Namespace) -> int:
             'samples': len(block),
             'messages': recording.topic_counts,
             'lost_messages': recording.lost_messages,
+            'missing_messages': missing,
+            'faults_topic': recording.events_topic,
+            'faults': windows,
             'problems': [str(p) for p in recording.problems],
             'notes': recording.notes,
             'units': {'t': 's', 'angle': 'rad', 'pressure': 'Pa (gauge)', 'speed': 'rad/s'},
@@ -189,7 +193,69 @@ def _analyze(args: argparse.Namespace) -> int:
         sys.stdout.write('\n')
     else:
         _print_text(recording, tables, [p['summary'] for p in parts], cycles)
+        _print_missing(recording, missing, windows)
     return _report_problems(recording)
+
+
+def _missing(recording: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The messages missing from the pressure stream, with those that ``dropout`` faults
+    removed (from the recording's fault events; None without them), and every fault window
+    the events describe (a dropout's with its messages dropped).
+    """
+    import numpy as np
+
+    from igp_sim.recording.analysis import account_missing, missing_runs
+    from igp_sim.recording.fault_events import dropout_windows, fault_windows
+
+    block = recording.pressure
+    counts = block.message_samples
+    n = int(np.median(counts)) if len(counts) else 1
+    stored = recording.parameter('sample_rate')
+    try:
+        rate = float(stored) if stored is not None else math.nan
+    except ValueError:
+        rate = math.nan
+    if not math.isfinite(rate) or rate <= 0:  # estimated from the messages' own t
+        spans = block.message_t[:, 1] - block.message_t[:, 0]
+        ok = (counts > 1) & (spans > 0)
+        rate = float(np.median((counts[ok] - 1) / spans[ok])) if ok.any() else math.nan
+    runs = missing_runs(block.message_t, counts, rate) if math.isfinite(rate) else []
+    windows = fault_windows(recording.fault_events)
+    starts = [segment.start for segment in block.stream_segments()] or [0]
+    missing = account_missing(runs, dropout_windows(windows)
+                              if recording.events_topic is not None else None, starts, n)
+    missing['samples_per_message'] = n
+    rows = [{'name': w.name, 'kind': w.kind, 'channel': w.channel, 'first': w.first,
+             'last': w.last, 't_first': w.t_first, 't_last': w.t_last,
+             'messages_dropped': w.messages(n) if w.kind == 'dropout' else None}
+            for w in windows]
+    return missing, rows
+
+
+def _print_missing(recording: Any, missing: dict[str, Any], windows: list[dict]) -> None:
+    out = sys.stdout
+    gaps = missing['gaps']
+    text = (f'\nmessages missing from {recording.pressure.topic}: {missing["messages"]} in '
+            f'{gaps} gap{"" if gaps == 1 else "s"}')
+    if missing['dropped_by_faults'] is not None:
+        text += (f', {missing["dropped_by_faults"]} of them dropped by dropout faults and '
+                 f'{missing["other"]} for other reasons (lost on the way or before the '
+                 f'recorder; {recording.lost_messages} lost messages by sequence numbers)')
+    else:
+        text += (f' ({recording.lost_messages} lost messages by sequence numbers; no '
+                 'faults/events in the recording, so a dropout fault cannot be told from a '
+                 'loss)')
+    out.write(text + '\n')
+    if recording.events_topic is None:
+        return
+    out.write(f'fault windows on {recording.events_topic}: {len(windows) or "none"}\n')
+    for w in windows:
+        end = ('.. (no end recorded)' if w['last'] is None else
+               f'.. {w["last"]} (t {w["t_first"]:.6f} .. {w["t_last"]:.6f} s)')
+        dropped = '' if w['messages_dropped'] is None else \
+            f', {w["messages_dropped"]} messages dropped'
+        out.write(f'  {w["name"]}: {w["kind"]} on {w["channel"]}, samples {w["first"]} '
+                  f'{end}{dropped}\n')
 
 
 def _deg(value: float | None) -> str:

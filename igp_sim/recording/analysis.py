@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ['CycleTable', 'CycleAccumulator', 'mesh_cycles', 'summarize', 'segments']
+__all__ = ['CycleTable', 'CycleAccumulator', 'MissingRun', 'account_missing', 'mesh_cycles',
+           'missing_runs', 'summarize', 'segments']
 
 _FIELDS = ('cycle', 't_start', 't_end', 'samples', 'complete', 'speed',
            'p1_max', 'p1_max_angle', 'p1_max_phase', 'p1_min',
@@ -328,3 +329,77 @@ def summarize(table: CycleTable) -> dict[str, Any]:
         summary[f'{name}_max_phase_mean'] = _circular_mean(
             getattr(table, f'{name}_max_phase')[use], table.cycle_angle)
     return summary
+
+
+@dataclasses.dataclass(frozen=True)
+class MissingRun:
+    """Stream samples ``first .. last`` (indices, ``k = t * sample_rate``) missing between two
+    consecutive messages of one stream; ``at`` is the number of samples recorded before them.
+    """
+
+    at: int
+    first: int
+    last: int
+
+    @property
+    def samples(self) -> int:
+        return self.last - self.first + 1
+
+    def message_slots(self, samples_per_message: int) -> range:
+        """The message numbers j (samples ``j N .. j N + N - 1``) the run holds samples of."""
+        return range(self.first // samples_per_message, self.last // samples_per_message + 1)
+
+
+def missing_runs(message_t: np.ndarray, message_samples: np.ndarray,
+                 sample_rate: float) -> list[MissingRun]:
+    """The samples missing inside each stream of a sample topic: between consecutive messages
+    whose ``t`` goes on (a ``t`` that goes back starts another stream, not a gap).
+
+    ``message_t``: the first and last ``t`` of each message (messages x 2, s); sample k of a
+    pump stream has ``t = k / sample_rate`` exactly, so ``round(t * sample_rate)`` is its index.
+    """
+    bounds = np.asarray(message_t, dtype=np.float64).reshape(-1, 2)
+    if len(bounds) < 2:
+        return []
+    first = np.rint(bounds[1:, 0] * sample_rate).astype(np.int64)
+    last = np.rint(bounds[:-1, 1] * sample_rate).astype(np.int64)
+    at = np.cumsum(np.asarray(message_samples, dtype=np.int64))[:-1]
+    gap = (bounds[1:, 0] > bounds[:-1, 1]) & (first > last + 1)
+    return [MissingRun(int(a), int(k0) + 1, int(k1) - 1)
+            for a, k0, k1 in zip(at[gap], last[gap], first[gap])]
+
+
+def account_missing(runs: list[MissingRun], dropouts: list[Any] | None,
+                    segment_starts: list[int], samples_per_message: int) -> dict[str, Any]:
+    """How many messages the ``runs`` miss, and how many of them ``dropouts`` removed.
+
+    ``dropouts``: the ``dropout`` windows of the recording's fault events
+    (``fault_events.FaultWindow``), or None when it has no events topic; a window counts for
+    the runs of the stream its start event was recorded in (``segment_starts``: the first
+    sample of each stream). A message slot of a run inside a dropout's messages was dropped by
+    the fault; the others are ``other`` (lost on the way, or before the recorder).
+    """
+    import bisect
+
+    def stream(at: int) -> int:
+        return bisect.bisect_right(segment_starts, at) - 1
+
+    n = samples_per_message
+    messages = sum(len(run.message_slots(n)) for run in runs)
+    out: dict[str, Any] = {'gaps': len(runs), 'samples': sum(r.samples for r in runs),
+                           'messages': messages, 'dropped_by_faults': None, 'other': None}
+    if dropouts is None:
+        return out
+    dropped = 0
+    for run in runs:
+        where = stream(run.at - 1)
+        slots = set(run.message_slots(n))
+        covered: set[int] = set()
+        for window in dropouts:
+            if stream(window.at) != where:
+                continue
+            last = window.last if window.last is not None else run.last
+            covered |= slots & set(range(window.first // n, last // n + 1))
+        dropped += len(covered)
+    out.update(dropped_by_faults=dropped, other=messages - dropped)
+    return out

@@ -12,9 +12,9 @@ import struct
 
 import numpy as np
 
-__all__ = ['CdrError', 'Dimension', 'decode_float64', 'decode_float64_multi_array',
-           'encode_float64',
-           'encode_float64_multi_array']
+__all__ = ['CdrError', 'Dimension', 'DiagnosticStatus', 'decode_diagnostic_status',
+           'decode_float64', 'decode_float64_multi_array', 'encode_diagnostic_status',
+           'encode_float64', 'encode_float64_multi_array']
 
 
 class CdrError(ValueError):
@@ -28,6 +28,17 @@ class Dimension:
     label: str
     size: int
     stride: int
+
+
+@dataclasses.dataclass(frozen=True)
+class DiagnosticStatus:
+    """``diagnostic_msgs/msg/DiagnosticStatus``; ``values`` its key/value pairs in order."""
+
+    level: int
+    name: str
+    message: str
+    hardware_id: str
+    values: tuple[tuple[str, str], ...]
 
 
 def _endian(data: bytes | memoryview) -> str:
@@ -126,4 +137,76 @@ def encode_float64_multi_array(dims: list[Dimension], values: np.ndarray,
     if len(flat):
         align(8)
         out.extend(flat.tobytes())
+    return bytes(out)
+
+
+#: Longest string and key/value list ``decode_diagnostic_status`` accepts (a recording is
+#: input: a corrupt length must not make it allocate gigabytes).
+MAX_STATUS_STRING = 1 << 20
+MAX_STATUS_VALUES = 4096
+
+
+def decode_diagnostic_status(data: bytes | memoryview) -> DiagnosticStatus:
+    """``diagnostic_msgs/msg/DiagnosticStatus`` -> its fields (``CdrError`` if the bytes are
+    not one: truncated, a string without its terminating NUL or not UTF-8, lengths beyond
+    ``MAX_STATUS_STRING`` / ``MAX_STATUS_VALUES``).
+    """
+    endian = _endian(data)
+    u32 = struct.Struct(endian + 'I')
+    end = len(data) - 4
+    pos = 0  # relative to byte 4
+
+    def take_u32() -> int:
+        nonlocal pos
+        pos += (-pos) % 4
+        if pos + 4 > end:
+            raise CdrError('DiagnosticStatus truncated')
+        (value,) = u32.unpack_from(data, 4 + pos)
+        pos += 4
+        return value
+
+    def take_string() -> str:
+        nonlocal pos
+        n = take_u32()
+        if n == 0 or n > MAX_STATUS_STRING or pos + n > end or data[4 + pos + n - 1] != 0:
+            raise CdrError('DiagnosticStatus: bad string')
+        try:
+            text = bytes(data[4 + pos:4 + pos + n - 1]).decode('utf-8')
+        except UnicodeDecodeError as exc:
+            raise CdrError(f'DiagnosticStatus: a string is not UTF-8 ({exc})') from None
+        pos += n
+        return text
+
+    if end < 1:
+        raise CdrError('DiagnosticStatus truncated')
+    level = data[4]
+    pos = 1
+    name, message, hardware_id = take_string(), take_string(), take_string()
+    count = take_u32()
+    if count > MAX_STATUS_VALUES:
+        raise CdrError(f'DiagnosticStatus: {count} key/values, more than {MAX_STATUS_VALUES}')
+    values = tuple((take_string(), take_string()) for _ in range(count))
+    return DiagnosticStatus(level, name, message, hardware_id, values)
+
+
+def encode_diagnostic_status(status: DiagnosticStatus) -> bytes:
+    """``diagnostic_msgs/msg/DiagnosticStatus`` as little-endian XCDR1 (padding bytes zero)."""
+    out = bytearray(b'\x00\x01\x00\x00')
+    out.append(status.level)
+
+    def u32(value: int) -> None:
+        out.extend(b'\x00' * ((-(len(out) - 4)) % 4))
+        out.extend(struct.pack('<I', value))
+
+    def string(text: str) -> None:
+        raw = text.encode('utf-8') + b'\x00'
+        u32(len(raw))
+        out.extend(raw)
+
+    for text in (status.name, status.message, status.hardware_id):
+        string(text)
+    u32(len(status.values))
+    for key, value in status.values:
+        string(key)
+        string(value)
     return bytes(out)

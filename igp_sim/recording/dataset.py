@@ -17,12 +17,18 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from igp_sim.parameters import ParameterError, spec, validate_value
 from igp_sim.recording.analysis import CycleAccumulator, CycleTable
-from igp_sim.recording.cdr import CdrError, decode_float64, decode_float64_multi_array
+from igp_sim.recording.cdr import (
+    CdrError,
+    decode_diagnostic_status,
+    decode_float64,
+    decode_float64_multi_array,
+)
 from igp_sim.recording.reader import (
     McapScanner,
     RawMessage,
@@ -31,6 +37,7 @@ from igp_sim.recording.reader import (
     iter_messages,
     recording_files,
 )
+from igp_sim.recording.fault_events import EVENT_TYPE, EVENTS_TOPIC, event_of
 from igp_sim.recording.snapshots import PUMP_METADATA
 
 __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pinion_of',
@@ -40,6 +47,8 @@ __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pi
 ARRAY_TYPE = 'std_msgs/msg/Float64MultiArray'
 SCALAR_TYPE = 'std_msgs/msg/Float64'
 _SCALARS = ('speed', 'inlet_pressure', 'outlet_pressure')
+#: The end of an events topic's name (``/faults/events``, ``/bench1/faults/events``).
+EVENTS_SUFFIX = '/' + EVENTS_TOPIC
 #: The channels analysis and plots need, in pump_node's order.
 PRESSURE_CHANNELS = ('t', 'angle', 'p1', 'p2')
 
@@ -132,6 +141,10 @@ class PumpRecording:
     snapshots: list[tuple[int, dict[str, str]]] = dataclasses.field(default_factory=list)
     #: Things the reader decided that the user should hear of (files read once, ...).
     notes: list[str] = dataclasses.field(default_factory=list)
+    #: The ``faults/events`` topic beside the pressure topic (None if not recorded), and its
+    #: events in recording order, each with the number of pressure samples before it.
+    events_topic: str | None = None
+    fault_events: list[tuple[int, Any]] = dataclasses.field(default_factory=list)
 
     def parameter(self, name: str) -> str | None:
         """A pump parameter stored by the recorder (as text; the last snapshot), if any."""
@@ -268,6 +281,7 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
     snapshots: list[tuple[int, dict[str, str]]] = []
     lost = 0
     current: Path | None = None
+    events: dict[str, list[tuple[int, Any]]] = {}
 
     undecodable = _Undecodable()
 
@@ -298,6 +312,15 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
             if roles[key] is not None:
                 topic_roles.setdefault(roles[key], set()).add(topic)
         role = roles[key]
+        if role is None and topic.endswith(EVENTS_SUFFIX) and \
+                message.schema is not None and message.schema.name == EVENT_TYPE:
+            try:
+                event = event_of(decode_diagnostic_status(message.payload))
+            except (CdrError, ValueError) as exc:
+                undecodable.add(message, exc)
+            else:
+                events.setdefault(topic, []).append((pressure_samples(), event))
+            continue
         if role is None or (role == 'volume' and not volume):
             continue
         if message.sequence:
@@ -327,6 +350,10 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
         if len(topics) > 1:
             raise ValueError(f'several {role} topics ({", ".join(sorted(topics))}); choose one '
                              f'with --topic')
+    pressure = builders['pressure'].build() if 'pressure' in builders else None
+    # the events of the pump whose pressure is analysed: the topic in its namespace
+    events_topic = None if pressure is None else \
+        pressure.topic.rsplit('/', 1)[0] + '/' + EVENTS_SUFFIX.lstrip('/')
     metadata: dict[str, dict[str, str]] = {}
     for scanner in scanners:
         for name, records in scanner.metadata.items():
@@ -334,13 +361,15 @@ def load_recording(paths: Sequence[str | Path], *, pressure_topic: str | None = 
                 metadata.setdefault(name, {}).update(record)
     return PumpRecording(
         files=files,
-        pressure=builders['pressure'].build() if 'pressure' in builders else None,
+        pressure=pressure,
         volume=builders['volume'].build() if 'volume' in builders else None,
         scalars={role: Series(topic, np.asarray(times, dtype=np.int64),
                               np.asarray(values, dtype=np.float64))
                  for role, (topic, times, values) in scalars.items()},
         metadata=metadata, topic_counts=topic_counts, lost_messages=lost, problems=problems,
-        snapshots=snapshots, notes=notes)
+        snapshots=snapshots, notes=notes,
+        events_topic=events_topic if events_topic in events else None,
+        fault_events=events.get(events_topic, []))
 
 
 @dataclasses.dataclass(frozen=True)
