@@ -29,6 +29,7 @@ from igp_sim.recording.cdr import (
     decode_float64,
     decode_float64_multi_array,
 )
+from igp_sim.recording.fault_events import EVENT_TYPE, EVENTS_TOPIC, event_of
 from igp_sim.recording.reader import (
     McapScanner,
     RawMessage,
@@ -37,7 +38,6 @@ from igp_sim.recording.reader import (
     iter_messages,
     recording_files,
 )
-from igp_sim.recording.fault_events import EVENT_TYPE, EVENTS_TOPIC, event_of
 from igp_sim.recording.snapshots import PUMP_METADATA
 
 __all__ = ['Series', 'SampleBlock', 'PumpRecording', 'load_recording', 'teeth_pinion_of',
