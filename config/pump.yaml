@@ -66,6 +66,8 @@
     hardware_id: 'igp_sim'
     # in steady state, sleep, compute and publish in one compiled loop with no Python per message (false: every message from Python; the same samples); valid true or false
     compiled_loop: true
+    # bench instrument: each restart of the stream (~/reset, re-activation, a clock jumping back) adds 1 to sensor_seed, so no run repeats the noise of another (false: every run repeats it bit for bit); valid true or false
+    reseed_on_reset: false
     # natural frequency of the transducer second-order response (0 = ideal); valid [0, 1e+06] Hz
     sensor_bandwidth: 0.0
     # damping ratio of the transducer second-order response; valid (0, 10]

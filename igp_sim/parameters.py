@@ -144,6 +144,9 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
     _p('compiled_loop', '-', True, 'in steady state, sleep, compute and publish in one compiled '
        'loop with no Python per message (false: every message from Python; the same samples)',
        kind=bool, live=False),
+    _p('reseed_on_reset', '-', False, 'bench instrument: each restart of the stream (~/reset, '
+       're-activation, a clock jumping back) adds 1 to sensor_seed, so no run repeats the noise '
+       'of another (false: every run repeats it bit for bit)', kind=bool),
 )
 
 #: The bench instrument of pump_node (igp_sim/instrument): the transducer between the ideal
