@@ -7,6 +7,7 @@ run after ``~/reset`` repeated, or not with ``reseed_on_reset``. One node proces
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -228,6 +229,43 @@ def test_an_external_trigger_topic_starts_its_fault(listener):
             assert got[i] == want or (np.isnan(want) and np.isnan(got[i])), i
     listener.node.destroy_publisher(pub)
     assert clear(listener, 'kick').success
+
+
+def test_the_recorder_keeps_the_events_and_analyze_counts_the_dropped_messages(
+        listener, rclpy_context, tmp_path, capsys):
+    from mcap.reader import make_reader
+    from rclpy.parameter import Parameter as RclpyParameter
+
+    from igp_sim.cli.main import main as igp_sim
+    from igp_sim.nodes.recorder_node import RecorderNode
+
+    output = tmp_path / 'campaign.mcap'
+    recorder = RecorderNode(context=rclpy_context, parameter_overrides=[
+        RclpyParameter('output', value=str(output))])  # the default topics
+    listener.executor.add_node(recorder)
+    try:
+        s = math.ceil(newest_t(listener)) + 1.0
+        assert add(listener, f'{{name: gap2, kind: dropout, start: {s}, duration: 0.25}}').success
+        wait_t(listener, s + 0.6)
+        listener.spin_for(0.3)
+    finally:
+        listener.executor.remove_node(recorder)
+        recorder.finish()
+        recorder.destroy_node()
+    with open(output, 'rb') as f:  # an independent reader
+        counts: dict[str, int] = {}
+        for _, channel, _ in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert counts['/pressure_true'] > counts['/pressure'] > 50
+    assert counts['/faults/events'] >= 12  # the late recorder got the earlier ones too
+    assert igp_sim(['analyze', str(output), '--json']) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc['faults_topic'] == '/faults/events'
+    missing = doc['missing_messages']
+    assert (missing['messages'], missing['dropped_by_faults'], missing['other']) == (25, 25, 0)
+    windows = {w['name']: w for w in doc['faults']}
+    assert windows['gap2']['messages_dropped'] == 25 and windows['gap2']['first'] == s * RATE
+    assert windows['early']['last'] == 1599
 
 
 def this_run(listener, topic, count):
