@@ -75,6 +75,7 @@ class BenchInstrument(MessageProcessor):
         self._reset_service = node.create_service(Trigger, '~/reset', self._on_reset)
         self._reseed: bool = values['reseed_on_reset']
         self._starts = 0  # stream starts so far (the first is not reseeded)
+        self._list_due = -1  # the sample the fault list set last takes effect at
         self._seed_to_show: int | None = None  # a reseed not yet set on the parameter
         #: a change this node makes to its own parameters: {name: value}, and for ``faults``
         #: the entry added or cleared (applied to the instrument as such, not as a new list)
@@ -116,6 +117,7 @@ class BenchInstrument(MessageProcessor):
         faults = None
         if 'faults' in changes:
             faults = parse_faults(changes['faults'], due / self.sample_rate)
+            self._list_due = due
             with self._lock:
                 self._faults_text = changes['faults']
         self._settings = settings
@@ -159,6 +161,11 @@ class BenchInstrument(MessageProcessor):
         if 'faults' not in own:
             return
         text = own['faults']
+        produced = round(self.timing.last_t * self.sample_rate)
+        if produced < self._list_due:  # the list set last is not in force yet: edit it there
+            self.instrument.schedule(self._list_due, faults=parse_faults(
+                text, self._list_due / self.sample_rate))
+            added = cleared = None
         if added is not None:
             now = self.timing.due_now() / self.sample_rate
             self.instrument.add_fault(next(f for f in parse_faults(text, now)
@@ -199,13 +206,14 @@ class BenchInstrument(MessageProcessor):
         with self._lock:
             text = self._faults_text
         self.instrument.reset()
-        if self._reseed and self._starts:
+        if self._reseed and self._starts and first_index == 0:  # (not a skip ahead)
             settings = self.instrument.settings
             seed = (settings.seed + 1) % (int(spec('sensor_seed').high) + 1)
             self.instrument.settings = dataclasses.replace(settings, seed=seed)
             self._seed_to_show = seed
             self._log.info(f'stream restart: sensor_seed {seed} (reseed_on_reset)')
-        self._starts += 1
+        self._starts += first_index == 0
+        self._list_due = -1  # (pending lists apply now: the reset above)
         self.instrument.faults = parse_faults(text, first_index / self.sample_rate)
         self.lost_at_restart += self._delay.clear()  # held back by a delay: never published
         self.events.flush(self.instrument)
