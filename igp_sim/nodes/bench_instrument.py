@@ -158,6 +158,9 @@ class BenchInstrument(MessageProcessor):
     def _apply_own(self, own: dict[str, Any], added: str | None, cleared: str | None) -> None:
         if 'sensor_seed' in own:  # a reseed, in force since the restart
             self._settings = dataclasses.replace(self._settings, seed=own['sensor_seed'])
+            if self.instrument.settings.seed != own['sensor_seed']:  # (a sensor change came
+                # between the restart and now, with the seed before it: the shown one holds)
+                self.instrument.schedule(self.timing.due_now(), self._settings)
         if 'faults' not in own:
             return
         text = own['faults']
