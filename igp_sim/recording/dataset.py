@@ -5,6 +5,10 @@ channels (row-major; ``layout.dim[1].label`` names the channels, comma-separated
 ``inlet_pressure`` and ``outlet_pressure`` are ``std_msgs/msg/Float64``. Topics are found by
 their last name component (so ``/pressure`` and ``/pump/pressure`` both work) unless named.
 
+A bench instrument's ``faults/events`` (``diagnostic_msgs/msg/DiagnosticStatus``, one per start
+or end of a fault; ``igp_sim.recording.fault_events``) are kept for the topic in the pressure
+topic's namespace, each with the number of pressure samples recorded before it.
+
 The recorder stores the pump's parameters as a ``pump_parameters`` Metadata record, again after
 every restart or parameter change; ``snapshots`` keeps each with its place in the pressure
 stream, and ``teeth_parts`` gives the ``teeth_pinion`` in force for each part of the recording,
