@@ -78,6 +78,8 @@
     compiled_loop: true
     # publish delivery (t, angle, flow, torque, outlet_pressure on the sample grid of pressure); false saves its messages; valid true or false
     publish_delivery: true
+    # bench instrument: each restart of the stream (~/reset, re-activation, a clock jumping back) adds 1 to sensor_seed, so no run repeats the noise of another (false: every run repeats it bit for bit); valid true or false
+    reseed_on_reset: false
     # natural frequency of the transducer second-order response (0 = ideal); valid [0, 1e+06] Hz
     sensor_bandwidth: 0.0
     # damping ratio of the transducer second-order response; valid (0, 10]

@@ -161,6 +161,9 @@ NODE_PARAMETERS: tuple[ParameterSpec, ...] = (
        kind=bool, live=False),
     _p('publish_delivery', '-', True, 'publish delivery (t, angle, flow, torque, outlet_pressure '
        'on the sample grid of pressure); false saves its messages', kind=bool, live=False),
+    _p('reseed_on_reset', '-', False, 'bench instrument: each restart of the stream (~/reset, '
+       're-activation, a clock jumping back) adds 1 to sensor_seed, so no run repeats the noise '
+       'of another (false: every run repeats it bit for bit)', kind=bool),
 )
 
 #: The transducer settings of both channels (the per-channel rows below override them).
