@@ -73,7 +73,11 @@ def test_colcon_build(tmp_path, symlink):
     colcon = shutil.which('colcon') or str(Path(sys.prefix) / 'bin/colcon')
     cmd = [colcon, 'build', '--base-paths', str(src)] + (['--symlink-install'] if symlink else [])
     env = dict(os.environ, PATH=f'{Path(sys.prefix) / "bin"}:{os.environ.get("PATH", "")}')
-    subprocess.run(cmd, cwd=tmp_path, check=True, capture_output=True, env=env, timeout=300)
+    built = subprocess.run(cmd, cwd=tmp_path, check=True, capture_output=True, text=True,
+                           env=env, timeout=300)
+    # the build ends with the precompile, so the first start loads compiled code (the cache
+    # is keyed by content: this copy of the tree finds what the suite compiled)
+    assert 'igp_sim: already compiled: loaded in' in built.stdout, built.stdout
     prefix = tmp_path / 'install' / 'igp_sim'
     for exe in ('pump_node', 'recorder_node', 'replay_node'):
         assert os.access(prefix / 'lib' / 'igp_sim' / exe, os.X_OK), exe
