@@ -3,7 +3,8 @@ two runs (two nodes at once, each in a namespace of its own, on one clock) are b
 and equal a PressureStream driven offline with the same inputs; t counts from the stream
 start, also after a restart when the clock jumps back. With transducer noise, a filter, a
 resolution and faults (from the command line and set at run time) the runs are bit-identical
-too, and equal the offline stream through the same Instrument."""
+too, and equal the offline stream through the same Instrument. The four runs (two plain, two
+with the instrument) share one clock and one start-up."""
 
 from __future__ import annotations
 
@@ -56,18 +57,19 @@ def set_faults(lis, namespace, text):
         lis.node.destroy_client(client)
 
 
-def drive(launch_node, context, name, bench=False, runs=2):
-    """``runs`` lockstep runs at once: as many pump_nodes (namespaces /NAME0, /NAME1, ...),
-    each started by itself, driven by one /clock and sent the same inputs; the pressure and
-    volume samples of each (M x 4, M x 5). ``bench``: with the transducer settings and faults
-    above."""
-    args = ['-p', 'use_sim_time:=true']
-    if bench:
-        args += [a for k, v in SENSOR.items() for a in ('-p', f'{k}:={v}')]
-        args += ['-p', f"faults:='{FAULTS}'"]
-    spaces = [f'/{name}{k}' for k in range(runs)]
-    nodes = [launch_node('igp_sim.nodes.pump_node', '--ros-args', *args, '-r',
-                         f'__ns:={space}', ready=None) for space in spaces]
+def drive(launch_node, context, name):
+    """Four lockstep runs at once, on one /clock and sent the same inputs: two pump_nodes with
+    the defaults (namespaces /NAME0, /NAME1) and two with the transducer settings and faults
+    above (/NAME2, /NAME3), each started by itself; the pressure and volume samples of each
+    (M x 4, M x 5), the plain runs first."""
+    plain = ['-p', 'use_sim_time:=true']
+    bench = [*plain, *(a for k, v in SENSOR.items() for a in ('-p', f'{k}:={v}')),
+             '-p', f"faults:='{FAULTS}'"]
+    spaces = [f'/{name}{k}' for k in range(4)]
+    benches = spaces[2:]
+    nodes = [launch_node('igp_sim.nodes.pump_node', '--ros-args',
+                         *(bench if space in benches else plain), '-r', f'__ns:={space}',
+                         ready=None) for space in spaces]
     for node in nodes:
         node.wait_for('ready:')
     lis = Listener(context, name, topics=tuple(f'{space}/{topic}' for space in spaces
@@ -78,7 +80,7 @@ def drive(launch_node, context, name, bench=False, runs=2):
     pubs = {topic: [lis.node.create_publisher(Float64, f'{space}/{topic}', qos)
                     for space in spaces] for topic in ('speed', 'outlet_pressure')}
     try:
-        assert lis.spin_until(lambda: clock.get_subscription_count() >= runs and all(
+        assert lis.spin_until(lambda: clock.get_subscription_count() >= len(spaces) and all(
             p.get_subscription_count() for ps in pubs.values() for p in ps) and all(
             s.get_publisher_count() for s in lis.subs), 20)
 
@@ -92,14 +94,18 @@ def drive(launch_node, context, name, bench=False, runs=2):
             tick(clock, T0_NS + i * TICK_NS)
             assert lis.spin_until(lambda i=i: all(len(s) == i for s in streams), 10), \
                 [node.output() for node in nodes]
+            sent = []
             for topic, value in INPUTS.get(i, ()):
                 for pub in pubs[topic]:
                     pub.publish(Float64(data=value))
-                    assert pub.wait_for_all_acked()
-            if bench and i == FAULTS_AT[0]:
-                for space in spaces:
+                    sent.append(pub)
+            # every subscriber has them: a writer learns it at its next heartbeat (Fast DDS
+            # sends one every 3 s), so all are sent before the first wait
+            assert all(pub.wait_for_all_acked() for pub in sent)
+            if i == FAULTS_AT[0]:
+                for space in benches:
                     set_faults(lis, space, FAULTS_AT[1])
-            if i in INPUTS or (bench and i == FAULTS_AT[0]):
+            if i in INPUTS or i == FAULTS_AT[0]:
                 lis.spin_for(0.1)  # received before the next tick
         lis.spin_for(0.1)
         assert all(len(s) == TICKS for s in streams)  # nothing published beyond the clock
@@ -115,13 +121,20 @@ def drive(launch_node, context, name, bench=False, runs=2):
 
 
 @pytest.fixture(scope='module')
-def runs(launch_node, rclpy_context):
+def all_runs(launch_node, rclpy_context):
     return drive(launch_node, rclpy_context, 'driver')
 
 
 @pytest.fixture(scope='module')
-def bench_runs(launch_node, rclpy_context):
-    return drive(launch_node, rclpy_context, 'bench', bench=True)
+def runs(all_runs):
+    """The two runs with the defaults."""
+    return all_runs[:2]
+
+
+@pytest.fixture(scope='module')
+def bench_runs(all_runs):
+    """The two runs with the transducer settings and faults."""
+    return all_runs[2:]
 
 
 def offline():
