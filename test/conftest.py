@@ -96,6 +96,27 @@ def ros_env(request: pytest.FixtureRequest) -> Iterator[dict[str, str]]:
             os.environ[key] = value
 
 
+#: The Fast DDS profile of this process's writers (heartbeat every 50 ms, not 3 s)
+WRITER_PROFILE = TEST / 'fastdds_test_writers.xml'
+_PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def _load_test_writer_profile(context: object) -> None:
+    """Have Fast DDS load WRITER_PROFILE for this process: it reads its profiles file once,
+    when the process's first participant is made (the first node of the first context), so
+    the variable is set only around making one, and never seen by the node processes a test
+    starts. Nothing is changed if Fast DDS is configured otherwise (a variable already set)."""
+    import rclpy
+
+    if any(os.environ.get(name) for name in _PROFILE_VARIABLES):
+        return
+    os.environ[_PROFILE_VARIABLES[0]] = str(WRITER_PROFILE)
+    try:
+        rclpy.create_node('profile_loader', context=context).destroy_node()
+    finally:
+        del os.environ[_PROFILE_VARIABLES[0]]
+
+
 @pytest.fixture(scope='module')
 def rclpy_context(ros_env: dict[str, str]) -> Iterator[object]:
     """An initialized rclpy Context of its own (no signal handlers), shut down after."""
@@ -105,6 +126,7 @@ def rclpy_context(ros_env: dict[str, str]) -> Iterator[object]:
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(ros_env['ROS_DOMAIN_ID']),
                signal_handler_options=SignalHandlerOptions.NO)
+    _load_test_writer_profile(context)
     yield context
     context.try_shutdown()
 
