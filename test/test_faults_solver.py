@@ -107,11 +107,11 @@ def test_at_rest_the_pressures_reach_equilibrium_and_steps_grow_long(
         if np.isfinite(p[-1]):
             assert np.min(np.abs(p[-1] - np.array([0.0, 1e7]))) < 1e4 or \
                 abs(p[-1] - p[-2]) < 1.0  # at a port pressure, or sealed and still
-    active = s._slots.ints[:, 0] == 1
+    active = s.slots.ints[:, 0] == 1
     # the last step reaches past the sample, and the next is longer than the rest so far
     # (where the last one ends depends on where the rest began in its step sequence)
-    assert (s._slots.state[active, S.S_END] > 0.0).all()
-    steps = s._slots.state[active, S.S_STEP_TIME]
+    assert (s.slots.state[active, S.S_END] > 0.0).all()
+    steps = s.slots.state[active, S.S_STEP_TIME]
     assert (steps > 0.1).all(), steps
     # and a new speed cuts those long steps back: the stream moves on as before
     moving = s.advance(200, 150.0, 0.0, 1e7)

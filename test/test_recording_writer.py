@@ -170,10 +170,10 @@ def test_every_compression_reads_back(tmp_path, compression):
 def test_unfinished_file_is_readable_up_to_the_last_flush_and_recovers(tmp_path):
     bag = write_stream(str(tmp_path / 'live.mcap'), n=60, flush_every=25,
                        chunk_size=10_000_000)  # only flushes close chunks
-    flushed_size = bag._writer.size  # what a SIGKILL now would leave on disk
+    flushed_size = bag.size  # what a SIGKILL now would leave on disk
     flushed = bag.messages_written
     live = bag.path
-    torn = bag._writer._chunks.starts_at[-1] + 40  # inside the last chunk
+    torn = bag.chunk_offsets[-1] + 40  # inside the last chunk
     for cut, name in ((flushed_size, 'killed.mcap'), (torn, 'torn.mcap')):
         crash = tmp_path / name
         with open(live, 'rb') as src, open(crash, 'wb') as dst:
@@ -335,7 +335,7 @@ def test_full_disk_gives_a_clear_error_and_leaves_a_readable_file(tmp_path):
 def test_full_disk_without_room_for_the_summary_stays_a_valid_prefix(tmp_path):
     output = tmp_path / 'prefix.mcap'
     bag = write_stream(str(output), n=20, flush_every=10)
-    size, on_disk = bag._writer.size, bag.messages_written
+    size, on_disk = bag.size, bag.messages_written
     # Simulate a full disk: from now on every write fails.
     real_writev = os.writev
 

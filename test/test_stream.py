@@ -276,6 +276,6 @@ def test_running_out_of_pair_slots_grows_them_without_changing_the_samples(
             s._warm = False  # redo the warm start with the single slot
         chunks.append(s.advance(400 - first, W, 0.0, 1e7))
         b = concat(chunks)
-        assert s._slots.ints.shape[0] > 1
+        assert s.slots.ints.shape[0] > 1
         for name in a:
             np.testing.assert_array_equal(a[name], b[name])

@@ -47,7 +47,7 @@ def run(model: PressureModel, rate: float, plan: list, replay: bool = True,
         c = s.advance(*item)
         out.append(np.vstack([c.p1, c.p2, c.V1, c.V2, c.V]))
         if watch is not None:
-            ints = s._slots.ints
+            ints = s.slots.ints
             active = ints[:, M.I_ACTIVE] == 1
             watch.append(int(((ints[:, M.I_REPLAY] >= 0) & active).sum()))
     return np.hstack(out)
@@ -115,7 +115,7 @@ def test_a_record_too_short_grows(model: PressureModel, monkeypatch: pytest.Monk
     chunks = [s.advance(*item) for item in plan]
     fast = np.vstack([np.concatenate([c.p1 for c in chunks]),
                       np.concatenate([c.p2 for c in chunks])])
-    assert s._slots.record.shape[0] >= 32 and s._slots.counters[M.N_RECORD] == M.REC_DONE
+    assert s.slots.record.shape[0] >= 32 and s.slots.counters[M.N_RECORD] == M.REC_DONE
     slow = run(model, 20_000.0, plan, replay=False)[:2]
     np.testing.assert_array_equal(np.isnan(fast), np.isnan(slow))
     assert np.nanmax(np.abs(fast - slow)) <= RELATIVE * P_OUT

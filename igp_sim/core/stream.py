@@ -223,6 +223,14 @@ class PressureStream:
         """Drive angle of the last sample, rad (unwrapped)."""
         return float(self._slots.angle[0])
 
+    @property
+    def slots(self) -> Slots:
+        """The tooth-pair slots' state (``stream_layout.Slots``: which pairs are in flight,
+        each pair's last step, the counters and the record of replayed steps), for reading:
+        the stream replaces the bundle when it grows, so read it again after ``advance``.
+        """
+        return self._slots
+
     def set_parameters(self, params: ModelParameters) -> None:
         """Build a model for ``params``; new tooth pairs (next cell birth on) use it."""
         self.set_model(self._model.with_parameters(params))

@@ -163,6 +163,18 @@ class BagWriter:
         return self._written_closed + current
 
     @property
+    def size(self) -> int:
+        """Bytes of the current file so far, or on their way to it (not counting the open
+        chunk): what is on disk once the last ``flush`` is done.
+        """
+        return self._writer.size if self._writer is not None else 0
+
+    @property
+    def chunk_offsets(self) -> list[int]:
+        """File offset of each chunk of the current file closed so far, in order."""
+        return self._writer.chunk_offsets if self._writer is not None else []
+
+    @property
     def unfinished(self) -> list[Path]:
         """Files that were closed without a summary (``igp-sim recover`` completes them)."""
         return list(self._unfinished)

@@ -288,6 +288,11 @@ class McapWriter:
         return self._pos
 
     @property
+    def chunk_offsets(self) -> list[int]:
+        """File offset of each chunk closed so far, in order."""
+        return list(self._chunks.starts_at)
+
+    @property
     def message_count(self) -> int:
         """Messages in closed chunks (after a write error: in chunks that reached the file)."""
         end = self._pos if self._sink.error is None else self._sink.good
