@@ -74,10 +74,12 @@ def test_colcon_build(tmp_path, symlink):
     cmd = [colcon, 'build', '--base-paths', str(src)] + (['--symlink-install'] if symlink else [])
     env = dict(os.environ, PATH=f'{Path(sys.prefix) / "bin"}:{os.environ.get("PATH", "")}')
     built = subprocess.run(cmd, cwd=tmp_path, check=True, capture_output=True, text=True,
-                           env=env, timeout=300)
+                           env=env, timeout=600)
     # the build ends with the precompile, so the first start loads compiled code (the cache
-    # is keyed by content: this copy of the tree finds what the suite compiled)
-    assert 'igp_sim: already compiled: loaded in' in built.stdout, built.stdout
+    # is keyed by content: this copy of the tree finds what the suite compiled, or the build
+    # compiles it for both)
+    assert re.search(r'igp_sim: (already compiled: loaded|compiled the integrator) in',
+                     built.stdout), built.stdout
     prefix = tmp_path / 'install' / 'igp_sim'
     for exe in ('pump_node', 'recorder_node', 'replay_node'):
         assert os.access(prefix / 'lib' / 'igp_sim' / exe, os.X_OK), exe

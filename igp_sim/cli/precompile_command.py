@@ -14,7 +14,8 @@ from igp_sim.core import jit
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``precompile`` sub-command."""
     p = sub.add_parser(
-        'precompile', help='compile the integrator now (else the first stream does, ~20 s)',
+        'precompile',
+        help='compile the integrator now (else the first stream does, about a minute)',
         description='Compile the numba integrator into its cache, keyed by the content of '
                     'the source (not its path), so that the first pump_node start of any '
                     'install of this source (pip, colcon build, --symlink-install) loads it '

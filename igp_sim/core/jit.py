@@ -15,12 +15,13 @@ leaves of the call tree: inlining everything would take half a minute to compile
 The cache is keyed by content, not by path. numba's own cache lives in a directory named
 after the path of the source file and checks the file's modification time, so the same
 source installed elsewhere (a colcon install, ``--symlink-install``, another checkout)
-compiled again for about 20 s. Here every compiled function uses ``_ContentLocator``: its
+compiled again (about a minute of CPU). Here every compiled function uses ``_ContentLocator``: its
 cache is a directory of ``CACHE_DIR`` (``$IGP_SIM_CACHE_DIR``, else ``$NUMBA_CACHE_DIR``,
 else ``~/.cache/igp_sim``) named after its module's digest (``digest``), which is also its
 freshness stamp: a SHA-256 of the module's source, of the digests of the compiled modules it
 imports, of this file and of the numba version. One compilation (``igp-sim precompile``,
-which ``scripts/bootstrap.sh`` runs) therefore serves every install of the same source, and
+which ``scripts/bootstrap.sh`` and ``colcon build`` run) therefore serves every install of the
+same source, and
 any change to a module, to one it calls into (directly or not), or to numba, starts a fresh
 cache for it (numba's own check looks only at the file that defines a function, and would
 reuse a function compiled against an old version of a function it calls from another file).

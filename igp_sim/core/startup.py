@@ -1,7 +1,8 @@
 """What the first stream of a process costs, so that a start-up can say what it does.
 
 - ``needs_compiling()``: whether the compiled integrator must be compiled first (numba with
-  no cached code for this source on this machine: about 20 s, once; see ``jit``);
+  no cached code for this source on this machine: about a minute of one core, once;
+  see ``jit``);
 - ``precompile()``: compile (or load from the cache) every compiled entry point of
   ``PressureStream``, and how long it took (``igp-sim precompile``, ``scripts/bootstrap.sh``
   and the pump node's warm-up use it);
@@ -118,7 +119,8 @@ def warm_up(params: ModelParameters, sample_rate: float, samples: int,
     """
     compiling = needs_compiling()
     if compiling:
-        info(f'compiling the integrator (numba; once per version of the source, about 20 s; '
+        info(f'compiling the integrator (numba; once per version of the source, about a minute '
+             f'on 2 cores; '
              f'`igp-sim precompile` does it ahead); cache {jit.CACHE_DIR}')
     began = time.perf_counter()
     stream = _stream.PressureStream(params, sample_rate)
