@@ -272,6 +272,14 @@ class PressureStream:
         return float(self._slots.angle[0])
 
     @property
+    def slots(self) -> Slots:
+        """The tooth-pair slots' state (``stream_layout.Slots``: which pairs are in flight,
+        each pair's last step, the counters and the record of replayed steps), for reading:
+        the stream replaces the bundle when it grows, so read it again after ``advance``.
+        """
+        return self._slots
+
+    @property
     def delivery(self) -> bool:
         """Whether flow and torque are computed (every live pair integrated)."""
         return bool(self._slots.counters[N_DELIVERY])
