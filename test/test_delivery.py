@@ -189,10 +189,23 @@ def test_the_stream_delivers_what_the_cycle_does(model, radau_delivery):
 
 def test_delivery_leaves_the_pressures_bit_identical(model):
     """Integrating the pairs nobody reports (for the flow and torque) does not change the
-    reported pressures at constant speed; without delivery flow and torque are NaN."""
-    with_delivery = PressureStream(model, RATE).advance(3000, 300.0, 0.0, 1e7)
-    without = PressureStream(model, RATE, delivery=False).advance(3000, 300.0, 0.0, 1e7)
-    for name in ('p1', 'p2', 'V1', 'V2', 'V'):
-        np.testing.assert_array_equal(getattr(with_delivery, name), getattr(without, name))
-    assert np.isnan(without.flow).all() and np.isnan(without.torque).all()
-    assert np.isfinite(with_delivery.flow).all() and np.isfinite(with_delivery.torque).all()
+    reported samples, bit for bit, through changes of the speed and the port pressures, in
+    messages of 20 samples (only a reversal differs: the unseen cells are integrated rather
+    than brought up at the mean speed); without delivery flow and torque are NaN."""
+    segments = [(157.08, 0.0, 1e7, 4000), (300.0, 0.0, 1e7, 3000), (300.0, 1e5, 2e7, 2000),
+                (420.0, 0.0, 1e7, 2000)]
+    out = []
+    for delivery in (True, False):
+        s = PressureStream(model, RATE, delivery=delivery)
+        p, v, d = np.zeros((20, 4)), np.zeros((20, 5)), np.zeros((20, 5))
+        rows = []
+        for w, p_in, p_out, n in segments:
+            for _ in range(n // 20):
+                s.advance_rows(20, w, p_in, p_out, p, v, delivery_rows=d)
+                rows.append(np.hstack([p, v, d]))
+        out.append(np.vstack(rows))
+    with_delivery, without = out
+    np.testing.assert_array_equal(with_delivery[:, :9], without[:, :9])
+    assert np.isnan(without[:, 11:13]).all()
+    assert np.isfinite(with_delivery[:, 11:14]).all()
+    np.testing.assert_array_equal(with_delivery[:, 13], without[:, 13])  # the outlet pressure
