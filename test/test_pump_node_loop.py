@@ -1,8 +1,7 @@
 """pump_node's compiled publishing loop over real DDS (PumpRuntime in this process, 1 kHz
 messages): the samples (pressure, volume and delivery) are those of the offline stream, bit for
-bit, with the loop on or off,
-an input set while the loop runs applies from the first sample after it was set, and a real
-transducer reads the same in the loop as in Python."""
+bit, with the loop on or off, an input set while the loop runs applies from the first sample
+after it was set, and a real transducer reads the same in the loop as in Python."""
 
 from __future__ import annotations
 
@@ -59,8 +58,8 @@ def runtime(request, rclpy_context):
 
 def test_samples_and_an_input_set_while_running(runtime, rclpy_context):
     rt, compiled = runtime
-    lis = Listener(rclpy_context, f'loop_listener_{compiled}',
-                   topics=('pressure', 'volume', 'delivery'), diag_prefix=None)
+    lis = Listener(rclpy_context, f'loop_listener_{compiled}', topics=('pressure', 'volume'),
+                   diag_prefix=None)
     try:
         assert lis.spin_until(lambda: all(s.get_publisher_count() for s in lis.subs), 10)
         rt.start()
@@ -68,21 +67,19 @@ def test_samples_and_an_input_set_while_running(runtime, rclpy_context):
         before = rt.due_now()
         rt.node.set_parameters([Parameter('speed', value=300.0)])
         after = rt.due_now()
-        assert lis.spin_until(lambda: len(lis.streams['delivery']) >= 300, 15)
+        assert lis.spin_until(lambda: len(lis.streams['volume']) >= 300, 15)
         rt.stop()
         lis.spin_for(0.2)
-        p, v, d = lis.rows('pressure'), lis.rows('volume'), lis.rows('delivery')
+        p, v = lis.rows('pressure'), lis.rows('volume')
         assert np.array_equal(p[:, 0], np.arange(len(p)) / RATE)  # every sample, in order
         # where the speed changed: the angle (mod 2 pi) steps by speed / rate
         step = np.mod(np.diff(p[:, 1]), 2 * np.pi)
         change = int(np.argmax(np.abs(step - 300.0 / RATE) < 1e-9)) + 1
         assert np.allclose(step[:change - 1], SPEED / RATE, rtol=1e-9, atol=1e-9)
         assert before <= change <= after  # from the first sample after it was set
-        ref_p, ref_v, ref_d = offline(len(p), (change, 300.0))
+        ref_p, ref_v, _ = offline(len(p), (change, 300.0))
         np.testing.assert_array_equal(p, ref_p)
         np.testing.assert_array_equal(v[:len(p)], ref_v[:len(v)])
-        np.testing.assert_array_equal(d[:len(p)], ref_d[:len(d)])
-        assert np.isfinite(d).all()
         if compiled and jit.ENABLED:  # most messages came from the loop
             assert rt.loop_messages > 0.8 * rt.messages
         else:
@@ -168,6 +165,47 @@ def test_a_reading_taken_as_use_sim_time_switches_is_read_again(rclpy_context):
         assert rt.producer.clock.jumps_back == 0 and rt.producer.clock.source_changes == 0
         clock._set_ros_time_is_active(False)
     finally:
+        rt.destroy()
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('compiled', [True, False], ids=['compiled_loop', 'python'])
+def test_delivery_is_the_offline_streams_on_both_paths(compiled, rclpy_context):
+    """The delivery message (a third message of the compiled loop, the same rcl call) holds
+    the stream's delivery rows, bit for bit, across a speed change."""
+    import rclpy
+
+    from igp_sim.nodes.pump_runtime import PumpRuntime
+
+    node = rclpy.create_node(f'delivery_pump_{compiled}', context=rclpy_context,
+                             parameter_overrides=[
+                                 Parameter('sample_rate', value=RATE),
+                                 Parameter('publish_rate', value=RATE / N),
+                                 Parameter('compiled_loop', value=compiled)])
+    rt = PumpRuntime(node)
+    lis = Listener(rclpy_context, f'delivery_listener_{compiled}', topics=('delivery',),
+                   diag_prefix=None)
+    try:
+        assert lis.spin_until(lambda: all(s.get_publisher_count() for s in lis.subs), 10)
+        rt.start()
+        assert lis.spin_until(lambda: len(lis.streams['delivery']) >= 150, 15)
+        rt.node.set_parameters([Parameter('speed', value=300.0)])
+        assert lis.spin_until(lambda: len(lis.streams['delivery']) >= 300, 15)
+        rt.stop()
+        lis.spin_for(0.2)
+        d = lis.rows('delivery')
+        assert lis.msgs['delivery'][0].layout.dim[1].label == \
+            't,angle,flow,torque,outlet_pressure'
+        assert np.array_equal(d[:, 0], np.arange(len(d)) / RATE)
+        step = np.mod(np.diff(d[:, 1]), 2 * np.pi)
+        change = int(np.argmax(np.abs(step - 300.0 / RATE) < 1e-9)) + 1
+        ref_d = offline(len(d), (change, 300.0))[2]
+        np.testing.assert_array_equal(d, ref_d)
+        assert np.isfinite(d).all() and (d[:, 2] > 0).all()
+        if compiled and jit.ENABLED:  # the loop published them
+            assert rt.loop_messages > 0.5 * rt.messages
+    finally:
+        lis.node.destroy_node()
         rt.destroy()
         node.destroy_node()
 
