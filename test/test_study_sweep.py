@@ -174,12 +174,22 @@ def test_the_seconds_it_reports_are_the_time_the_command_took(tmp_path):
 
 
 def test_process_start_is_before_now_and_not_long_ago():
+    """In this process (started whenever the suite began) the start lies before now; in a
+    process started just now, its age is that of its interpreter start and imports.
+    """
+    import subprocess
+    import sys
     import time
 
     from igp_sim.study.sweep import process_start
 
-    start = process_start()
-    assert time.monotonic() - 600 < start <= time.monotonic()
+    assert process_start() <= time.monotonic()
+    before = time.monotonic()
+    age = float(subprocess.run(
+        [sys.executable, '-c', 'import time; from igp_sim.study.sweep import process_start; '
+         'print(time.monotonic() - process_start())'],
+        check=True, capture_output=True, text=True).stdout)
+    assert 0.0 < age <= time.monotonic() - before
 
 
 @pytest.mark.slow
