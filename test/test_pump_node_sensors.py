@@ -18,9 +18,12 @@ from scipy.signal import cont2discrete, lfilter, lfilter_zi
 
 ROS_DOMAIN_ID = 78
 RATE = 20_000.0
+#: When the faults begin, s of stream time: late enough for the listener to have joined
+#: (discovery on a loaded machine takes a few seconds) and seen the sensors settle.
+START = 3.0
 OWN = {'p1': (3000.0, 0.7), 'p2': (800.0, 1.0)}  # bandwidth Hz, damping
-FAULTS = ('[{name: high, channel: p1, kind: stuck, trigger: p1, above: 3.0e+7, start: 1.0, '
-          'duration: 0.2}, {name: flaky, channel: p2, kind: offset, value: 1.0e+6, start: 1.0, '
+FAULTS = ('[{name: high, channel: p1, kind: stuck, trigger: p1, above: 3.0e+7, start: 3.0, '
+          'duration: 0.2}, {name: flaky, channel: p2, kind: offset, value: 1.0e+6, start: 3.0, '
           'duration: 0.5, period: 0.1, duty: 0.25}]')
 
 
@@ -72,26 +75,27 @@ def zoh(bandwidth, damping):
 
 
 def test_each_channel_is_a_second_order_filter_of_its_own_and_faults_trigger(listener):
-    k, read, ideal = both(listener, 1.7)
-    before = k < 1.0 * RATE  # no fault yet
+    k, read, ideal = both(listener, 3.7)
+    before = k < START * RATE  # no fault yet
+    assert before.sum() > 0.1 * RATE, 'the listener joined after the faults began'
     for c, channel in ((2, 'p1'), (3, 'p2')):
         b, a = zoh(*OWN[channel])
         x = ideal[before, c]
         y, _ = lfilter(b, a, x, zi=lfilter_zi(b, a) * x[0])  # from rest at the first received
         settled = k[before] >= k[0] + 0.02 * RATE  # (the filter state before it unknown)
         np.testing.assert_allclose(read[before, c][settled], y[settled], rtol=1e-9, atol=1e-3)
-    # the stuck: from the first sample at or after t = 1 s whose true p1 is above 30 MPa
-    armed = k >= RATE
+    # the stuck: from the first sample at or after t = START whose true p1 is above 30 MPa
+    armed = k >= START * RATE
     first = k[armed][np.argmax(ideal[armed, 2] > 3e7)]
     on = (k >= first) & (k < first + 0.2 * RATE)
     assert np.all(read[on, 2] == read[k == first, 2]) and on.sum() == 4000
     assert read[k == first - 1, 2] != read[k == first, 2]
-    # the on/off offset: +1 MPa on p2 for 25 ms of each 100 ms from t = 1 s to 1.5 s
+    # the on/off offset: +1 MPa on p2 for 25 ms of each 100 ms from t = START for 0.5 s
     b, a = zoh(*OWN['p2'])
     x = ideal[:, 3]
     filtered, _ = lfilter(b, a, x, zi=lfilter_zi(b, a) * x[0])
-    window = (k >= RATE) & (k < 1.5 * RATE) & (k >= k[0] + 0.02 * RATE)
-    expected = 1e6 * ((k - RATE) % 2000 < 500)
+    window = (k >= START * RATE) & (k < (START + 0.5) * RATE) & (k >= k[0] + 0.02 * RATE)
+    expected = 1e6 * ((k - START * RATE) % 2000 < 500)
     np.testing.assert_allclose(read[window, 3] - filtered[window], expected[window], atol=1e-3)
 
 
