@@ -224,290 +224,6 @@ def _accept(st: np.ndarray, h: float, z1: float, z2: float, e1: float, e2: float
     st[S_KIND] = kind
 
 
-@jit(inline=True)
-def _next_event(events: tuple[float, float, float, float] | np.ndarray, phi: float,
-                omega: float, nearest: float) -> float:
-    """Time to the first of ``events`` ahead in the direction of travel, if sooner than
-    ``nearest``; else ``nearest``. An event within EVENT_REACHED of ``phi`` counts as reached.
-
-    Parameters
-    ----------
-    events : tuple of float or numpy.ndarray
-        Drive angles of the events (births and deaths, or kinks), rad.
-    phi : float
-        The pair's drive angle now, rad.
-    omega : float
-        Speed, rad/s, not 0.
-    nearest : float
-        The nearest event so far, s from now (inf: none).
-    """
-    inv = 1.0 / omega
-    for e in events:
-        te = (e - phi) * inv
-        if te > 1e-15 and te < nearest and abs(e - phi) > EVENT_REACHED:
-            nearest = te
-    return nearest
-
-
-@jit(inline=True)
-def _enter(st: np.ndarray, alive1: bool, alive2: bool, born: float) -> int:
-    """The cells' pressures on entering a piece: NaN outside their lives, ``born`` (Pa) for a
-    cell that comes into existence (the next step is then a layer step). Returns its births:
-    bit 0/1 set if V1/V2 was born.
-
-    Parameters
-    ----------
-    st : numpy.ndarray
-        The pair's state (layout ``S_*``), updated.
-    alive1 : bool
-        V1 exists in the piece.
-    alive2 : bool
-        V2 exists in the piece.
-    born : float
-        The pressure a cell is born at, Pa.
-    """
-    births = 0
-    if not alive1:
-        st[S_P1] = math.nan
-    elif math.isnan(st[S_P1]):
-        st[S_P1] = born
-        births |= 1
-        st[S_TOPOLOGY] = TOPOLOGY_BORN
-    if not alive2:
-        st[S_P2] = math.nan
-    elif math.isnan(st[S_P2]):
-        st[S_P2] = born
-        births |= 2
-        st[S_TOPOLOGY] = TOPOLOGY_BORN
-    return births
-
-
-@jit(inline=True)
-def _point(st: np.ndarray, t: float, to_event: float) -> int:
-    """A piece with no cell: the state is a point from ``t`` up to the next event (to the
-    sample when there is none). Returns FINAL if there is none (the pair's end), else 0.
-
-    Parameters
-    ----------
-    st : numpy.ndarray
-        The pair's state (layout ``S_*``), updated.
-    t : float
-        Start of the piece, s (relative).
-    to_event : float
-        Time to the next event, s (inf: none).
-    """
-    st[S_Q1] = st[S_Q2] = math.nan
-    st[S_START] = t
-    st[S_END] = t + to_event if to_event < math.inf else 0.0
-    st[S_KIND] = KIND_POINT
-    st[S_TOPOLOGY] = 0.0
-    return FINAL if to_event == math.inf else 0
-
-
-@jit(inline=True)
-def _layer_step(model: PairModel, st: np.ndarray, phi: float, t: float, to_event: float,
-                inputs: Inputs, max_step_angle: float, y1: float, y2: float, alive1: bool,
-                alive2: bool, lo: float, hi: float, tol1: float, tol2: float,
-                topology: float) -> int:
-    """A birth or a switch of flow paths: a fast layer, crossed by one backward Euler step,
-    then TR-BDF2 steps for the controller to grow. The step is free of the sample grid (so
-    every pair takes the same steps in its local angle); a sample inside it is read from a
-    backward Euler step to the sample (``layer_sample``), not interpolated across the layer.
-    After new inputs (a step of microseconds) the step ends on the sample if that comes
-    first. Returns the failures (1 if the step was accepted without Newton convergence).
-
-    Parameters
-    ----------
-    model : PairModel
-        The pair's model.
-    st : numpy.ndarray
-        The pair's state (layout ``S_*``), updated.
-    phi : float
-        The pair's drive angle at the start of the step, rad.
-    t : float
-        Start of the step, s (relative).
-    to_event : float
-        Time to the next event, s (inf: none).
-    inputs : Inputs
-        Speed and port pressures in force.
-    max_step_angle : float
-        Longest step, rad.
-    y1 : float
-        V1's pressure at the start, Pa (0 if it has no cell).
-    y2 : float
-        V2's pressure at the start, Pa (0 if it has no cell).
-    alive1 : bool
-        V1 exists in the piece.
-    alive2 : bool
-        V2 exists in the piece.
-    lo : float
-        Start of the topology interval, rad.
-    hi : float
-        Its end, rad.
-    tol1 : float
-        V1's error tolerance, Pa.
-    tol2 : float
-        V2's, Pa.
-    topology : float
-        The piece's topology (alive1 + 2 alive2).
-    """
-    speed = abs(inputs.omega)
-    inv_speed = 1.0 / speed if speed > 0.0 else 0.0
-    if st[S_TOPOLOGY] == TOPOLOGY_NEW_INPUTS:
-        h = min(to_event, INPUT_LAYER_TIME)
-    else:
-        h = min(to_event, LAYER_STEP_ANGLE * inv_speed) if speed > 0.0 else -t
-    if 0.0 < -t < h and st[S_TOPOLOGY] == TOPOLOGY_NEW_INPUTS:
-        h = -t
-    while True:
-        z1, z2, e1, e2, ok = T.euler_step(model, phi, h, inputs, y1, y2, alive1, alive2, lo,
-                                          hi, tol1, tol2)
-        if ok or h <= MIN_STEP_TIME:
-            break
-        h *= _SHRINK
-    c = model.c
-    _accept(st, h, _floor(c, z1), _floor(c, z2), e1, e2, KIND_LINEAR)
-    st[S_STEP] = min(FIRST_STEP_ANGLE, max_step_angle)
-    st[S_STEP_TIME] = h
-    st[S_TOPOLOGY] = topology
-    st[S_FVALID] = 1.0
-    return 0 if ok else 1
-
-
-@jit(inline=True)
-def _cubic_piece(model: PairModel, st: np.ndarray, local: float, phi: float, t: float,
-                 to_event: float, inputs: Inputs, tolerance: Tolerance, y1: float, y2: float,
-                 alive1: bool, alive2: bool, lo: float, hi: float, tol1: float, tol2: float,
-                 single: bool) -> int:
-    """TR-BDF2 steps across a piece of one topology, up to the event or the next kink of a
-    flow area, or past the sample (or one step with ``single``): each step's length chosen by
-    the error controller, rejected and retried shorter if its error is too large or its
-    Newton solve fails. Returns the failures (steps accepted without Newton convergence, at
-    MIN_STEP_TIME after the robust retry).
-
-    Parameters
-    ----------
-    model : PairModel
-        The pair's model.
-    st : numpy.ndarray
-        The pair's state (layout ``S_*``), updated.
-    local : float
-        The pair's local drive angle at the current sample, rad.
-    phi : float
-        Its angle at the start of the piece, rad.
-    t : float
-        Start of the piece, s (relative).
-    to_event : float
-        Time to the next event, s (inf: none).
-    inputs : Inputs
-        Speed and port pressures in force.
-    tolerance : Tolerance
-        Error tolerance and longest step.
-    y1 : float
-        V1's pressure at the start, Pa (0 if it has no cell).
-    y2 : float
-        V2's pressure at the start, Pa (0 if it has no cell).
-    alive1 : bool
-        V1 exists in the piece.
-    alive2 : bool
-        V2 exists in the piece.
-    lo : float
-        Start of the topology interval, rad.
-    hi : float
-        Its end, rad.
-    tol1 : float
-        V1's error tolerance at the start, Pa.
-    tol2 : float
-        V2's, Pa.
-    single : bool
-        Return after one accepted step.
-    """
-    c = model.c
-    omega = inputs.omega
-    rtol = tolerance.rtol
-    p_ref = tolerance.p_ref
-    max_step_angle = tolerance.max_step_angle
-    speed = abs(omega)
-    inv_speed = 1.0 / speed if speed > 0.0 else 0.0
-    max_step = max_step_angle * inv_speed
-    failures = 0
-    h_try = math.inf
-    if st[S_FVALID] == 1.0:
-        f1 = st[S_F1]
-        f2 = st[S_F2]
-    else:
-        f1, f2, _, _, _, _ = K.pressure_rates(c, T.inside(phi, lo, hi), y1, y2, omega,
-                                              inputs.p_in, inputs.p_out, alive1, alive2,
-                                              model.g_out1, model.g_in1, model.g_out2,
-                                              model.g_in2)
-        st[S_F1] = f1
-        st[S_F2] = f2
-        st[S_FVALID] = 1.0
-    to_end = _next_event(model.kinks, phi, omega, to_event) if omega != 0.0 else to_event
-    piece_end = t + to_end
-    while True:
-        left = piece_end - t
-        # the suggestion, spread evenly over the rest of the way to an event
-        if speed > 0.0:
-            suggest = max(st[S_STEP], MIN_STEP_ANGLE) * inv_speed
-            h = min(suggest, h_try, max_step)
-        else:
-            suggest = max(st[S_STEP_TIME], MIN_STEP_TIME)
-            h = min(suggest, h_try, MAX_REST_STEP_TIME)
-        if h >= left:
-            h = left
-        elif left < 4.0 * h:  # the last few steps to the end of the piece: equal ones
-            h = left / math.ceil(left / h)
-        z1, z2, e1, e2, err, ok = T.trbdf2_step(model, local + omega * t, h, inputs, y1,
-                                                y2, f1, f2, alive1, alive2, lo, hi, tol1,
-                                                tol2)
-        if (not ok or err > 1.0) and h > MIN_STEP_TIME:
-            h_try = h * (_SHRINK if not ok else max(_SHRINK, _SAFETY / _root(err)))
-            if speed > 0.0:
-                st[S_STEP] = h_try * speed
-            else:
-                st[S_STEP_TIME] = h_try
-            continue
-        if not ok:
-            # the shortest step still fails: once more with the robust solver of the
-            # layer step (backward Euler, more iterations and halvings)
-            z1, z2, e1, e2, ok = T.euler_step(model, local + omega * t, h, inputs, y1,
-                                              y2, alive1, alive2, lo, hi, tol1, tol2)
-            err = 1.0
-            if not ok:
-                failures += 1
-        fac = _GROW if err <= 0.0 else min(_GROW, max(_SHRINK, _SAFETY / _root(err)))
-        if h_try < math.inf:  # just rejected: no growth (fewer rejections in a row)
-            fac = min(fac, 1.0)
-        # a step shortened to land on an event says nothing against the suggestion
-        if speed > 0.0:
-            grown = h * fac * speed
-            if fac >= 1.0 and h < suggest:
-                grown = max(grown, st[S_STEP])
-            st[S_STEP] = min(grown, max_step_angle)
-        else:
-            grown = h * fac
-            if fac >= 1.0 and h < suggest:
-                grown = max(grown, st[S_STEP_TIME])
-            st[S_STEP_TIME] = min(grown, MAX_REST_STEP_TIME)
-        h_try = math.inf
-        y1 = _floor(c, z1)
-        y2 = _floor(c, z2)
-        f1 = e1
-        f2 = e2
-        _accept(st, h, y1, y2, e1, e2, KIND_CUBIC)
-        t = st[S_END]
-        if t >= 0.0 or h >= left or single:
-            break
-        if not alive1:
-            y1 = 0.0
-        if not alive2:
-            y2 = 0.0
-        tol1 = rtol * (abs(y1) + p_ref)
-        tol2 = rtol * (abs(y2) + p_ref)
-    return failures
-
-
 @jit
 def advance_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs,
                  tolerance: Tolerance, land: bool, single: bool) -> tuple[int, int]:
@@ -547,21 +263,33 @@ def advance_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs,
     """
     c = model.c
     omega = inputs.omega
+    p_in = inputs.p_in
+    p_out = inputs.p_out
+    rtol = tolerance.rtol
+    p_ref = tolerance.p_ref
+    max_step_angle = tolerance.max_step_angle
     b1 = c[K.C_BIRTH1]
     d1 = c[K.C_DEATH1]
     b2 = c[K.C_BIRTH2]
     d2 = c[K.C_DEATH2]
-    born = inputs.p_out if omega >= 0.0 else inputs.p_in
-    rtol = tolerance.rtol
-    p_ref = tolerance.p_ref
+    born = p_out if omega >= 0.0 else p_in
+    speed = abs(omega)
+    inv_speed = 1.0 / speed if speed > 0.0 else 0.0
+    max_step = max_step_angle * inv_speed
     births = 0
     failures = 0
+    h_try = math.inf
     while st[S_END] < 0.0:
         t = st[S_END]
         phi = local + omega * t
         # time to the next event in the direction of travel; the topology up to there
-        to_event = _next_event((b1, d1, b2, d2), phi, omega, math.inf) if omega != 0.0 \
-            else math.inf
+        to_event = math.inf
+        if omega != 0.0:
+            inv = 1.0 / omega
+            for e in (b1, d1, b2, d2):
+                te = (e - phi) * inv
+                if te > 1e-15 and te < to_event and abs(e - phi) > EVENT_REACHED:
+                    to_event = te
         if land and -t < to_event:
             to_event = -t
         mid = phi + 0.5 * omega * min(to_event, 1.0)
@@ -569,9 +297,26 @@ def advance_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs,
         alive2 = b2 <= mid <= d2
         lo, hi = _topology_interval(mid, b1, d1, b2, d2)
         topology = (1.0 if alive1 else 0.0) + (2.0 if alive2 else 0.0)
-        births |= _enter(st, alive1, alive2, born)
+        if not alive1:
+            st[S_P1] = math.nan
+        elif math.isnan(st[S_P1]):
+            st[S_P1] = born
+            births |= 1
+            st[S_TOPOLOGY] = TOPOLOGY_BORN
+        if not alive2:
+            st[S_P2] = math.nan
+        elif math.isnan(st[S_P2]):
+            st[S_P2] = born
+            births |= 2
+            st[S_TOPOLOGY] = TOPOLOGY_BORN
         if not (alive1 or alive2):  # nothing to integrate up to the next event
-            births |= _point(st, t, to_event)
+            st[S_Q1] = st[S_Q2] = math.nan
+            st[S_START] = t
+            st[S_END] = t + to_event if to_event < math.inf else 0.0
+            st[S_KIND] = KIND_POINT
+            st[S_TOPOLOGY] = 0.0
+            if to_event == math.inf:
+                births |= FINAL
             if single:
                 break
             continue
@@ -580,12 +325,113 @@ def advance_pair(model: PairModel, st: np.ndarray, local: float, inputs: Inputs,
         tol1 = rtol * (abs(y1) + p_ref)
         tol2 = rtol * (abs(y2) + p_ref)
         if st[S_TOPOLOGY] != topology:
-            failures += _layer_step(model, st, phi, t, to_event, inputs,
-                                    tolerance.max_step_angle, y1, y2, alive1, alive2, lo, hi,
-                                    tol1, tol2, topology)
+            # a birth or a switch of flow paths: a fast layer, crossed by one backward Euler
+            # step, then TR-BDF2 steps for the controller to grow. The step is free of the
+            # sample grid (so every pair takes the same steps in its local angle); a sample
+            # inside it is read from a backward Euler step to the sample (``layer_sample``),
+            # not interpolated across the layer. After new inputs (a step of microseconds)
+            # the step ends on the sample if that comes first.
+            if st[S_TOPOLOGY] == TOPOLOGY_NEW_INPUTS:
+                h = min(to_event, INPUT_LAYER_TIME)
+            else:
+                h = min(to_event, LAYER_STEP_ANGLE * inv_speed) if speed > 0.0 else -t
+            if 0.0 < -t < h and st[S_TOPOLOGY] == TOPOLOGY_NEW_INPUTS:
+                h = -t
+            while True:
+                z1, z2, e1, e2, ok = T.euler_step(model, phi, h, inputs, y1, y2, alive1,
+                                                  alive2, lo, hi, tol1, tol2)
+                if ok or h <= MIN_STEP_TIME:
+                    break
+                h *= _SHRINK
+            if not ok:
+                failures += 1
+            _accept(st, h, _floor(c, z1), _floor(c, z2), e1, e2, KIND_LINEAR)
+            st[S_STEP] = min(FIRST_STEP_ANGLE, max_step_angle)
+            st[S_STEP_TIME] = h
+            st[S_TOPOLOGY] = topology
+            st[S_FVALID] = 1.0
+            if single:
+                break
+            continue
+        if st[S_FVALID] == 1.0:
+            f1 = st[S_F1]
+            f2 = st[S_F2]
         else:
-            failures += _cubic_piece(model, st, local, phi, t, to_event, inputs, tolerance, y1,
-                                     y2, alive1, alive2, lo, hi, tol1, tol2, single)
+            f1, f2, _, _, _, _ = K.pressure_rates(c, T.inside(phi, lo, hi), y1, y2, omega,
+                                                  p_in, p_out, alive1, alive2, model.g_out1,
+                                                  model.g_in1, model.g_out2, model.g_in2)
+            st[S_F1] = f1
+            st[S_F2] = f2
+            st[S_FVALID] = 1.0
+        # TR-BDF2 steps across this piece (up to the event or the next kink of a flow area,
+        # or past the sample)
+        to_end = to_event
+        if omega != 0.0:
+            for e in model.kinks:
+                te = (e - phi) * inv
+                if te > 1e-15 and te < to_end and abs(e - phi) > EVENT_REACHED:
+                    to_end = te
+        piece_end = t + to_end
+        while True:
+            left = piece_end - t
+            # the suggestion, spread evenly over the rest of the way to an event
+            if speed > 0.0:
+                suggest = max(st[S_STEP], MIN_STEP_ANGLE) * inv_speed
+                h = min(suggest, h_try, max_step)
+            else:
+                suggest = max(st[S_STEP_TIME], MIN_STEP_TIME)
+                h = min(suggest, h_try, MAX_REST_STEP_TIME)
+            if h >= left:
+                h = left
+            elif left < 4.0 * h:  # the last few steps to the end of the piece: equal ones
+                h = left / math.ceil(left / h)
+            z1, z2, e1, e2, err, ok = T.trbdf2_step(model, local + omega * t, h, inputs, y1,
+                                                    y2, f1, f2, alive1, alive2, lo, hi, tol1,
+                                                    tol2)
+            if (not ok or err > 1.0) and h > MIN_STEP_TIME:
+                h_try = h * (_SHRINK if not ok else max(_SHRINK, _SAFETY / _root(err)))
+                if speed > 0.0:
+                    st[S_STEP] = h_try * speed
+                else:
+                    st[S_STEP_TIME] = h_try
+                continue
+            if not ok:
+                # the shortest step still fails: once more with the robust solver of the
+                # layer step (backward Euler, more iterations and halvings)
+                z1, z2, e1, e2, ok = T.euler_step(model, local + omega * t, h, inputs, y1,
+                                                  y2, alive1, alive2, lo, hi, tol1, tol2)
+                err = 1.0
+                if not ok:
+                    failures += 1
+            fac = _GROW if err <= 0.0 else min(_GROW, max(_SHRINK, _SAFETY / _root(err)))
+            if h_try < math.inf:  # just rejected: no growth (fewer rejections in a row)
+                fac = min(fac, 1.0)
+            # a step shortened to land on an event says nothing against the suggestion
+            if speed > 0.0:
+                grown = h * fac * speed
+                if fac >= 1.0 and h < suggest:
+                    grown = max(grown, st[S_STEP])
+                st[S_STEP] = min(grown, max_step_angle)
+            else:
+                grown = h * fac
+                if fac >= 1.0 and h < suggest:
+                    grown = max(grown, st[S_STEP_TIME])
+                st[S_STEP_TIME] = min(grown, MAX_REST_STEP_TIME)
+            h_try = math.inf
+            y1 = _floor(c, z1)
+            y2 = _floor(c, z2)
+            f1 = e1
+            f2 = e2
+            _accept(st, h, y1, y2, e1, e2, KIND_CUBIC)
+            t = st[S_END]
+            if t >= 0.0 or h >= left or single:
+                break
+            if not alive1:
+                y1 = 0.0
+            if not alive2:
+                y2 = 0.0
+            tol1 = rtol * (abs(y1) + p_ref)
+            tol2 = rtol * (abs(y2) + p_ref)
         if single:
             break
     return births, failures
