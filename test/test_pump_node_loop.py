@@ -93,6 +93,24 @@ SENSOR = {'sensor_bandwidth': 1500.0, 'sensor_damping': 0.6, 'sensor_noise': 2e4
           'sensor_gain': 1.02}
 
 
+def run_with_speed_step(rt, lis, topic: str) -> tuple[np.ndarray, int]:
+    """Start ``rt``, receive 150 messages on ``topic``, set the speed to 300 rad/s, receive
+    150 more and stop: the received rows (their t checked to be the sample grid from 0) and
+    the index of the first sample at the new speed.
+    """
+    assert lis.spin_until(lambda: all(s.get_publisher_count() for s in lis.subs), 10)
+    rt.start()
+    assert lis.spin_until(lambda: len(lis.streams[topic]) >= 150, 15)
+    rt.node.set_parameters([Parameter('speed', value=300.0)])
+    assert lis.spin_until(lambda: len(lis.streams[topic]) >= 300, 15)
+    rt.stop()
+    lis.spin_for(0.2)
+    rows = lis.rows(topic)
+    assert np.array_equal(rows[:, 0], np.arange(len(rows)) / RATE)
+    step = np.mod(np.diff(rows[:, 1]), 2 * np.pi)
+    return rows, int(np.argmax(np.abs(step - 300.0 / RATE) < 1e-9)) + 1
+
+
 @pytest.mark.parametrize('compiled', [True, False], ids=['compiled_loop', 'python'])
 def test_a_transducer_reads_the_same_in_the_loop_and_in_python(compiled, rclpy_context):
     """With a real transducer (filter, noise, quantisation, gain and offset) the loop runs it
@@ -113,17 +131,7 @@ def test_a_transducer_reads_the_same_in_the_loop_and_in_python(compiled, rclpy_c
     lis = Listener(rclpy_context, f'sensor_listener_{compiled}', topics=('pressure',),
                    diag_prefix=None)
     try:
-        assert lis.spin_until(lambda: all(s.get_publisher_count() for s in lis.subs), 10)
-        rt.start()
-        assert lis.spin_until(lambda: len(lis.streams['pressure']) >= 150, 15)
-        rt.node.set_parameters([Parameter('speed', value=300.0)])
-        assert lis.spin_until(lambda: len(lis.streams['pressure']) >= 300, 15)
-        rt.stop()
-        lis.spin_for(0.2)
-        p = lis.rows('pressure')
-        assert np.array_equal(p[:, 0], np.arange(len(p)) / RATE)
-        step = np.mod(np.diff(p[:, 1]), 2 * np.pi)
-        change = int(np.argmax(np.abs(step - 300.0 / RATE) < 1e-9)) + 1
+        p, change = run_with_speed_step(rt, lis, 'pressure')
         ref = offline(len(p), (change, 300.0))[0]
         instrument = Instrument(TransducerSettings.from_parameters(SENSOR), RATE)
         for first in range(0, len(p), N):
@@ -186,19 +194,9 @@ def test_delivery_is_the_offline_streams_on_both_paths(compiled, rclpy_context):
     lis = Listener(rclpy_context, f'delivery_listener_{compiled}', topics=('delivery',),
                    diag_prefix=None)
     try:
-        assert lis.spin_until(lambda: all(s.get_publisher_count() for s in lis.subs), 10)
-        rt.start()
-        assert lis.spin_until(lambda: len(lis.streams['delivery']) >= 150, 15)
-        rt.node.set_parameters([Parameter('speed', value=300.0)])
-        assert lis.spin_until(lambda: len(lis.streams['delivery']) >= 300, 15)
-        rt.stop()
-        lis.spin_for(0.2)
-        d = lis.rows('delivery')
+        d, change = run_with_speed_step(rt, lis, 'delivery')
         assert lis.msgs['delivery'][0].layout.dim[1].label == \
             't,angle,flow,torque,outlet_pressure'
-        assert np.array_equal(d[:, 0], np.arange(len(d)) / RATE)
-        step = np.mod(np.diff(d[:, 1]), 2 * np.pi)
-        change = int(np.argmax(np.abs(step - 300.0 / RATE) < 1e-9)) + 1
         ref_d = offline(len(d), (change, 300.0))[2]
         np.testing.assert_array_equal(d, ref_d)
         assert np.isfinite(d).all() and (d[:, 2] > 0).all()
